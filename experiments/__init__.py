@@ -1,0 +1,1 @@
+"""The `gtamp` command line: experiment configs in, results files, plots and tables out."""

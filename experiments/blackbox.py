@@ -1,0 +1,105 @@
+"""Black-box experiments: methods × seeds on one objective, written as JSONL + PNG + a table."""
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from tqdm import tqdm
+
+from experiments import plots, results
+from experiments.config import ConfigError
+from gtamp_jax import maximize, objectives, optimizers
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveConfig:
+    name: str
+    dim: int
+
+    def validate(self, prefix: str) -> None:
+        if self.name not in objectives.names():
+            raise ConfigError(f"{prefix}.name: unknown objective {self.name!r}; allowed: {', '.join(objectives.names())}")
+        if self.dim < 1 or (self.name == "rosenbrock" and self.dim < 2):
+            raise ConfigError(f"{prefix}.dim: must be >= {2 if self.name == 'rosenbrock' else 1}, got {self.dim}")
+
+
+@dataclasses.dataclass(frozen=True)
+class MethodConfig:
+    method: str
+    label: str = ""
+    options: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def validate(self, prefix: str) -> None:
+        if self.method not in optimizers.METHODS:
+            raise ConfigError(f"{prefix}.method: unknown {self.method!r}; allowed: {', '.join(optimizers.METHODS)}")
+        try:
+            optimizers.make(self.method, objectives.get("griewank", 2).space, 10, **self.options)
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"{prefix}.options: {err}") from None
+
+    @property
+    def name(self) -> str:
+        return self.label or self.method
+
+
+@dataclasses.dataclass(frozen=True)
+class BlackboxConfig:
+    kind: Literal["blackbox"]
+    name: str
+    objective: ObjectiveConfig
+    methods: list[MethodConfig]
+    budget: int = 500
+    seeds: int = 5
+    batch_size: int = 1
+    output_dir: str = "results"
+
+    def validate(self, prefix: str) -> None:
+        for key in ("budget", "seeds", "batch_size"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
+        if not self.methods:
+            raise ConfigError("methods: give at least one [[methods]] table")
+        labels = [m.name for m in self.methods]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"methods: labels must be distinct, got {labels}; set label = \"...\"")
+        if not self.name or "/" in self.name:
+            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+
+
+def run(cfg: BlackboxConfig, raw: dict, show_progress: bool = True) -> Path:
+    """Run every method × seed, writing results as each finishes; returns the results folder."""
+    out = Path(cfg.output_dir) / cfg.name
+    obj = objectives.get(cfg.objective.name, cfg.objective.dim)
+    writer = results.Writer(out / "runs.jsonl")
+    jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
+    for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
+        started = time.time()
+        res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch_size=cfg.batch_size, **m.options)
+        writer.append({
+            "config": raw, "seed": seed, "method": m.name, "objective": obj.name, "dim": obj.space.dim,
+            "budget": cfg.budget, "best_y": res.best_y, "best_x": res.best_x.tolist(),
+            "history": res.history.tolist(), "n_evals": res.n_evals, "num_nonfinite": res.num_nonfinite,
+            "wall_s": res.wall_s, "compile_s": res.compile_s, "started_at": started,
+            "versions": results.versions(),
+        })
+    rows = writer.rows
+    plots.best_so_far(rows, out / "best_so_far.png", title=f"{obj.name}-{obj.space.dim}")
+    print(summary_table(rows))
+    print(f"results: {out / 'runs.jsonl'}")
+    print(f"plot: {out / 'best_so_far.png'}")
+    return out
+
+
+def summary_table(rows: list[dict]) -> str:
+    """Markdown table: mean ± 95% CI of the final best value and seconds per run, per method."""
+    lines = ["| method | runs | final best (mean ± 95% CI) | wall s/run | compile s (once) |", "|---|---|---|---|---|"]
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        mean, half = results.mean_ci([r["best_y"] for r in mine])
+        wall = np.mean([r["wall_s"] for r in mine])
+        comp = np.sum([r["compile_s"] for r in mine])
+        lines.append(f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {wall:.3f} | {comp:.2f} |")
+    return "\n".join(lines)

@@ -1,0 +1,65 @@
+"""`gtamp`: run experiment configs and benchmarks from the shell.
+
+    gtamp run CONFIG.toml [key=value ...]   one experiment; prints a summary table
+    gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+
+from experiments.config import ConfigError, apply_overrides, from_dict
+
+
+def _run(args: argparse.Namespace) -> int:
+    from experiments import blackbox
+
+    path = Path(args.config)
+    if not path.is_file():
+        raise ConfigError(f"config: no such file {str(path)!r}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config: {path} is not valid TOML ({err})") from None
+    raw = apply_overrides(raw, args.overrides)
+    kinds = {"blackbox": (blackbox.BlackboxConfig, blackbox.run)}
+    kind = raw.get("kind")
+    if kind not in kinds:
+        raise ConfigError(f"kind: must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}")
+    schema, runner = kinds[kind]
+    cfg = from_dict(schema, raw)
+    runner(cfg, raw, show_progress=not args.quiet)
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from experiments import bench_blackbox
+
+    return bench_blackbox.main(["--seeds", str(args.seeds), "--out", args.out])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="gtamp", description="Plan the continuous parameters of task plans.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run an experiment config")
+    run.add_argument("config", help="TOML config, e.g. configs/blackbox/griewank10.toml")
+    run.add_argument("overrides", nargs="*", help="dotted overrides, e.g. budget=100 objective.dim=3")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(fn=_run)
+    bench = sub.add_parser("bench", help="run a benchmark and write its results table")
+    bench.add_argument("which", choices=["blackbox"])
+    bench.add_argument("--seeds", type=int, default=5)
+    bench.add_argument("--out", default="benchmarks/blackbox")
+    bench.set_defaults(fn=_bench)
+    args = parser.parse_args(argv)
+    try:
+        return args.fn(args)
+    except ConfigError as err:
+        print(f"gtamp: config error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""Best-so-far curves with 95% confidence bands across seeds."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy import stats  # noqa: E402
+
+
+def bands(histories: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean `[T]` and 95% half-width `[T]` across seeds `[S, T]`, ignoring −inf entries."""
+    h = np.where(np.isfinite(histories), histories, np.nan)
+    mean = np.nanmean(h, axis=0)
+    n = np.sum(np.isfinite(h), axis=0)
+    std = np.nanstd(h, axis=0, ddof=1) if h.shape[0] > 1 else np.zeros(h.shape[1])
+    t = stats.t.ppf(0.975, np.maximum(n - 1, 1))
+    return mean, np.where(n > 1, t * std / np.sqrt(np.maximum(n, 1)), 0.0)
+
+
+def best_so_far(rows: list[dict], path: Path, title: str) -> None:
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    for method in dict.fromkeys(r["method"] for r in rows):
+        hist = np.asarray([r["history"] for r in rows if r["method"] == method], dtype=np.float64)
+        mean, half = bands(hist)
+        x = np.arange(1, hist.shape[1] + 1)
+        ax.plot(x, mean, label=method)
+        ax.fill_between(x, mean - half, mean + half, alpha=0.2)
+    low, high = ax.get_ylim()
+    if high - low > 1e3:
+        ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("best value so far")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, format="png")
+    plt.close(fig)
+    tmp.replace(path)

@@ -1,0 +1,67 @@
+"""Results files: JSONL rows written atomically, run metadata, and confidence intervals."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+
+class Writer:
+    """Keeps the rows of one results file; each append rewrites it through a rename, so an
+    interrupted run leaves the previous complete file, never a half-written line."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.rows: list[dict] = []
+
+    def append(self, row: dict) -> None:
+        self.rows.append(row)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                for r in self.rows:
+                    fh.write(json.dumps(r, allow_nan=True) + "\n")
+            os.replace(tmp, self.path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+
+
+def read(path: Path) -> list[dict]:
+    with open(path) as fh:
+        return [json.loads(line) for line in fh if line.strip()]
+
+
+def versions() -> dict[str, str]:
+    names = ("gtamp-jax", "jax", "jaxlib", "numpy", "cma", "mujoco", "mujoco-mjx", "optax")
+    out = {"python": platform.python_version()}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "missing"
+    return out
+
+
+def mean_ci(values) -> tuple[float, float]:
+    """Mean and half-width of the 95% Student-t interval (0 for a single value)."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return -math.inf, 0.0
+    if v.size == 1:
+        return float(v[0]), 0.0
+    half = stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size)
+    return float(v.mean()), float(half)
+
+
+def fmt(x: float) -> str:
+    return f"{x:.4g}"

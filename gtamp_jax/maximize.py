@@ -1,0 +1,159 @@
+"""One call to maximise a black-box function with any optimizer of `gtamp_jax.optimizers`.
+
+With a JAX objective and a jit-able optimizer the whole ask → evaluate → tell loop is one jitted
+`lax.fori_loop`, compiled once (compile seconds reported apart). Otherwise Python drives the loop and
+calls the objective on NumPy arrays.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gtamp_jax import optimizers
+from gtamp_jax.spaces import Box
+
+__all__ = ["MaximizeResult", "maximize"]
+
+
+@dataclasses.dataclass(frozen=True)
+class MaximizeResult:
+    best_x: np.ndarray  # [d] best point (the first evaluated point if none was finite)
+    best_y: float  # its value; −inf when every evaluation was non-finite
+    history: np.ndarray  # [budget] best finite value after each evaluation (−inf before the first)
+    n_evals: int
+    num_nonfinite: int  # evaluations that returned NaN or ±inf (ranked worst)
+    wall_s: float  # seconds of the run itself, compile excluded
+    compile_s: float  # seconds spent tracing and compiling in this call (0 if cached or on the host path)
+    points: np.ndarray  # [budget, d] every evaluated point, in order
+    values: np.ndarray  # [budget] their raw values
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _traces_as_jax(f: Callable, n: int, d: int) -> bool:
+    """Whether `f` maps a traced `[n, d]` array to `[n]` (i.e. is a vectorised JAX function)."""
+    try:
+        out = jax.eval_shape(f, jax.ShapeDtypeStruct((n, d), jnp.float32))
+    except Exception:
+        return False
+    return getattr(out, "shape", None) == (n,)
+
+
+def _result(points: np.ndarray, values: np.ndarray, wall_s: float, compile_s: float) -> MaximizeResult:
+    finite = np.isfinite(values)
+    ranked = np.where(finite, values, -np.inf)
+    history = np.maximum.accumulate(ranked)
+    best = int(np.argmax(ranked))
+    return MaximizeResult(
+        best_x=points[best], best_y=float(ranked[best]), history=history, n_evals=int(values.size),
+        num_nonfinite=int(np.sum(~finite)), wall_s=wall_s, compile_s=compile_s, points=points, values=values,
+    )
+
+
+def maximize(
+    f: Callable,
+    space: Box,
+    budget: int,
+    method: str = "voo",
+    seed: int = 0,
+    batch_size: int = 1,
+    jax_objective: bool | None = None,
+    **options: Any,
+) -> MaximizeResult:
+    """Maximise `f` over `space` with `budget` evaluations asked `batch_size` at a time.
+
+    `f` maps `[n, d] -> [n]`: a vectorised JAX function (detected by tracing it, or forced with
+    `jax_objective`) or any Python callable on NumPy arrays. `options` go to the optimizer's
+    constructor (e.g. `omega=0.1, form="optimistic"` for VOO).
+    """
+    if not isinstance(space, Box):
+        raise ValueError(f"space must be a gtamp_jax.Box, got {type(space).__name__}")
+    budget = _positive_int(budget, "budget")
+    batch_size = _positive_int(batch_size, "batch_size")
+    if not callable(f):
+        raise ValueError("f must be callable: [n, d] -> [n]")
+    opt = optimizers.make(method, space, budget, **options)
+    key = jax.random.key(int(seed))
+    use_jax = _traces_as_jax(f, batch_size, space.dim) if jax_objective is None else bool(jax_objective)
+    if use_jax and not _traces_as_jax(f, batch_size, space.dim):
+        raise ValueError("jax_objective=True but f does not trace as a JAX function [n, d] -> [n]")
+    if use_jax and opt.jittable:
+        return _maximize_jit(f, opt, space, budget, batch_size, key)
+    return _maximize_host(f, opt, space, budget, batch_size, key)
+
+
+def _maximize_jit(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -> MaximizeResult:
+    t0 = time.perf_counter()
+    compiled, fresh = _compiled_loop(f, opt, space, budget, batch)
+    compile_s = time.perf_counter() - t0 if fresh else 0.0
+    t0 = time.perf_counter()
+    xs, ys = jax.block_until_ready(compiled(key))
+    wall_s = time.perf_counter() - t0
+    return _result(np.asarray(xs, np.float64), np.asarray(ys, np.float64), wall_s, compile_s)
+
+
+_LOOPS: dict[tuple, Callable] = {}
+_MAX_LOOPS = 64
+
+
+def _compiled_loop(f, opt, space: Box, budget: int, batch: int) -> tuple[Callable, bool]:
+    """The compiled search loop for this (objective, optimizer, budget, batch), compiled at most once."""
+    cache_key = (f, opt, space, budget, batch)
+    if cache_key in _LOOPS:
+        return _LOOPS[cache_key], False
+    num_full, rest = divmod(budget, batch)
+
+    def run(key):
+        k_init, k_loop = jax.random.split(key)
+        state = opt.init(k_init)
+        xs = jnp.zeros((budget, space.dim), jnp.float32)
+        ys = jnp.zeros((budget,), jnp.float32)
+
+        def iteration(i, n, carry):
+            state, xs, ys = carry
+            x, state = opt.ask(jax.random.fold_in(k_loop, i), state, n)
+            y = jnp.asarray(f(x), jnp.float32)
+            state = opt.tell(state, x, y)
+            start = i * batch
+            return state, jax.lax.dynamic_update_slice(xs, x, (start, 0)), jax.lax.dynamic_update_slice(ys, y, (start,))
+
+        carry = jax.lax.fori_loop(0, num_full, lambda i, c: iteration(i, batch, c), (state, xs, ys))
+        if rest:
+            carry = iteration(num_full, rest, carry)
+        return carry[1], carry[2]
+
+    compiled = jax.jit(run).lower(jax.random.key(0)).compile()
+    if len(_LOOPS) >= _MAX_LOOPS:
+        _LOOPS.pop(next(iter(_LOOPS)))
+    _LOOPS[cache_key] = compiled
+    return compiled, True
+
+
+def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -> MaximizeResult:
+    k_init, k_loop = jax.random.split(key)
+    xs = np.zeros((budget, space.dim))
+    ys = np.zeros(budget)
+    t0 = time.perf_counter()
+    state = opt.init(k_init)
+    done, i = 0, 0
+    while done < budget:
+        n = min(batch, budget - done)
+        x, state = opt.ask(jax.random.fold_in(k_loop, i), state, n)
+        x_host = np.asarray(x, np.float64)
+        y = np.asarray(f(x_host), dtype=np.float64)
+        if y.shape != (n,):
+            raise ValueError(f"f must return shape [{n}] for a batch of {n} points, got {y.shape}")
+        state = opt.tell(state, x, y)
+        xs[done:done + n], ys[done:done + n] = x_host, y
+        done, i = done + n, i + 1
+    wall_s = time.perf_counter() - t0
+    return _result(xs, ys, wall_s, 0.0)

@@ -1,0 +1,223 @@
+"""Voronoi Optimistic Optimization (seed §2, §6, §7) as a pure-JAX ask/tell optimizer.
+
+Sampling form (§7): each proposal is uniform over the box with probability ω, otherwise inside the
+Voronoi cell of the best point so far. Optimistic form (§2, §6): the cell is chosen by
+`argmax q_i + λ·r_i / diameter`, with `q_i` the value's quantile among the evaluated points (a
+scale-free stand-in for `f(x_i)`) and `r_i` the cell's largest distance to its generator.
+
+Sampling inside a cell is batched rejection. The reference draws one candidate at a time from a
+proposal around the generator whose scale shrinks by `e` after every rejection; here every shrink
+level draws a whole block of candidates, tests them against all evaluated points in one matrix
+product (the cell of `b` is `{x : 2(x−b)·(p_i−b) ≤ ‖p_i−b‖²  ∀i}`, a set of half-spaces), and keeps
+the accepted ones from the widest level first. That keeps the reference's locality while making
+one ask of thousands of proposals a handful of matrix products.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gtamp_jax.spaces import Box
+
+__all__ = ["VOO", "VOOState", "cell_radii"]
+
+
+class VOOState(NamedTuple):
+    """The archive of evaluated points, preallocated to a fixed capacity."""
+
+    points: jax.Array  # [capacity, d] evaluated κ; NaN past `count`
+    values: jax.Array  # [capacity] their values; −inf past `count` and for non-finite evaluations
+    count: jax.Array  # [] int32, number of points told (at most capacity)
+    num_nonfinite: jax.Array  # [] int32, evaluations that were NaN or ±inf
+    num_dropped: jax.Array  # [] int32, points told past capacity inside a trace (an error on the host)
+    omega: jax.Array  # [] float32, probability of a uniform proposal (data, so it can be vmapped)
+    lam: jax.Array  # [] float32, weight of the cell radius in the optimistic form
+
+
+def best_index(key: jax.Array, values: jax.Array, valid: jax.Array) -> jax.Array:
+    """Index of the largest valid value, ties broken uniformly at random by `key`."""
+    masked = jnp.where(valid, values, -jnp.inf)
+    top = jnp.max(masked)
+    ties = valid & (masked == top)
+    return jnp.argmax(jnp.where(ties, jax.random.uniform(key, values.shape), -1.0))
+
+
+def cell_radii(key: jax.Array, space: Box, points: jax.Array, valid: jax.Array, num_samples: int) -> jax.Array:
+    """Monte-Carlo estimate `[capacity]` of each Voronoi cell's largest distance to its generator.
+
+    `num_samples` uniform points are assigned to their nearest valid generator; a cell's radius is the
+    farthest sample it received (0 for a cell no sample hit). An underestimate that tightens with
+    `num_samples`, valid in any dimension and any metric of `space`.
+    """
+    mid = jnp.asarray((space.lo + space.hi) / 2, points.dtype)
+    u = space.sample(key, num_samples)
+    sq = space.pairwise_sq_distance(u - mid, jnp.where(valid[:, None], points - mid, 0.0))
+    sq = jnp.where(valid[None, :], sq, jnp.inf)
+    nearest = jnp.argmin(sq, axis=1)
+    dist = jnp.sqrt(jnp.min(sq, axis=1))
+    radii = jax.ops.segment_max(dist, nearest, num_segments=points.shape[0])
+    return jnp.where(valid, jnp.maximum(radii, 0.0), 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class VOO:
+    """VOO over `space` with a fixed-capacity archive.
+
+    `omega`: probability of a uniform proposal. `form`: "sampling" (best cell, §7) or "optimistic"
+    (cell by value + λ·radius, §2). The optimistic index ranks values as quantiles in `[0, 1]` and
+    radii as fractions of the box diameter, so one `lam` works across objectives of any scale. `proposal`: the local proposal around the generator,
+    "centered_uniform" (a box shrunk by `e^-k` towards the generator) or "gaussian" (std
+    `(hi−lo)·e^-k`). `block` candidates are drawn per shrink level and proposal (at least), up to
+    `max_levels` levels. `mc_samples` uniform points estimate the cell radii of the optimistic form.
+    """
+
+    space: Box
+    omega: float = 0.3
+    form: Literal["sampling", "optimistic"] = "sampling"
+    lam: float = 0.5
+    proposal: Literal["centered_uniform", "gaussian"] = "centered_uniform"
+    capacity: int = 10_000
+    block: int = 32
+    max_levels: int = 16
+    mc_samples: int = 2048
+
+    jittable = True
+
+    def __post_init__(self):
+        if not isinstance(self.space, Box):
+            raise ValueError(f"VOO: space must be a gtamp_jax.Box, got {type(self.space).__name__}")
+        if not (isinstance(self.omega, (int, float)) and 0.0 <= self.omega <= 1.0):
+            raise ValueError(f"VOO: omega must be a probability in [0, 1], got {self.omega!r}")
+        if self.form not in ("sampling", "optimistic"):
+            raise ValueError(f"VOO: form must be 'sampling' or 'optimistic', got {self.form!r}")
+        if self.proposal not in ("centered_uniform", "gaussian"):
+            raise ValueError(f"VOO: proposal must be 'centered_uniform' or 'gaussian', got {self.proposal!r}")
+        if not (isinstance(self.lam, (int, float)) and np.isfinite(self.lam) and self.lam >= 0):
+            raise ValueError(f"VOO: lam must be a finite number >= 0, got {self.lam!r}")
+        for name in ("capacity", "block", "max_levels", "mc_samples"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"VOO: {name} must be an integer >= 1, got {value!r}")
+
+    def init(self, key: jax.Array | None = None) -> VOOState:
+        """An empty archive. `key` is accepted for the common init/ask/tell signature and unused."""
+        del key
+        d = self.space.dim
+        return VOOState(
+            points=jnp.full((self.capacity, d), jnp.nan, jnp.float32),
+            values=jnp.full((self.capacity,), -jnp.inf, jnp.float32),
+            count=jnp.zeros((), jnp.int32),
+            num_nonfinite=jnp.zeros((), jnp.int32),
+            num_dropped=jnp.zeros((), jnp.int32),
+            omega=jnp.asarray(self.omega, jnp.float32),
+            lam=jnp.asarray(self.lam, jnp.float32),
+        )
+
+    def ask(self, key: jax.Array, state: VOOState, n: int) -> tuple[jax.Array, VOOState]:
+        """`n` distinct proposals `[n, d]`; `key` is consumed. The state is returned unchanged."""
+        if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
+            raise ValueError(f"VOO.ask: n must be an integer >= 1, got {n!r}")
+        return self._ask(key, state, int(n)), state
+
+    def tell(self, state: VOOState, x: jax.Array, y: jax.Array) -> VOOState:
+        """Add evaluated points `x [n, d]` with values `y [n]`; non-finite values rank worst."""
+        x = jnp.asarray(x, jnp.float32)
+        y = jnp.asarray(y, jnp.float32)
+        if x.ndim != 2 or x.shape[1] != self.space.dim or y.shape != (x.shape[0],):
+            raise ValueError(
+                f"VOO.tell: x must be [n, {self.space.dim}] and y [n]; got x {x.shape} and y {y.shape}"
+            )
+        if not isinstance(state.count, jax.core.Tracer) and int(state.count) + x.shape[0] > self.capacity:
+            raise ValueError(
+                f"VOO.tell: capacity {self.capacity} exceeded ({int(state.count)} told + {x.shape[0]} new); "
+                "construct VOO with a larger capacity"
+            )
+        return self._tell(state, x, y)
+
+    @functools.partial(jax.jit, static_argnames=("self",))
+    def _tell(self, state: VOOState, x: jax.Array, y: jax.Array) -> VOOState:
+        n = x.shape[0]
+        finite = jnp.isfinite(y)
+        idx = state.count + jnp.arange(n)
+        return state._replace(
+            points=state.points.at[idx].set(x, mode="drop"),
+            values=state.values.at[idx].set(jnp.where(finite, y, -jnp.inf), mode="drop"),
+            count=jnp.minimum(state.count + n, self.capacity).astype(jnp.int32),
+            num_nonfinite=state.num_nonfinite + jnp.sum(~finite).astype(jnp.int32),
+            num_dropped=state.num_dropped + jnp.sum(idx >= self.capacity).astype(jnp.int32),
+        )
+
+    @functools.partial(jax.jit, static_argnames=("self", "n"))
+    def _ask(self, key: jax.Array, state: VOOState, n: int) -> jax.Array:
+        k_pick, k_radius, k_cell, k_uniform, k_mix = jax.random.split(key, 5)
+        valid = jnp.arange(self.capacity) < state.count
+        if self.form == "optimistic":
+            ranked = jnp.where(valid, state.values, -jnp.inf)
+            quantile = jnp.argsort(jnp.argsort(ranked)).astype(jnp.float32) - (self.capacity - state.count)
+            quantile = quantile / jnp.maximum(state.count - 1, 1).astype(jnp.float32)
+            radii = cell_radii(k_radius, self.space, state.points, valid, self.mc_samples)
+            score = quantile + state.lam * radii / self.space.diameter
+            generator = best_index(k_pick, score, valid)
+        else:
+            generator = best_index(k_pick, state.values, valid)
+        in_cell = self._sample_in_cell(k_cell, state.points, valid, state.points[generator], n)
+        uniform = self.space.sample(k_uniform, n)
+        use_uniform = (jax.random.uniform(k_mix, (n,)) < state.omega) | (state.count == 0)
+        return jnp.where(use_uniform[:, None], uniform, in_cell)
+
+    def _sample_in_cell(self, key: jax.Array, points: jax.Array, valid: jax.Array, b: jax.Array, n: int) -> jax.Array:
+        """`n` independent points `[n, d]` in the Voronoi cell of `b`.
+
+        Each proposal follows the reference's rejection chain: one draw at shrink level 1, 2, … and
+        the first draw inside the cell is kept. All proposals advance together, `chunk` levels per
+        step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`.
+        """
+        space = self.space
+        d = space.dim
+        chunk = int(np.clip(self.block // n, 1, self.max_levels))
+        lo, hi = jnp.asarray(space.lo, jnp.float32), jnp.asarray(space.hi, jnp.float32)
+        weights = jnp.asarray(space.weights, jnp.float32)
+        rel = jnp.where(valid[:, None], space.difference(points, b), 0.0)  # [C, d] p_i − b
+        half = jnp.where(valid, jnp.sum(weights * rel**2, -1), jnp.inf)  # [C] ‖p_i − b‖²
+
+        def inside(offsets: jax.Array) -> jax.Array:  # [m, d] -> [m]
+            if space.is_linear:
+                return jnp.all(2.0 * (offsets * weights) @ rel.T <= half[None, :], axis=1)
+            to_b = jnp.sum(weights * offsets**2, -1)
+            to_p = space.sq_distance(offsets[:, None, :], rel[None, :, :])
+            return jnp.all((to_b[:, None] <= to_p) | ~valid[None, :], axis=1)
+
+        def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [chunk] -> [n, chunk, d]
+            shrink = jnp.exp(-levels.astype(jnp.float32))[None, :, None]
+            if self.proposal == "gaussian":
+                return jax.random.normal(step_key, (n, chunk, d)) * (hi - lo) * shrink
+            return jax.random.uniform(step_key, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
+
+        def cond(carry):
+            level, done, _, _ = carry
+            return ~jnp.all(done) & (level <= self.max_levels)
+
+        def body(carry):
+            level, done, chosen, closest = carry
+            levels = level + jnp.arange(chunk)
+            offsets = draw(jax.random.fold_in(key, level), levels)
+            x = b + offsets
+            ok = inside(offsets.reshape(n * chunk, d)).reshape(n, chunk)
+            ok &= jnp.all((x >= lo) & (x <= hi), axis=-1) & (levels <= self.max_levels)[None, :]
+            first = jnp.argmax(ok, axis=1)
+            accept = ~done & jnp.any(ok, axis=1)
+            chosen = jnp.where(accept[:, None], x[jnp.arange(n), first], chosen)
+            sq = jnp.where(levels[None, :] <= self.max_levels, jnp.sum(weights * offsets**2, -1), jnp.inf)
+            nearest = x[jnp.arange(n), jnp.argmin(sq, axis=1)]
+            closest = jnp.where(done[:, None], closest, jnp.clip(nearest, lo, hi))
+            return level + chunk, done | accept, chosen, closest
+
+        init = (jnp.ones((), jnp.int32), jnp.zeros((n,), bool), jnp.zeros((n, d), jnp.float32),
+                jnp.zeros((n, d), jnp.float32))
+        _, done, chosen, closest = jax.lax.while_loop(cond, body, init)
+        return jnp.where(done[:, None], chosen, closest)
