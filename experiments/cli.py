@@ -53,7 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     bench.add_argument("--seeds", type=int, default=5)
     bench.add_argument("--out", default="benchmarks/blackbox")
     bench.set_defaults(fn=_bench)
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra and args.command == "run" and all("=" in item and not item.startswith("-") for item in extra):
+        args.overrides += extra
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return args.fn(args)
     except ConfigError as err:

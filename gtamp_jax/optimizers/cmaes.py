@@ -2,12 +2,13 @@
 
 pycma runs on the host, so this optimizer is not jit-able: `maximize` drives it from Python. It
 searches the unit cube (σ₀ in those units) with pycma's own bound handling, and minimises `−f`.
-Proposals are handed out from whole pycma generations, so any batch size works: a generation is
-told back to pycma once all its members have values.
+pycma takes a generation back only whole, so asks are cut from one generation at a time; unless
+`popsize` is given, the first ask sets it to pycma's default rounded up to a multiple of its `n`.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import cma
 import jax
@@ -19,14 +20,15 @@ __all__ = ["CMAES", "CMAESState"]
 
 
 class CMAESState:
-    """pycma's mutable strategy and the generations being handed out (host state, not a pytree)."""
+    """pycma's mutable strategy and the generation being handed out (host state, not a pytree)."""
 
-    def __init__(self, es: cma.CMAEvolutionStrategy):
-        self.es = es
-        self.generations: list[tuple[list[np.ndarray], list[float | None]]] = []
-        self.queue: list[tuple[int, int]] = []  # (generation, member) not yet handed out
-        self.asked: list[tuple[int, int]] = []  # handed out by the last ask, in order
-        self.first = 0  # index of the oldest generation not yet told to pycma
+    def __init__(self, seed: int):
+        self.seed = seed
+        self.es: cma.CMAEvolutionStrategy | None = None
+        self.members: list[np.ndarray] = []  # the current generation, in the unit cube
+        self.values: list[float] = []  # values told so far for it, in order
+        self.handed = 0  # members handed out so far
+        self.generations_told = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,36 +46,41 @@ class CMAES:
             raise ValueError(f"CMAES: popsize must be an integer >= 2, got {self.popsize!r}")
 
     def init(self, key: jax.Array) -> CMAESState:
-        seed = int(jax.random.randint(key, (), 1, 2**31 - 1))
-        rng = np.random.default_rng(seed)
-        opts = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "verb_log": 0, "verb_disp": 0,
-                "tolfun": 0, "tolx": 0, "tolfunhist": 0, "tolstagnation": np.inf}
-        if self.popsize is not None:
-            opts["popsize"] = self.popsize
-        return CMAESState(cma.CMAEvolutionStrategy(rng.uniform(0.25, 0.75, self.space.dim), self.sigma0, opts))
+        return CMAESState(int(jax.random.randint(key, (), 1, 2**31 - 1)))
+
+    def _start(self, state: CMAESState, n: int) -> None:
+        default = 4 + int(3 * math.log(self.space.dim))
+        popsize = self.popsize or n * math.ceil(max(default, 2) / n)
+        opts = {"bounds": [0.0, 1.0], "seed": state.seed, "popsize": popsize, "verbose": -9, "verb_log": 0,
+                "verb_disp": 0, "tolfun": 0, "tolx": 0, "tolfunhist": 0, "tolstagnation": math.inf}
+        x0 = np.random.default_rng(state.seed).uniform(0.25, 0.75, self.space.dim)
+        state.es = cma.CMAEvolutionStrategy(x0, self.sigma0, opts)
 
     def ask(self, key: jax.Array, state: CMAESState, n: int) -> tuple[np.ndarray, CMAESState]:
-        """`n` points `[n, d]` from the current pycma generation, drawing the next one as needed."""
+        """`n` points `[n, d]` of the current pycma generation (a new one once the last is told)."""
         del key
-        while len(state.queue) < n:
-            members = [np.asarray(u) for u in state.es.ask()]
-            g = state.first + len(state.generations)
-            state.generations.append((members, [None] * len(members)))
-            state.queue.extend((g, i) for i in range(len(members)))
-        state.asked, state.queue = state.queue[:n], state.queue[n:]
-        units = np.stack([state.generations[g - state.first][0][i] for g, i in state.asked])
+        if state.es is None:
+            self._start(state, n)
+        if state.handed == len(state.members):
+            if len(state.values) < len(state.members):
+                raise ValueError("CMAES.ask: tell the previous proposals before asking for more")
+            state.members, state.values, state.handed = [np.asarray(u) for u in state.es.ask()], [], 0
+        if state.handed + n > len(state.members):
+            raise ValueError(
+                f"CMAES.ask: n={n} crosses a generation of {len(state.members)}; use a popsize that is a multiple of n"
+            )
+        units = np.stack(state.members[state.handed:state.handed + n])
+        state.handed += n
         return self.space.lo + units * (self.space.hi - self.space.lo), state
 
     def tell(self, state: CMAESState, x: np.ndarray, y: np.ndarray) -> CMAESState:
-        """Record `y` for the last ask; every generation now complete is told to pycma, oldest first."""
-        for (g, i), value in zip(state.asked, np.asarray(y, dtype=np.float64).tolist()):
-            state.generations[g - state.first][1][i] = value
-        state.asked = []
-        while state.generations and all(v is not None for v in state.generations[0][1]):
-            members, values = state.generations.pop(0)
-            scores = np.asarray(values)
+        """Record `y` for the last ask; a generation with all its values goes back to pycma."""
+        state.values.extend(np.asarray(y, dtype=np.float64).tolist())
+        if len(state.values) == len(state.members) == state.handed:
+            scores = np.asarray(state.values)
             finite = np.isfinite(scores)
             worst = float(np.max(-scores[finite])) if finite.any() else 0.0
-            state.es.tell(members, np.where(finite, -scores, worst + 1.0 + abs(worst)).tolist())
-            state.first += 1
+            state.es.tell(state.members, np.where(finite, -scores, worst + 1.0 + abs(worst)).tolist())
+            state.generations_told += 1
+            state.members, state.values, state.handed = [], [], 0
         return state

@@ -1,0 +1,82 @@
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+TINY = """
+kind = "blackbox"
+name = "tiny"
+budget = 24
+seeds = 2
+output_dir = "{out}"
+
+[objective]
+name = "rastrigin"
+dim = 2
+
+[[methods]]
+method = "voo"
+
+[[methods]]
+label = "voo-greedy"
+method = "voo"
+options = {{ omega = 0.0 }}
+
+[[methods]]
+method = "cmaes"
+"""
+
+
+def gtamp(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "experiments.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_run_writes_results_plot_and_summary(tmp_path):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY.format(out=tmp_path / "results"))
+    proc = gtamp("run", str(cfg), "--quiet", "budget=30", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "| voo-greedy | 2 |" in proc.stdout and "| cmaes | 2 |" in proc.stdout
+    rows = [json.loads(line) for line in (tmp_path / "results/tiny/runs.jsonl").read_text().splitlines()]
+    assert len(rows) == 6
+    assert {r["method"] for r in rows} == {"voo", "voo-greedy", "cmaes"}
+    assert all(len(r["history"]) == 30 and r["config"]["budget"] == 30 for r in rows)
+    assert rows[0]["versions"]["jax"] == "0.10.2"
+    assert (tmp_path / "results/tiny/best_so_far.png").stat().st_size > 1000
+    assert not list((tmp_path / "results/tiny").glob(".*tmp"))
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (("budget = 24", "budget = 24\nbugdet = 3"), "bugdet: unknown key"),
+        (("budget = 24", 'budget = "many"'), "budget: expected an integer, got 'many'"),
+        (("budget = 24", "budget = 0"), "budget: must be >= 1"),
+        (('name = "rastrigin"', 'name = "sphere"'), "objective.name: unknown objective 'sphere'"),
+        (("options = { omega = 0.0 }", "options = { omega = 3.0 }"), "methods[1].options: VOO: omega must be"),
+        (('method = "cmaes"', 'method = "bfgs"'), "methods[2].method: unknown 'bfgs'"),
+        (('kind = "blackbox"', 'kind = "poker"'), "kind: must be one of 'blackbox'"),
+    ],
+)
+def test_a_malformed_config_exits_with_one_line_naming_the_key(tmp_path, edit, message):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(TINY.format(out=tmp_path).replace(*edit))
+    proc = gtamp("run", str(cfg), cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_override_and_missing_file(tmp_path):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY.format(out=tmp_path))
+    proc = gtamp("run", str(cfg), "budget", cwd=tmp_path)
+    assert proc.returncode == 2 and "expected key=value" in proc.stderr
+    proc = gtamp("run", str(tmp_path / "none.toml"), cwd=tmp_path)
+    assert proc.returncode == 2 and "no such file" in proc.stderr
+    (tmp_path / "broken.toml").write_text("budget = [")
+    proc = gtamp("run", str(tmp_path / "broken.toml"), cwd=tmp_path)
+    assert proc.returncode == 2 and "not valid TOML" in proc.stderr

@@ -1,0 +1,60 @@
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gtamp_jax import Box, maximize
+
+SPACE = Box([-2.0] * 2, [2.0] * 2)
+
+
+def f(x):
+    return -jnp.sum(x**2, -1)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"budget": 0}, "budget must be an integer >= 1"), ({"budget": 2.5}, "budget must be"),
+     ({"batch_size": 0}, "batch_size must be"), ({"omega": 2.0}, "omega must be a probability")],
+)
+def test_bad_arguments_are_value_errors(kwargs, match):
+    args = {"budget": 10, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        maximize(f, SPACE, **args)
+
+
+def test_space_must_be_a_box():
+    with pytest.raises(ValueError, match="space must be a gtamp_jax.Box"):
+        maximize(f, ([0.0], [1.0]), 10)
+
+
+@pytest.mark.parametrize("batch", [1, 4, 7])
+def test_budget_is_spent_exactly_in_any_batch_size(batch):
+    res = maximize(f, SPACE, 30, batch_size=batch)
+    assert res.n_evals == 30 and res.points.shape == (30, 2) and res.history.shape == (30,)
+    assert np.all(np.diff(res.history) >= 0)
+    assert res.best_y == pytest.approx(float(f(jnp.asarray(res.best_x[None]))[0]), rel=1e-5)
+
+
+def test_python_objectives_run_on_the_host():
+    calls = []
+
+    def host(x):
+        assert isinstance(x, np.ndarray)
+        calls.append(len(x))
+        return -np.sum(x**2, axis=1)
+
+    res = maximize(host, SPACE, 50, batch_size=8)
+    assert sum(calls) == 50 and res.best_y > -1.0 and res.compile_s == 0.0
+
+
+def test_jax_path_compiles_once_then_reuses_the_loop():
+    first = maximize(f, SPACE, 64, seed=0)
+    again = maximize(f, SPACE, 64, seed=1)
+    assert first.compile_s > 0 and again.compile_s == 0
+
+
+def test_wrong_objective_shape_is_reported():
+    with pytest.raises(ValueError, match=r"f must return shape \[4\]"):
+        maximize(lambda x: np.zeros((len(x), 2)), SPACE, 8, batch_size=4)
+    with pytest.raises(ValueError, match="does not trace as a JAX function"):
+        maximize(lambda x: np.zeros(len(x)) + float(np.sum(x)), SPACE, 8, jax_objective=True)

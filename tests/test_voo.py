@@ -1,0 +1,202 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import stats
+
+from experiments import reference_voo
+from gtamp_jax import VOO, Box, maximize
+from gtamp_jax.voo import cell_radii
+
+CAPACITY = 64
+
+
+def archive(opt: VOO, seed: int, count: int):
+    k1, k2 = jax.random.split(jax.random.key(seed))
+    x = opt.space.sample(k1, count)
+    y = jax.random.normal(k2, (count,))
+    return opt.tell(opt.init(), x, y), np.asarray(x), np.asarray(y)
+
+
+def nearest_is_best(space: Box, proposals, points, values) -> np.ndarray:
+    sq = np.asarray(space.sq_distance(jnp.asarray(proposals)[:, None], jnp.asarray(points)[None]))
+    best = int(np.argmax(values))
+    return sq[:, best] <= sq.min(axis=1) + 1e-5 * (1 + sq.min(axis=1))
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    dim=st.sampled_from([1, 2, 5]),
+    count=st.integers(1, CAPACITY),
+    n=st.sampled_from([1, 7, 32]),
+    seed=st.integers(0, 10_000),
+    proposal=st.sampled_from(["centered_uniform", "gaussian"]),
+)
+def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, count, n, seed, proposal):
+    space = Box(-np.arange(1, dim + 1, dtype=float), np.arange(1, dim + 1, dtype=float) * 2)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal)
+    state, points, values = archive(opt, seed, count)
+    x, _ = opt.ask(jax.random.key(seed + 1), state, n)
+    x = np.asarray(x)
+    assert x.shape == (n, dim)
+    assert np.all(x >= space.lo - 1e-6) and np.all(x <= space.hi + 1e-6)
+    assert np.all(nearest_is_best(space, x, points, values))
+    assert len(np.unique(x, axis=0)) == n
+
+
+def test_wrapping_metric_cells_use_the_wrapped_distance():
+    space = Box.se2([0, 0], [4, 4], angle_weight=3.0)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    state, points, values = archive(opt, 3, 40)
+    x, _ = opt.ask(jax.random.key(9), state, 64)
+    assert np.all(nearest_is_best(space, np.asarray(x), points, values))
+
+
+def test_omega_one_is_uniform():
+    space = Box([0.0, -5.0], [1.0, 5.0])
+    opt = VOO(space, omega=1.0, capacity=CAPACITY)
+    state, _, _ = archive(opt, 0, 20)
+    x = np.asarray(opt.ask(jax.random.key(1), state, 4000)[0])
+    for j in range(2):
+        u = (x[:, j] - space.lo[j]) / (space.hi[j] - space.lo[j])
+        assert stats.kstest(u, "uniform").pvalue > 0.01
+
+
+def test_first_ask_is_uniform_and_omega_zero_stays_local():
+    space = Box([0.0] * 3, [1.0] * 3)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    x = np.asarray(opt.ask(jax.random.key(0), opt.init(), 2000)[0])
+    assert stats.kstest(x[:, 0], "uniform").pvalue > 0.01
+
+
+def test_same_seed_same_result():
+    f = lambda x: -jnp.sum((x - 0.3) ** 2, -1)  # noqa: E731
+    space = Box([-1.0] * 4, [1.0] * 4)
+    a = maximize(f, space, 200, seed=7)
+    b = maximize(f, space, 200, seed=7)
+    c = maximize(f, space, 200, seed=8)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.history, b.history)
+    assert not np.array_equal(a.points, c.points)
+
+
+def test_jit_and_vmap_over_independent_problems():
+    space = Box([-2.0] * 3, [2.0] * 3)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    made = [archive(opt, s, 10 + 5 * s) for s in range(4)]
+    states = jax.tree.map(lambda *leaves: jnp.stack(leaves), *[m[0] for m in made])
+    states = states._replace(omega=jnp.array([0.0, 0.0, 0.0, 1.0]))
+    keys = jax.random.split(jax.random.key(0), 4)
+    ask = jax.jit(jax.vmap(lambda k, s: opt.ask(k, s, 16)[0]))
+    x = np.asarray(ask(keys, states))
+    assert x.shape == (4, 16, 3)
+    for i in range(3):
+        assert np.all(nearest_is_best(space, x[i], made[i][1], made[i][2]))
+    assert not np.all(nearest_is_best(space, x[3], made[3][1], made[3][2]))
+    told = jax.vmap(opt.tell)(states, jnp.asarray(x), jnp.zeros((4, 16)))
+    np.testing.assert_array_equal(told.count, [26, 31, 36, 41])
+
+
+def test_ties_for_the_best_are_broken_at_random():
+    space = Box([0.0], [1.0])
+    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    state = opt.tell(opt.init(), jnp.array([[0.1], [0.5], [0.9]]), jnp.array([1.0, 0.0, 1.0]))
+    x = np.array([float(opt.ask(jax.random.key(i), state, 1)[0][0, 0]) for i in range(60)])
+    assert np.any(x < 0.3) and np.any(x > 0.7) and not np.any((x > 0.3) & (x < 0.7))
+
+
+def test_capacity_overflow_is_an_error():
+    opt = VOO(Box([0.0], [1.0]), capacity=4)
+    state = opt.tell(opt.init(), jnp.zeros((3, 1)), jnp.zeros(3))
+    with pytest.raises(ValueError, match="capacity 4 exceeded"):
+        opt.tell(state, jnp.zeros((2, 1)), jnp.zeros(2))
+
+
+def test_nonfinite_values_rank_worst_and_are_counted():
+    space = Box([0.0], [1.0])
+    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    state = opt.tell(opt.init(), jnp.array([[0.1], [0.5], [0.9]]), jnp.array([jnp.nan, -3.0, jnp.inf]))
+    assert int(state.num_nonfinite) == 2
+    x = np.asarray(opt.ask(jax.random.key(0), state, 50)[0])
+    assert np.all((x > 0.3) & (x < 0.7))
+
+
+def test_objective_nan_and_inf_never_poison_the_best():
+    def f(x):
+        y = -jnp.sum(x**2, -1)
+        return jnp.where(x[:, 0] > 0.5, jnp.nan, jnp.where(x[:, 0] < -0.5, jnp.inf, y))
+
+    res = maximize(f, Box([-1.0] * 2, [1.0] * 2), 300, seed=0)
+    assert np.isfinite(res.best_y) and res.best_y > -0.05
+    assert res.num_nonfinite > 0
+    assert np.all(np.isfinite(res.history[np.isfinite(res.history)]))
+    nothing = maximize(lambda x: jnp.full(x.shape[0], jnp.nan), Box([0.0], [1.0]), 20)
+    assert nothing.best_y == -np.inf and nothing.num_nonfinite == 20
+
+
+def test_a_second_ask_with_new_values_does_not_recompile():
+    opt = VOO(Box([0.0] * 2, [1.0] * 2), capacity=CAPACITY)
+    state, _, _ = archive(opt, 0, 10)
+    opt.ask(jax.random.key(0), state, 8)
+    size = VOO._ask._cache_size()
+    state2, _, _ = archive(opt, 1, 30)
+    opt.ask(jax.random.key(1), state2, 8)
+    opt.tell(state2, jnp.zeros((8, 2)), jnp.ones(8))
+    assert VOO._ask._cache_size() == size
+
+
+def test_cell_sampling_matches_the_numpy_reference_distribution():
+    """Same archive, same rejection chain: the distance of proposals to the best point agrees."""
+    space = Box([-3.0] * 4, [3.0] * 4)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    state, points, values = archive(opt, 5, 40)
+    best = points[np.argmax(values)]
+    ours = np.asarray(opt.ask(jax.random.key(2), state, 1500)[0])
+    rng = np.random.default_rng(0)
+    ref = np.array([reference_voo.propose(rng, space.lo, space.hi, points, values, 0.0) for _ in range(1500)])
+    d_ours, d_ref = np.linalg.norm(ours - best, axis=1), np.linalg.norm(ref - best, axis=1)
+    assert stats.ks_2samp(d_ours, d_ref).pvalue > 1e-3
+
+
+def test_cell_radii_of_a_one_dimensional_diagram():
+    space = Box([0.0], [1.0])
+    points = jnp.array([[0.2], [0.3], [0.0]])
+    valid = jnp.array([True, True, False])
+    r = np.asarray(cell_radii(jax.random.key(0), space, points, valid, 20_000))
+    np.testing.assert_allclose(r, [0.2, 0.7, 0.0], atol=2e-3)
+
+
+@pytest.mark.parametrize("lam, lo, hi", [(0.0, 0.0, 0.025), (10.0, 0.075, 1.0)])
+def test_optimistic_form_trades_value_for_cell_radius(lam, lo, hi):
+    space = Box([0.0], [1.0])
+    opt = VOO(space, omega=0.0, form="optimistic", lam=lam, capacity=CAPACITY, mc_samples=4096)
+    state = opt.tell(opt.init(), jnp.array([[0.0], [0.05], [0.1]]), jnp.array([1.0, 0.5, 0.0]))
+    x = np.asarray(opt.ask(jax.random.key(0), state, 200)[0])
+    assert np.all((x >= lo - 1e-6) & (x <= hi + 1e-6))
+
+
+def test_converges_on_a_smooth_function():
+    centre = jnp.array([0.31, -0.62, 0.15])
+    res = maximize(lambda x: -jnp.sum((x - centre) ** 2, -1), Box([-1.0] * 3, [1.0] * 3), 400, seed=0)
+    assert res.best_y > -1e-3
+    np.testing.assert_allclose(res.best_x, centre, atol=0.05)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"omega": 1.5}, "omega must be a probability"), ({"omega": -0.1}, "omega must be a probability"),
+     ({"form": "greedy"}, "form must be"), ({"lam": -1.0}, "lam must be"), ({"capacity": 0}, "capacity must be")],
+)
+def test_bad_settings_are_value_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        VOO(Box([0.0], [1.0]), **kwargs)
+
+
+def test_bad_ask_and_tell_arguments():
+    opt = VOO(Box([0.0, 0.0], [1.0, 1.0]), capacity=8)
+    with pytest.raises(ValueError, match="n must be an integer >= 1"):
+        opt.ask(jax.random.key(0), opt.init(), 0)
+    with pytest.raises(ValueError, match=r"x must be \[n, 2\]"):
+        opt.tell(opt.init(), jnp.zeros((3, 3)), jnp.zeros(3))
