@@ -23,11 +23,11 @@ import numpy as np
 from experiments import plots, reference_voo, results
 from gtamp_jax import VOO, maximize, objectives
 
-OBJECTIVES = ("griewank", "rastrigin", "rosenbrock", "shekel", "ackley")
+OBJECTIVES = ("griewank", "rastrigin", "rosenbrock", "shekel", "ackley", "schwefel")
 DIMS = (3, 10, 20)
 METHODS = {
     "voo": ("voo", {}),
-    "voo ω=0.001": ("voo", {"omega": 0.001}),
+    "voo ω=0.001": ("voo", {"omega": 0.001, "proposal": "centered_uniform"}),
     "voo-optimistic": ("voo", {"form": "optimistic", "omega": 0.001, "lam": 0.5, "mc_samples": 512}),
     "uniform": ("uniform", {}),
     "doo": ("doo", {}),
@@ -87,8 +87,10 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         "best value (higher is better; every maximum is 0 except Shekel's).",
         "",
         "DOO and SOO evaluate the box centre first, which is the optimum of Griewank, Rastrigin and Ackley "
-        "with the reference bounds: their 0 there says nothing about search. `voo` is the default (ω = 0.3); "
-        "`voo ω=0.001` is the reference's setting; GP-UCB runs where d ≤ 10 and the budget ≤ 1000.",
+        "with the reference bounds: their 0 there says nothing about search. `voo` is the default (ω = 0.3, "
+        "mixed chains); `voo ω=0.001` is the reference's setting (centered-uniform chain); `voo-optimistic` "
+        "is the optimistic form (λ = 0.5, ω = 0.001, 512 Monte-Carlo samples for the radii). Schwefel, "
+        "deceptive, is added to the reference's five. GP-UCB runs where d ≤ 10 and the budget ≤ 1000.",
         "",
         "| cell | budget | " + " | ".join(methods) + " |",
         "|---|---|" + "---|" * len(methods),

@@ -70,17 +70,23 @@ class VOO:
 
     `omega`: probability of a uniform proposal. `form`: "sampling" (best cell, §7) or "optimistic"
     (cell by value + λ·radius, §2). The optimistic index ranks values as quantiles in `[0, 1]` and
-    radii as fractions of the box diameter, so one `lam` works across objectives of any scale. `proposal`: the local proposal around the generator,
-    "centered_uniform" (a box shrunk by `e^-k` towards the generator) or "gaussian" (std
-    `(hi−lo)·e^-k`). `block` candidates are drawn per shrink level and proposal (at least), up to
-    `max_levels` levels. `mc_samples` uniform points estimate the cell radii of the optimistic form.
+    radii as fractions of the box diameter, so one `lam` works across objectives of any scale.
+    `proposal`: the local proposal around the generator at shrink level `k`: "centered_uniform"
+    (the box shrunk by `e^-k` towards the generator), "gaussian" (std `(hi−lo)·e^-k`), or "mixed"
+    (each proposal draws its chain from one of the two at random). `max_levels` bounds the chain;
+    each step tests `block // n` levels of all `n` proposals in one matrix product. `mc_samples` uniform points estimate
+    the cell radii of the optimistic form.
+
+    Defaults (ω = 0.3, mixed) were chosen on the benchmark for robustness: the reference's ω = 0.001
+    with the centered-uniform chain polishes smooth bowls slightly better but loses to uniform random
+    search on deceptive functions (Schwefel), where the Gaussian chains' longer steps escape basins.
     """
 
     space: Box
     omega: float = 0.3
     form: Literal["sampling", "optimistic"] = "sampling"
     lam: float = 0.5
-    proposal: Literal["centered_uniform", "gaussian"] = "centered_uniform"
+    proposal: Literal["centered_uniform", "gaussian", "mixed"] = "mixed"
     capacity: int = 10_000
     block: int = 32
     max_levels: int = 16
@@ -95,8 +101,8 @@ class VOO:
             raise ValueError(f"VOO: omega must be a probability in [0, 1], got {self.omega!r}")
         if self.form not in ("sampling", "optimistic"):
             raise ValueError(f"VOO: form must be 'sampling' or 'optimistic', got {self.form!r}")
-        if self.proposal not in ("centered_uniform", "gaussian"):
-            raise ValueError(f"VOO: proposal must be 'centered_uniform' or 'gaussian', got {self.proposal!r}")
+        if self.proposal not in ("centered_uniform", "gaussian", "mixed"):
+            raise ValueError(f"VOO: proposal must be 'centered_uniform', 'gaussian' or 'mixed', got {self.proposal!r}")
         if not (isinstance(self.lam, (int, float)) and np.isfinite(self.lam) and self.lam >= 0):
             raise ValueError(f"VOO: lam must be a finite number >= 0, got {self.lam!r}")
         for name in ("capacity", "block", "max_levels", "mc_samples"):
@@ -192,11 +198,23 @@ class VOO:
             to_p = space.sq_distance(offsets[:, None, :], rel[None, :, :])
             return jnp.all((to_b[:, None] <= to_p) | ~valid[None, :], axis=1)
 
+        k_kind, key = jax.random.split(key)
+        gaussian_rows = {
+            "gaussian": jnp.ones((n, 1, 1), bool),
+            "centered_uniform": jnp.zeros((n, 1, 1), bool),
+            "mixed": jax.random.bernoulli(k_kind, 0.5, (n, 1, 1)),
+        }[self.proposal]
+
         def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [chunk] -> [n, chunk, d]
             shrink = jnp.exp(-levels.astype(jnp.float32))[None, :, None]
+            k_normal, k_uniform = jax.random.split(step_key)
+            if self.proposal == "centered_uniform":
+                return jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
+            normal = jax.random.normal(k_normal, (n, chunk, d)) * (hi - lo) * shrink
             if self.proposal == "gaussian":
-                return jax.random.normal(step_key, (n, chunk, d)) * (hi - lo) * shrink
-            return jax.random.uniform(step_key, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
+                return normal
+            uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
+            return jnp.where(gaussian_rows, normal, uniform)
 
         def cond(carry):
             level, done, _, _ = carry

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from experiments import reference_voo
-from gtamp_jax import VOO, Box, maximize
+from gtamp_jax import VOO, Box, maximize, objectives
 from gtamp_jax.voo import cell_radii
 
 CAPACITY = 64
@@ -32,7 +32,7 @@ def nearest_is_best(space: Box, proposals, points, values) -> np.ndarray:
     count=st.integers(1, CAPACITY),
     n=st.sampled_from([1, 7, 32]),
     seed=st.integers(0, 10_000),
-    proposal=st.sampled_from(["centered_uniform", "gaussian"]),
+    proposal=st.sampled_from(["centered_uniform", "gaussian", "mixed"]),
 )
 def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, count, n, seed, proposal):
     space = Box(-np.arange(1, dim + 1, dtype=float), np.arange(1, dim + 1, dtype=float) * 2)
@@ -150,7 +150,7 @@ def test_a_second_ask_with_new_values_does_not_recompile():
 def test_cell_sampling_matches_the_numpy_reference_distribution():
     """Same archive, same rejection chain: the distance of proposals to the best point agrees."""
     space = Box([-3.0] * 4, [3.0] * 4)
-    opt = VOO(space, omega=0.0, capacity=CAPACITY)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal="centered_uniform")
     state, points, values = archive(opt, 5, 40)
     best = points[np.argmax(values)]
     ours = np.asarray(opt.ask(jax.random.key(2), state, 1500)[0])
@@ -182,6 +182,13 @@ def test_converges_on_a_smooth_function():
     res = maximize(lambda x: -jnp.sum((x - centre) ** 2, -1), Box([-1.0] * 3, [1.0] * 3), 400, seed=0)
     assert res.best_y > -1e-3
     np.testing.assert_allclose(res.best_x, centre, atol=0.05)
+
+
+def test_defaults_beat_uniform_search_on_a_deceptive_function():
+    obj = objectives.get("schwefel", 10)
+    voo = [maximize(obj.fn, obj.space, 1000, seed=s).best_y for s in range(6)]
+    uniform = [maximize(obj.fn, obj.space, 1000, method="uniform", seed=s).best_y for s in range(6)]
+    assert np.mean(voo) > np.mean(uniform) + 200
 
 
 @pytest.mark.parametrize(
