@@ -7,23 +7,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tomllib
-from pathlib import Path
 
-from experiments.config import ConfigError, apply_overrides, from_dict
+from experiments.config import ConfigError, apply_overrides, from_dict, read
 
 
 def _run(args: argparse.Namespace) -> int:
     from experiments import blackbox
 
-    path = Path(args.config)
-    if not path.is_file():
-        raise ConfigError(f"config: no such file {str(path)!r}")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"config: {path} is not valid TOML ({err})") from None
-    raw = apply_overrides(raw, args.overrides)
+    raw = apply_overrides(read(args.config), args.overrides)
     kinds = {"blackbox": (blackbox.BlackboxConfig, blackbox.run)}
     kind = raw.get("kind")
     if kind not in kinds:

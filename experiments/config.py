@@ -12,7 +12,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ConfigError", "from_dict", "load", "apply_overrides", "to_dict"]
+__all__ = ["ConfigError", "apply_overrides", "from_dict", "read"]
 
 
 class ConfigError(ValueError):
@@ -106,11 +106,6 @@ def from_dict(schema: type, data: dict, prefix: str = "") -> Any:
     return obj
 
 
-def to_dict(obj: Any) -> Any:
-    """A config object back to plain TOML-like data (for results files)."""
-    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
-
-
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]
@@ -146,13 +141,13 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
-def load(path: str | Path, schema: type, overrides: list[str] = ()) -> Any:
-    """Read, override and validate the TOML file at `path` against `schema`."""
+def read(path: str | Path) -> dict:
+    """The raw TOML data at `path`, or a `ConfigError` saying why it cannot be read."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config: no such file {str(path)!r}")
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"config: {path} is not valid TOML ({err})") from None
-    return from_dict(schema, apply_overrides(data, list(overrides)))
+

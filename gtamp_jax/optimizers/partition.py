@@ -6,6 +6,7 @@ is the same tree the sequential algorithm would grow, one split at a time.
 """
 from __future__ import annotations
 
+import functools
 from typing import Callable, NamedTuple
 
 import jax
@@ -28,7 +29,7 @@ class PartitionState(NamedTuple):
     sweep_best: jax.Array  # [] float32, SOO's best value expanded so far in this sweep
 
 
-def init(space: Box, capacity: int) -> PartitionState:
+def new_tree(space: Box, capacity: int) -> PartitionState:
     d = space.dim
     lo = jnp.zeros((capacity, d), jnp.float32).at[0].set(jnp.asarray(space.lo, jnp.float32))
     hi = jnp.zeros((capacity, d), jnp.float32).at[0].set(jnp.asarray(space.hi, jnp.float32))
@@ -70,7 +71,7 @@ def split(space: Box, state: PartitionState, i: jax.Array) -> PartitionState:
     )
 
 
-def ask(
+def grow(
     space: Box,
     key: jax.Array,
     state: PartitionState,
@@ -111,7 +112,7 @@ def ask(
     return x, state
 
 
-def tell(state: PartitionState, y: jax.Array) -> PartitionState:
+def record(state: PartitionState, y: jax.Array) -> PartitionState:
     """Give the asked cells, in the order they were asked, their values `y [n]`."""
     capacity = state.value.shape[0]
     n = y.shape[0]
@@ -123,3 +124,32 @@ def tell(state: PartitionState, y: jax.Array) -> PartitionState:
         status=state.status.at[slots].set(LEAF, mode="drop"),
         num_evals=state.num_evals + jnp.sum(slots < capacity).astype(jnp.int32),
     )
+
+
+class PartitionOptimizer:
+    """`init / ask / tell` of a partition-tree optimizer; a subclass (a frozen dataclass with `space`
+    and `capacity`) defines one move of its algorithm, `step`, and a bound on moves per ask."""
+
+    jittable = True
+
+    def init(self, key: jax.Array | None = None) -> PartitionState:
+        del key
+        return new_tree(self.space, self.capacity)
+
+    def ask(self, key: jax.Array, state: PartitionState, n: int) -> tuple[jax.Array, PartitionState]:
+        """Centres `[n, d]` of the next cells to evaluate; `key` is consumed only if the tree is full."""
+        return self._ask(key, state, int(n))
+
+    @functools.partial(jax.jit, static_argnames=("self", "n"))
+    def _ask(self, key: jax.Array, state: PartitionState, n: int) -> tuple[jax.Array, PartitionState]:
+        return grow(self.space, key, state, n, self.step, self.max_steps(n))
+
+    @functools.partial(jax.jit, static_argnames=("self",))
+    def tell(self, state: PartitionState, x: jax.Array, y: jax.Array) -> PartitionState:
+        return record(state, y)
+
+    def step(self, state: PartitionState) -> PartitionState:
+        raise NotImplementedError
+
+    def max_steps(self, n: int) -> int:
+        raise NotImplementedError
