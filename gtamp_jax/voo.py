@@ -2,8 +2,8 @@
 
 Sampling form (§7): each proposal is uniform over the box with probability ω, otherwise inside the
 Voronoi cell of the best point so far. Optimistic form (§2, §6): the cell is chosen by
-`argmax q_i + λ·r_i / diameter`, with `q_i` the value's quantile among the evaluated points (a
-scale-free stand-in for `f(x_i)`) and `r_i` the cell's largest distance to its generator.
+`argmax f(x_i) + λ·r_i`, `r_i` the cell's largest distance to its generator, or by the scale-free
+`argmax q_i + λ·r_i / diameter` with `q_i` the value's quantile among the evaluated points.
 
 Sampling inside a cell is batched rejection. The reference draws one candidate at a time from a
 proposal around the generator whose scale shrinks by `e` after every rejection; here every shrink
@@ -69,8 +69,10 @@ class VOO:
     """VOO over `space` with a fixed-capacity archive.
 
     `omega`: probability of a uniform proposal. `form`: "sampling" (best cell, §7) or "optimistic"
-    (cell by value + λ·radius, §2). The optimistic index ranks values as quantiles in `[0, 1]` and
-    radii as fractions of the box diameter, so one `lam` works across objectives of any scale.
+    (cell by value + λ·radius, §2). `optimism`: "lipschitz" is the bound of §2 as written,
+    `f(x_i) + λ·r_i` with λ a Lipschitz constant in the objective's units; "quantile" ranks values as
+    quantiles in `[0, 1]` and radii as fractions of the box diameter, so one `lam` works across
+    objectives of any scale.
     `proposal`: the local proposal around the generator at shrink level `k`: "centered_uniform"
     (the box shrunk by `e^-k` towards the generator), "gaussian" (std `(hi−lo)·e^-k`), or "mixed"
     (each proposal draws its chain from one of the two at random). `max_levels` bounds the chain;
@@ -86,6 +88,7 @@ class VOO:
     omega: float = 0.3
     form: Literal["sampling", "optimistic"] = "sampling"
     lam: float = 0.5
+    optimism: Literal["quantile", "lipschitz"] = "quantile"
     proposal: Literal["centered_uniform", "gaussian", "mixed"] = "mixed"
     capacity: int = 10_000
     block: int = 32
@@ -101,6 +104,8 @@ class VOO:
             raise ValueError(f"VOO: omega must be a probability in [0, 1], got {self.omega!r}")
         if self.form not in ("sampling", "optimistic"):
             raise ValueError(f"VOO: form must be 'sampling' or 'optimistic', got {self.form!r}")
+        if self.optimism not in ("quantile", "lipschitz"):
+            raise ValueError(f"VOO: optimism must be 'quantile' or 'lipschitz', got {self.optimism!r}")
         if self.proposal not in ("centered_uniform", "gaussian", "mixed"):
             raise ValueError(f"VOO: proposal must be 'centered_uniform', 'gaussian' or 'mixed', got {self.proposal!r}")
         if not (isinstance(self.lam, (int, float)) and np.isfinite(self.lam) and self.lam >= 0):
@@ -163,11 +168,14 @@ class VOO:
         k_pick, k_radius, k_cell, k_uniform, k_mix = jax.random.split(key, 5)
         valid = jnp.arange(self.capacity) < state.count
         if self.form == "optimistic":
-            ranked = jnp.where(valid, state.values, -jnp.inf)
-            quantile = jnp.argsort(jnp.argsort(ranked)).astype(jnp.float32) - (self.capacity - state.count)
-            quantile = quantile / jnp.maximum(state.count - 1, 1).astype(jnp.float32)
             radii = cell_radii(k_radius, self.space, state.points, valid, self.mc_samples)
-            score = quantile + state.lam * radii / self.space.diameter
+            if self.optimism == "lipschitz":
+                score = state.values + state.lam * radii
+            else:
+                ranked = jnp.where(valid, state.values, -jnp.inf)
+                quantile = jnp.argsort(jnp.argsort(ranked)).astype(jnp.float32) - (self.capacity - state.count)
+                quantile = quantile / jnp.maximum(state.count - 1, 1).astype(jnp.float32)
+                score = quantile + state.lam * radii / self.space.diameter
             generator = best_index(k_pick, score, valid)
         else:
             generator = best_index(k_pick, state.values, valid)

@@ -168,10 +168,11 @@ def test_cell_radii_of_a_one_dimensional_diagram():
     np.testing.assert_allclose(r, [0.2, 0.7, 0.0], atol=2e-3)
 
 
+@pytest.mark.parametrize("optimism", ["quantile", "lipschitz"])
 @pytest.mark.parametrize("lam, lo, hi", [(0.0, 0.0, 0.025), (10.0, 0.075, 1.0)])
-def test_optimistic_form_trades_value_for_cell_radius(lam, lo, hi):
+def test_optimistic_form_trades_value_for_cell_radius(optimism, lam, lo, hi):
     space = Box([0.0], [1.0])
-    opt = VOO(space, omega=0.0, form="optimistic", lam=lam, capacity=CAPACITY, mc_samples=4096)
+    opt = VOO(space, omega=0.0, form="optimistic", optimism=optimism, lam=lam, capacity=CAPACITY, mc_samples=4096)
     state = opt.tell(opt.init(), jnp.array([[0.0], [0.05], [0.1]]), jnp.array([1.0, 0.5, 0.0]))
     x = np.asarray(opt.ask(jax.random.key(0), state, 200)[0])
     assert np.all((x >= lo - 1e-6) & (x <= hi + 1e-6))
@@ -194,7 +195,7 @@ def test_defaults_beat_uniform_search_on_a_deceptive_function():
 @pytest.mark.parametrize(
     "kwargs, match",
     [({"omega": 1.5}, "omega must be a probability"), ({"omega": -0.1}, "omega must be a probability"),
-     ({"form": "greedy"}, "form must be"), ({"lam": -1.0}, "lam must be"), ({"capacity": 0}, "capacity must be")],
+     ({"form": "greedy"}, "form must be"), ({"optimism": "hopeful"}, "optimism must be"), ({"lam": -1.0}, "lam must be"), ({"capacity": 0}, "capacity must be")],
 )
 def test_bad_settings_are_value_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
