@@ -2,7 +2,8 @@
 
     python -m experiments.bench_blackbox [--seeds 5] [--out benchmarks/blackbox]
 
-Writes `OUT/runs.jsonl` (final values, times and a 50-point best-so-far curve per run), one PNG of
+Writes `OUT/runs.jsonl` (final values, times and a 50-point best-so-far curve per run; `--resume`
+keeps the runs already there, so an interrupted benchmark loses nothing finished), one PNG of
 curves per cell, and the tables of the `blackbox` section of `benchmarks/RESULTS.md`. Also times
 the NumPy reference sampler side by side, one 1000-evaluation VOO run on Griewank-20, and one ask
 of 1024 proposals against 5000 evaluated points in 20-D (compile reported apart).
@@ -38,7 +39,7 @@ METHODS = {
 # The original implementation's VOO (ω = 0.001, centered uniform), measured at these budgets.
 TARGETS = {("griewank", 10): -0.29, ("griewank", 20): -1.00, ("rastrigin", 20): -96.0,
            ("rosenbrock", 3): -0.25, ("rosenbrock", 10): -3.3}
-REFERENCE_CELLS = (("griewank", 10), ("griewank", 20), ("rastrigin", 20), ("rosenbrock", 3))
+REFERENCE_CELLS = (("griewank", 10), ("griewank", 20), ("rastrigin", 20), ("rosenbrock", 3), ("rosenbrock", 10))
 
 
 def budget_of(name: str, dim: int) -> int:
@@ -136,7 +137,7 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
             ref_s = np.mean([r["wall_s"] for r in ref])
             cols += [f"{results.fmt(mean)} ± {results.fmt(half)}", f"{ref_s:.2f}", f"{ours:.3f}", f"{ref_s / ours:.0f}×"]
         else:
-            cols += ["not run (253 s/run)", "—", f"{ours:.3f}", "—"]
+            cols += ["not run", "—", f"{ours:.3f}", "—"]
         out.append(f"| {name}-{dim} | {budget} | {target} | " + " | ".join(cols) + " |")
     out += ["", "Speed targets (VOO defaults, JAX objective):", "",
             "| what | steady state | compile | target |", "|---|---|---|---|",
@@ -164,9 +165,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--out", default="benchmarks/blackbox")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument("--resume", action="store_true", help="keep the runs already in OUT and run the rest")
     args = parser.parse_args(argv)
     out = Path(args.out)
     writer = results.Writer(out / "runs.jsonl")
+    done = {}
+    if args.resume and (out / "runs.jsonl").exists():
+        done = {(r["objective"], r["dim"], r["method"], r["seed"]): r for r in results.read(out / "runs.jsonl")}
     for name in OBJECTIVES:
         for dim in DIMS:
             obj = objectives.get(name, dim)
@@ -175,6 +180,9 @@ def main(argv: list[str] | None = None) -> int:
                 if not runs_method(method, dim, budget):
                     continue
                 for seed in range(args.seeds):
+                    if (name, dim, label, seed) in done:
+                        writer.append(done[(name, dim, label, seed)])
+                        continue
                     res = maximize(obj.fn, obj.space, budget, method=method, seed=seed, **options)
                     keep = np.unique(np.linspace(0, budget - 1, 50).astype(int))
                     writer.append({"objective": name, "dim": dim, "budget": budget, "method": label, "seed": seed,
@@ -185,16 +193,22 @@ def main(argv: list[str] | None = None) -> int:
             plots.best_so_far([r for r in writer.rows if r["objective"] == name and r["dim"] == dim],
                               out / f"{name}{dim}.png", title=f"{name}-{dim}, budget {budget}")
     reference = results.Writer(out / "reference.jsonl")
+    finished = {}
+    if args.resume and (out / "reference.jsonl").exists():
+        finished = {(r["objective"], r["dim"], r["seed"]): r for r in results.read(out / "reference.jsonl")}
     for name, dim in REFERENCE_CELLS:
         obj = objectives.get(name, dim)
         scalar = jax.jit(lambda x, fn=obj.fn: fn(x[None])[0])
         f = lambda x: float(scalar(jnp.asarray(x, jnp.float32)))  # noqa: E731
         for seed in range(args.seeds):
+            if (name, dim, seed) in finished:
+                reference.append(finished[(name, dim, seed)])
+                continue
             best, _, wall = reference_voo.maximize(f, obj.space.lo, obj.space.hi, budget_of(name, dim), seed=seed)
             reference.append({"objective": name, "dim": dim, "seed": seed, "best_y": best, "wall_s": wall})
             print(f"reference {name}-{dim} seed {seed}: {best:.4g} in {wall:.2f} s", flush=True)
     speed = timing()
-    command = "python -m experiments.bench_blackbox " + " ".join(argv if argv is not None else [])
+    command = f"python -m experiments.bench_blackbox --seeds {args.seeds}"
     write_section(Path(args.results), "blackbox", summarise(writer.rows, reference.rows, speed, args.seeds, command.strip()))
     print(f"wrote {args.results} and {out}/")
     return 0
