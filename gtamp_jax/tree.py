@@ -1,0 +1,173 @@
+"""The search tree of VOOT and sequence search as growable NumPy arrays (no JAX inside).
+
+Nodes are states, edges are the κ tried from them (seed §2.1.1). Every field is an array indexed by
+node or edge id, in the mctx style, so a batch of nodes' children — a proposer's archive — is one
+fancy-indexing gather. Capacities double in Python when full; nothing here is traced.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+__all__ = ["ROOT_INDEX", "NO_PARENT", "NO_EDGE", "NO_CHILD", "Tree"]
+
+ROOT_INDEX = 0
+NO_PARENT = -1  # the root's parent edge
+NO_EDGE = -1  # padding in a node's edge table
+NO_CHILD = -1  # an edge whose transition made no node (infeasible, goal, or not yet expanded)
+
+
+class Tree:
+    """Nodes `[N]`, edges `[E]` and each node's edges `[N, W]`, all growing by doubling."""
+
+    def __init__(self, kappa_dim: int, capacity: int = 256, width: int = 8):
+        if kappa_dim < 1 or capacity < 1 or width < 1:
+            raise ValueError("Tree: kappa_dim, capacity and width must be >= 1")
+        self.kappa_dim = kappa_dim
+        self.num_nodes = 0
+        self.num_edges = 0
+        n, e = capacity, capacity
+        self.node_parent_edge = np.full(n, NO_PARENT, np.int64)  # [N]
+        self.node_depth = np.zeros(n, np.int64)  # [N]
+        self.node_visits = np.zeros(n, np.int64)  # [N] N(s)
+        self.node_num_edges = np.zeros(n, np.int64)  # [N] |A(s)|
+        self.node_edges = np.full((n, width), NO_EDGE, np.int64)  # [N, W] edge ids, NO_EDGE padded
+        self.edge_node = np.zeros(e, np.int64)  # [E] the node the edge leaves
+        self.edge_kappa = np.zeros((e, kappa_dim), np.float32)  # [E, kd]
+        self.edge_reward = np.zeros(e, np.float64)  # [E] r(s, κ)
+        self.edge_feasible = np.zeros(e, bool)  # [E]
+        self.edge_goal = np.zeros(e, bool)  # [E]
+        self.edge_child = np.full(e, NO_CHILD, np.int64)  # [E]
+        self.edge_visits = np.zeros(e, np.int64)  # [E] N(s, κ)
+        self.edge_q = np.zeros(e, np.float64)  # [E] Q(s, κ)
+        self.edge_virtual = np.zeros(e, np.int64)  # [E] selections in flight (virtual loss)
+
+    # -- growth ---------------------------------------------------------------------------------
+    @staticmethod
+    def _grown(a: np.ndarray, size: int, fill) -> np.ndarray:
+        out = np.full((size, *a.shape[1:]), fill, a.dtype)
+        out[: a.shape[0]] = a
+        return out
+
+    def _reserve_nodes(self, n: int) -> None:
+        cap = self.node_depth.shape[0]
+        if self.num_nodes + n <= cap:
+            return
+        size = max(2 * cap, self.num_nodes + n)
+        for name, fill in (("node_parent_edge", NO_PARENT), ("node_depth", 0), ("node_visits", 0),
+                           ("node_num_edges", 0), ("node_edges", NO_EDGE)):
+            setattr(self, name, self._grown(getattr(self, name), size, fill))
+
+    def _reserve_edges(self, n: int) -> None:
+        cap = self.edge_node.shape[0]
+        if self.num_edges + n <= cap:
+            return
+        size = max(2 * cap, self.num_edges + n)
+        for name, fill in (("edge_node", 0), ("edge_kappa", 0.0), ("edge_reward", 0.0), ("edge_feasible", False),
+                           ("edge_goal", False), ("edge_child", NO_CHILD), ("edge_visits", 0), ("edge_q", 0.0),
+                           ("edge_virtual", 0)):
+            setattr(self, name, self._grown(getattr(self, name), size, fill))
+
+    def _reserve_width(self, nodes: np.ndarray) -> None:
+        need = int(self.node_num_edges[nodes].max(initial=0)) + 1
+        width = self.node_edges.shape[1]
+        if need > width:
+            wide = np.full((self.node_edges.shape[0], max(2 * width, need)), NO_EDGE, np.int64)
+            wide[:, :width] = self.node_edges
+            self.node_edges = wide
+
+    # -- building -------------------------------------------------------------------------------
+    def add_root(self) -> int:
+        if self.num_nodes:
+            raise ValueError("Tree.add_root: the tree already has a root")
+        self._reserve_nodes(1)
+        self.num_nodes = 1
+        return ROOT_INDEX
+
+    def add_edges(self, nodes, kappa, reward, feasible, goal) -> np.ndarray:
+        """Add one edge per entry of `nodes [K]` (a node may repeat); returns the edge ids `[K]`."""
+        nodes = np.asarray(nodes, np.int64)
+        k = nodes.shape[0]
+        self._reserve_edges(k)
+        ids = np.arange(self.num_edges, self.num_edges + k)
+        self.num_edges += k
+        self.edge_node[ids] = nodes
+        self.edge_kappa[ids] = np.asarray(kappa, np.float32).reshape(k, -1)[:, : self.kappa_dim]
+        self.edge_reward[ids] = reward
+        self.edge_feasible[ids] = feasible
+        self.edge_goal[ids] = goal
+        for node, edge in zip(nodes.tolist(), ids.tolist()):  # a node may receive several edges
+            self._reserve_width(np.array([node]))
+            self.node_edges[node, self.node_num_edges[node]] = edge
+            self.node_num_edges[node] += 1
+        return ids
+
+    def add_children(self, edges) -> np.ndarray:
+        """A child node under each of `edges [K]`; returns the node ids `[K]`."""
+        edges = np.asarray(edges, np.int64)
+        k = edges.shape[0]
+        self._reserve_nodes(k)
+        ids = np.arange(self.num_nodes, self.num_nodes + k)
+        self.num_nodes += k
+        self.node_parent_edge[ids] = edges
+        self.node_depth[ids] = self.node_depth[self.edge_node[edges]] + 1
+        self.edge_child[edges] = ids
+        return ids
+
+    # -- reading --------------------------------------------------------------------------------
+    def edges_of(self, nodes) -> tuple[np.ndarray, np.ndarray]:
+        """Edge ids `[K, W]` of `nodes [K]` and their validity mask `[K, W]`."""
+        table = self.node_edges[np.asarray(nodes, np.int64)]
+        return table, table != NO_EDGE
+
+    def path_to(self, node: int) -> list[int]:
+        """Edge ids from the root down to `node`."""
+        path = []
+        while self.node_parent_edge[node] != NO_PARENT:
+            edge = int(self.node_parent_edge[node])
+            path.append(edge)
+            node = int(self.edge_node[edge])
+        return path[::-1]
+
+    def select(self, node: int, c: float, virtual_loss: float = 0.0) -> int:
+        """The edge of `node` maximising `Q + c·sqrt(ln N(s) / N(s, κ))` (unvisited edges first).
+
+        In-flight selections count as visits that returned `Q − virtual_loss`, so a batch of
+        selections spreads over the edges instead of piling onto one.
+        """
+        count = int(self.node_num_edges[node])
+        if count == 0:
+            raise ValueError(f"Tree.select: node {node} has no edges")
+        edges = self.node_edges[node, :count]
+        visits = self.edge_visits[edges] + self.edge_virtual[edges]
+        q = np.where(visits > 0, (self.edge_q[edges] * self.edge_visits[edges]
+                                  + (self.edge_q[edges] - virtual_loss) * self.edge_virtual[edges])
+                     / np.maximum(visits, 1), self.edge_q[edges])
+        total = max(int(self.node_visits[node]) + int(self.edge_virtual[edges].sum()), 1)
+        bonus = c * np.sqrt(np.log(total) / np.maximum(visits, 1))
+        score = np.where(visits > 0, q + bonus, np.inf)
+        return int(edges[int(np.argmax(score))])
+
+    # -- updating -------------------------------------------------------------------------------
+    def add_virtual(self, path: list[int], amount: int = 1) -> None:
+        np.add.at(self.edge_virtual, np.asarray(path, np.int64), amount)
+
+    def backup(self, path: list[int], leaf_value: float, discount: float,
+               rule: Literal["mean", "max"] = "mean") -> float:
+        """Back the return `G_t = r_t + γ·G_{t+1}` up `path` (edge ids, root first); returns `G_0`.
+
+        "mean" is Algorithm 2's running average; "max" keeps the best return seen through each
+        edge, which is exact for deterministic problems.
+        """
+        value = float(leaf_value)
+        for edge in reversed(path):
+            value = float(self.edge_reward[edge]) + discount * value
+            n = self.edge_visits[edge] + 1
+            if rule == "max":
+                self.edge_q[edge] = value if n == 1 else max(self.edge_q[edge], value)
+            else:
+                self.edge_q[edge] += (value - self.edge_q[edge]) / n
+            self.edge_visits[edge] = n
+            self.node_visits[self.edge_node[edge]] += 1
+        return value

@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+
+from gtamp_jax.tree import NO_CHILD, NO_EDGE, ROOT_INDEX, Tree
+
+
+def bandit(rewards, capacity=2, width=1):
+    """A root with one edge per reward, each edge backed up once with its own reward."""
+    tree = Tree(kappa_dim=2, capacity=capacity, width=width)
+    root = tree.add_root()
+    k = len(rewards)
+    edges = tree.add_edges([root] * k, np.arange(2 * k).reshape(k, 2), rewards, [True] * k, [False] * k)
+    for e in edges:
+        tree.backup([int(e)], 0.0, discount=1.0)
+    return tree, edges
+
+
+def test_growth_keeps_every_field():
+    tree, edges = bandit([0.5, 1.5, -1.0, 2.0, 0.0])
+    assert tree.node_edges.shape[1] >= 5 and tree.edge_node.shape[0] >= 5
+    table, mask = tree.edges_of([ROOT_INDEX])
+    np.testing.assert_array_equal(table[0, mask[0]], edges)
+    assert np.all(table[0, ~mask[0]] == NO_EDGE)
+    np.testing.assert_array_equal(tree.edge_kappa[edges[3]], [6, 7])
+    np.testing.assert_array_equal(tree.edge_q[edges], [0.5, 1.5, -1.0, 2.0, 0.0])
+    assert tree.node_visits[ROOT_INDEX] == 5 and np.all(tree.edge_child[edges] == NO_CHILD)
+
+
+def test_select_tries_unvisited_edges_first_then_ucb():
+    tree, edges = bandit([1.0, 0.0])
+    new = tree.add_edges([ROOT_INDEX], [[9, 9]], [0.0], [True], [False])[0]
+    assert tree.select(ROOT_INDEX, c=0.0) == new
+    tree.backup([int(new)], 0.0, discount=1.0)
+    assert tree.select(ROOT_INDEX, c=0.0) == edges[0]
+    tree.edge_q[edges[1]] = 0.9  # equal visits: the bonus is equal, the larger Q wins
+    assert tree.select(ROOT_INDEX, c=10.0) == edges[0]
+    tree.edge_visits[edges[0]] = 100  # now edge 0's bonus is small and edge 1's large
+    tree.node_visits[ROOT_INDEX] = 102
+    assert tree.select(ROOT_INDEX, c=1.0) == edges[1]
+
+
+def test_virtual_loss_spreads_a_batch_of_selections():
+    tree, edges = bandit([1.0, 0.9, 0.8])
+    picked = []
+    for _ in range(3):
+        e = tree.select(ROOT_INDEX, c=0.0, virtual_loss=1.0)
+        tree.add_virtual([e])
+        picked.append(e)
+    assert sorted(picked) == sorted(edges.tolist())
+    tree.add_virtual(picked, -1)
+    assert np.all(tree.edge_virtual == 0)
+
+
+@pytest.mark.parametrize("rule", ["mean", "max"])
+def test_backup_discounts_and_averages_or_maximises(rule):
+    tree = Tree(kappa_dim=1)
+    root = tree.add_root()
+    e0 = tree.add_edges([root], [[0.0]], [1.0], [True], [False])[0]
+    child = tree.add_children([e0])[0]
+    e1 = tree.add_edges([child], [[0.0]], [2.0], [True], [False])[0]
+    path = tree.path_to(tree.add_children([e1])[0])
+    assert path == [e0, e1] and tree.node_depth[child] == 1
+    first = tree.backup(path, leaf_value=10.0, discount=0.5, rule=rule)  # 1 + 0.5·(2 + 0.5·10)
+    assert first == pytest.approx(4.5) and tree.edge_q[e1] == pytest.approx(7.0)
+    tree.backup([e0], leaf_value=4.0, discount=0.5, rule=rule)  # 1 + 0.5·4 = 3
+    assert tree.edge_q[e0] == pytest.approx((4.5 + 3.0) / 2 if rule == "mean" else 4.5)
+    assert tree.node_visits[root] == 2 and tree.edge_visits[e0] == 2
+
+
+def test_bad_use_is_an_error():
+    tree = Tree(kappa_dim=1)
+    root = tree.add_root()
+    with pytest.raises(ValueError, match="already has a root"):
+        tree.add_root()
+    with pytest.raises(ValueError, match="has no edges"):
+        tree.select(root, c=1.0)
+    with pytest.raises(ValueError, match="must be >= 1"):
+        Tree(kappa_dim=0)
+    assert tree.backup([], 2.0, 0.9) == 2.0
