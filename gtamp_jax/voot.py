@@ -12,6 +12,7 @@ being 0 for every archived κ, do not change any Voronoi cell.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import Any, Literal
 
@@ -42,7 +43,7 @@ class VOOTConfig:
     proposer: Literal["voo", "uniform"] = "voo"
     omega: float = 0.3
     virtual_loss: float = 1.0
-    max_width: int = 4096
+    max_width: int = 64
 
     def validate(self) -> None:
         if not isinstance(self.batch, int) or self.batch < 1:
@@ -72,8 +73,53 @@ class SearchResult:
     tree: Tree
 
 
-def _stack(states: list) -> Any:
-    return jax.tree.map(lambda *leaves: np.stack([np.asarray(x) for x in leaves]), *states)
+@functools.partial(jax.jit, static_argnames=("omega",))
+def _propose(keys: jax.Array, points: jax.Array, values: jax.Array, count: jax.Array, omega: float) -> jax.Array:
+    """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
+    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), omega=omega, capacity=points.shape[1])
+
+    def one(key, p, v, n):
+        return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
+
+    return jax.vmap(one)(keys, points, values, count)
+
+
+_EVALUATORS: dict = {}
+
+
+def _evaluator(problem: Problem):
+    """`jit(vmap(problem.step))`, kept per problem so that repeated searches compile once."""
+    try:
+        return _EVALUATORS.setdefault(problem, jax.jit(jax.vmap(problem.step)))
+    except TypeError:  # an unhashable problem gets a fresh one
+        return jax.jit(jax.vmap(problem.step))
+
+
+def _timed(fn, *args, **kwargs):
+    """`fn(*args)` and the seconds it took if it had to compile, else 0."""
+    before = fn._cache_size()
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args, **kwargs))
+    return out, (time.perf_counter() - t0 if fn._cache_size() > before else 0.0)
+
+
+class _StateTable:
+    """Node states as one pytree of NumPy arrays `[capacity, ...]` indexed by node id, doubling when full."""
+
+    def __init__(self, root_state: Any, capacity: int = 256):
+        self.rows = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], capacity, axis=0), root_state)
+
+    def gather(self, nodes: np.ndarray) -> Any:
+        return jax.tree.map(lambda a: a[nodes], self.rows)
+
+    def put(self, nodes: np.ndarray, states: Any) -> None:
+        need = int(nodes.max()) + 1
+        size = jax.tree.leaves(self.rows)[0].shape[0]
+        if need > size:
+            grow = max(2 * size, need)
+            self.rows = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[:1], grow - size, axis=0)]), self.rows)
+        for table, value in zip(jax.tree.leaves(self.rows), jax.tree.leaves(states)):
+            table[nodes] = value
 
 
 def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, **overrides) -> SearchResult:
@@ -93,27 +139,13 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
         box: Box = problem.space(t)
         lo[t, : box.dim], width[t, : box.dim], used[t, : box.dim] = box.lo, box.hi - box.lo, True
 
-    unit = Box([0.0] * kd, [1.0] * kd)
-    omega = 1.0 if cfg.proposer == "uniform" else cfg.omega
+    omega = 1.0 if cfg.proposer == "uniform" else float(cfg.omega)
     init_state = problem.init_state()
-
-    @jax.jit
-    def propose(keys, points, values, count):
-        voo = VOO(unit, omega=omega, capacity=points.shape[1])  # the width bucket, static under jit
-
-        def one(key, p, v, n):
-            state = voo.init()._replace(points=p, values=v, count=n)
-            return voo.ask(key, state, 1)[0][0]
-
-        return jax.vmap(one)(keys, points, values, count)
-
-    @jax.jit
-    def evaluate(states, depth, kappa):
-        return jax.vmap(problem.step)(states, depth, kappa)
+    evaluate = _evaluator(problem)
 
     tree = Tree(kd)
     tree.add_root()
-    states = [jax.tree.map(np.asarray, init_state)]
+    states = _StateTable(init_state)
     key = jax.random.key(seed)
     history = np.full(budget, -np.inf)
     best_return, best_path, reached_goal = -np.inf, [], False
@@ -122,14 +154,14 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
     t0 = time.perf_counter()
     while done < budget:
         k = min(cfg.batch, budget - done)
-        leaves, paths = [], []
+        leaves, paths, pending_at = [], [], {}
         for _ in range(k):
             node, path = ROOT_INDEX, []
             while True:
                 if tree.node_depth[node] >= horizon:
                     break
                 n_edges = int(tree.node_num_edges[node])
-                pending = sum(1 for leaf in leaves if leaf == node)
+                pending = pending_at.get(node, 0)
                 widen = n_edges + pending <= cfg.delta * (tree.node_visits[node] + pending)
                 if n_edges == 0 or (n_edges + pending < cfg.max_width and widen):
                     break
@@ -141,6 +173,7 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
                     break
                 node = child
             leaves.append(node)
+            pending_at[node] = pending_at.get(node, 0) + 1
             paths.append(path)
             tree.add_virtual(path)
         expand = [i for i, node in enumerate(leaves) if node >= 0 and tree.node_depth[node] < horizon]
@@ -163,26 +196,26 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
             count = np.zeros(bucket, np.int32)
             count[:m] = tree.node_num_edges[nodes]
             key, k_ask = jax.random.split(key)
-            t_c = time.perf_counter()
-            u = np.asarray(propose(jax.random.split(k_ask, bucket), points, values, count))[:m]
+            u, spent = _timed(_propose, jax.random.split(k_ask, bucket), points, values, count, omega=omega)
+            compile_s += spent
+            u = np.asarray(u)[:m]
             u = np.where(used[depth], u, 0.0)
             kappa = (lo[depth] + u * width[depth]).astype(np.float32)
             fill = np.concatenate([nodes, np.full(bucket - m, nodes[0])])
-            batch_states = _stack([states[n] for n in fill])
+            batch_states = states.gather(fill)
             padded_depth = np.concatenate([depth, np.full(bucket - m, depth[0])]).astype(np.int32)
             padded_kappa = np.concatenate([kappa, np.repeat(kappa[:1], bucket - m, axis=0)])
-            out = jax.tree.map(lambda a: np.asarray(a)[:m], evaluate(batch_states, padded_depth, padded_kappa))
-            if done == 0:
-                compile_s = time.perf_counter() - t_c
+            out, spent = _timed(evaluate, batch_states, padded_depth, padded_kappa)
+            compile_s += spent
+            out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
             reward = out.reward.astype(np.float64)
             feasible, goal = out.feasible, out.goal
             edges = tree.add_edges(nodes, kappa, reward, feasible, goal)
             num_infeasible += int(np.sum(~feasible))
             grow = feasible & ~goal
             if grow.any():
-                tree.add_children(edges[grow])
-                for j in np.flatnonzero(grow):
-                    states.append(jax.tree.map(lambda a: a[j], out.state))
+                children = tree.add_children(edges[grow])
+                states.put(children, jax.tree.map(lambda a: a[grow], out.state))
             for j, i in enumerate(expand):
                 paths[i] = paths[i] + [int(edges[j])]
                 reached_goal |= bool(goal[j])
