@@ -69,8 +69,7 @@ class Tree:
                            ("edge_virtual", 0)):
             setattr(self, name, self._grown(getattr(self, name), size, fill))
 
-    def _reserve_width(self, nodes: np.ndarray) -> None:
-        need = int(self.node_num_edges[nodes].max(initial=0)) + 1
+    def _reserve_width(self, need: int) -> None:
         width = self.node_edges.shape[1]
         if need > width:
             wide = np.full((self.node_edges.shape[0], max(2 * width, need)), NO_EDGE, np.int64)
@@ -97,10 +96,15 @@ class Tree:
         self.edge_reward[ids] = reward
         self.edge_feasible[ids] = feasible
         self.edge_goal[ids] = goal
-        for node, edge in zip(nodes.tolist(), ids.tolist()):  # a node may receive several edges
-            self._reserve_width(np.array([node]))
-            self.node_edges[node, self.node_num_edges[node]] = edge
-            self.node_num_edges[node] += 1
+        order = np.argsort(nodes, kind="stable")  # a node may receive several edges: rank them
+        sorted_nodes = nodes[order]
+        first = np.searchsorted(sorted_nodes, sorted_nodes, side="left")
+        rank = np.empty(k, np.int64)
+        rank[order] = np.arange(k) - first
+        slots = self.node_num_edges[nodes] + rank
+        self._reserve_width(int(slots.max(initial=-1)) + 1)
+        self.node_edges[nodes, slots] = ids
+        np.add.at(self.node_num_edges, nodes, 1)
         return ids
 
     def add_children(self, edges) -> np.ndarray:
