@@ -12,10 +12,10 @@ from experiments.config import ConfigError, apply_overrides, from_dict, read
 
 
 def _run(args: argparse.Namespace) -> int:
-    from experiments import blackbox
+    from experiments import blackbox, planning
 
     raw = apply_overrides(read(args.config), args.overrides)
-    kinds = {"blackbox": (blackbox.BlackboxConfig, blackbox.run)}
+    kinds = {"blackbox": (blackbox.BlackboxConfig, blackbox.run), "planning": (planning.PlanningConfig, planning.run)}
     kind = raw.get("kind")
     if kind not in kinds:
         raise ConfigError(f"kind: must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}")

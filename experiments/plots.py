@@ -21,19 +21,22 @@ def bands(histories: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(n > 1, t * std / np.sqrt(np.maximum(n, 1)), 0.0)
 
 
-def best_so_far(rows: list[dict], path: Path, title: str) -> None:
+def best_so_far(rows: list[dict], path: Path, title: str, xlabel: str = "evaluations",
+                ylabel: str = "best value so far") -> None:
+    """One curve with its band per method; rows with `curve_at` are plotted at those x."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
     for method in dict.fromkeys(r["method"] for r in rows):
         hist = np.asarray([r["history"] for r in rows if r["method"] == method], dtype=np.float64)
         mean, half = bands(hist)
-        x = np.arange(1, hist.shape[1] + 1)
+        first = next(r for r in rows if r["method"] == method)
+        x = np.asarray(first["curve_at"]) if "curve_at" in first else np.arange(1, hist.shape[1] + 1)
         ax.plot(x, mean, label=method)
         ax.fill_between(x, mean - half, mean + half, alpha=0.2)
     low, high = ax.get_ylim()
     if high - low > 1e3:
         ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_xlabel("evaluations")
-    ax.set_ylabel("best value so far")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend()
     ax.grid(alpha=0.3)

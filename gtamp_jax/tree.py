@@ -6,6 +6,9 @@ fancy-indexing gather. Capacities double in Python when full; nothing here is tr
 """
 from __future__ import annotations
 
+import os
+import tempfile
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -32,6 +35,8 @@ class Tree:
         self.node_depth = np.zeros(n, np.int64)  # [N]
         self.node_visits = np.zeros(n, np.int64)  # [N] N(s)
         self.node_num_edges = np.zeros(n, np.int64)  # [N] |A(s)|
+        self.node_reevals = np.zeros(n, np.int64)  # [N] re-evaluations since the newest κ (reference widening)
+        self.node_num_feasible = np.zeros(n, np.int64)  # [N] feasible κ among A(s)
         self.node_edges = np.full((n, width), NO_EDGE, np.int64)  # [N, W] edge ids, NO_EDGE padded
         self.edge_node = np.zeros(e, np.int64)  # [E] the node the edge leaves
         self.edge_kappa = np.zeros((e, kappa_dim), np.float32)  # [E, kd]
@@ -41,7 +46,6 @@ class Tree:
         self.edge_child = np.full(e, NO_CHILD, np.int64)  # [E]
         self.edge_visits = np.zeros(e, np.int64)  # [E] N(s, κ)
         self.edge_q = np.zeros(e, np.float64)  # [E] Q(s, κ)
-        self.edge_virtual = np.zeros(e, np.int64)  # [E] selections in flight (virtual loss)
 
     # -- growth ---------------------------------------------------------------------------------
     @staticmethod
@@ -56,7 +60,7 @@ class Tree:
             return
         size = max(2 * cap, self.num_nodes + n)
         for name, fill in (("node_parent_edge", NO_PARENT), ("node_depth", 0), ("node_visits", 0),
-                           ("node_num_edges", 0), ("node_edges", NO_EDGE)):
+                           ("node_num_edges", 0), ("node_reevals", 0), ("node_num_feasible", 0), ("node_edges", NO_EDGE)):
             setattr(self, name, self._grown(getattr(self, name), size, fill))
 
     def _reserve_edges(self, n: int) -> None:
@@ -65,8 +69,7 @@ class Tree:
             return
         size = max(2 * cap, self.num_edges + n)
         for name, fill in (("edge_node", 0), ("edge_kappa", 0.0), ("edge_reward", 0.0), ("edge_feasible", False),
-                           ("edge_goal", False), ("edge_child", NO_CHILD), ("edge_visits", 0), ("edge_q", 0.0),
-                           ("edge_virtual", 0)):
+                           ("edge_goal", False), ("edge_child", NO_CHILD), ("edge_visits", 0), ("edge_q", 0.0)):
             setattr(self, name, self._grown(getattr(self, name), size, fill))
 
     def _reserve_width(self, need: int) -> None:
@@ -105,6 +108,7 @@ class Tree:
         self._reserve_width(int(slots.max(initial=-1)) + 1)
         self.node_edges[nodes, slots] = ids
         np.add.at(self.node_num_edges, nodes, 1)
+        np.add.at(self.node_num_feasible, nodes, np.asarray(feasible, bool).reshape(k).astype(np.int64))
         return ids
 
     def add_children(self, edges) -> np.ndarray:
@@ -134,29 +138,79 @@ class Tree:
             node = int(self.edge_node[edge])
         return path[::-1]
 
-    def select(self, node: int, c: float, virtual_loss: float = 0.0) -> int:
-        """The edge of `node` maximising `Q + c·sqrt(ln N(s) / N(s, κ))` (unvisited edges first).
-
-        In-flight selections count as visits that returned `Q − virtual_loss`, so a batch of
-        selections spreads over the edges instead of piling onto one.
-        """
+    def select(self, node: int, c: float) -> int:
+        """The edge of `node` maximising `Q + c·sqrt(ln N(s) / N(s, κ))` (unvisited edges first)."""
         count = int(self.node_num_edges[node])
         if count == 0:
             raise ValueError(f"Tree.select: node {node} has no edges")
         edges = self.node_edges[node, :count]
-        visits = self.edge_visits[edges] + self.edge_virtual[edges]
-        q = np.where(visits > 0, (self.edge_q[edges] * self.edge_visits[edges]
-                                  + (self.edge_q[edges] - virtual_loss) * self.edge_virtual[edges])
-                     / np.maximum(visits, 1), self.edge_q[edges])
-        total = max(int(self.node_visits[node]) + int(self.edge_virtual[edges].sum()), 1)
-        bonus = c * np.sqrt(np.log(total) / np.maximum(visits, 1))
-        score = np.where(visits > 0, q + bonus, np.inf)
-        return int(edges[int(np.argmax(score))])
+        visits = self.edge_visits[edges]
+        if visits.min() == 0:
+            return int(edges[int(np.argmin(visits))])
+        q = self.edge_q[edges]
+        if c:
+            q = q + c * np.sqrt(np.log(max(int(self.node_visits[node]), 1)) / visits)
+        return int(edges[int(np.argmax(q))])
+
+    def select_many(self, node: int, m: int, c: float, virtual_loss: float) -> np.ndarray:
+        """`m` selections at `node` for simulations in flight together: edge ids `[m]`.
+
+        The j-th simulation through an edge sees it as `Q − virtual_loss·j/(N(s, κ) + j)` with the
+        bonus of `N(s, κ) + j` visits; every edge's score falls with j, so the m greedy selections
+        made one after another are the m best (edge, j) scores, taken here at once. One selection
+        is `select` exactly.
+        """
+        if m == 1:
+            return np.asarray([self.select(node, c)])
+        count = int(self.node_num_edges[node])
+        edges = self.node_edges[node, :count]
+        visits = self.edge_visits[edges][:, None] + np.arange(m)[None, :]  # [W, m]
+        score = self.edge_q[edges][:, None] - virtual_loss * np.arange(m)[None, :] / np.maximum(visits, 1)
+        if c:
+            score = score + c * np.sqrt(np.log(max(int(self.node_visits[node]), 1)) / np.maximum(visits, 1))
+        score = np.where(visits == 0, np.inf, score)
+        best = np.argsort(-score, axis=None, kind="stable")[:m]
+        return edges[best // m]
+
+    # -- saving ---------------------------------------------------------------------------------
+    _NODE_FIELDS = ("node_parent_edge", "node_depth", "node_visits", "node_num_edges", "node_reevals",
+                    "node_num_feasible", "node_edges")
+    _EDGE_FIELDS = ("edge_node", "edge_kappa", "edge_reward", "edge_feasible", "edge_goal", "edge_child",
+                    "edge_visits", "edge_q")
+
+    def save(self, path: str | Path, **extra: np.ndarray) -> None:
+        """Write the used part of every field to an `.npz` (through a rename, so never half-written);
+        `extra` arrays (node states, the problem's name) are stored beside them."""
+        path = Path(path)
+        arrays = {name: getattr(self, name)[: self.num_nodes] for name in self._NODE_FIELDS}
+        arrays |= {name: getattr(self, name)[: self.num_edges] for name in self._EDGE_FIELDS}
+        arrays |= {f"extra_{k}": np.asarray(v) for k, v in extra.items()}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp.npz")
+        os.close(fd)
+        try:
+            np.savez_compressed(tmp, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: str | Path) -> tuple["Tree", dict[str, np.ndarray]]:
+        """The tree saved at `path` and its `extra` arrays."""
+        with np.load(path) as data:
+            kappa = data["edge_kappa"]
+            tree = cls(kappa.shape[1], capacity=max(1, data["node_depth"].shape[0], kappa.shape[0]),
+                       width=max(1, data["node_edges"].shape[1]))
+            tree.num_nodes, tree.num_edges = data["node_depth"].shape[0], kappa.shape[0]
+            for name in cls._NODE_FIELDS:
+                getattr(tree, name)[: tree.num_nodes] = data[name]
+            for name in cls._EDGE_FIELDS:
+                getattr(tree, name)[: tree.num_edges] = data[name]
+            extra = {k[len("extra_"):]: data[k] for k in data.files if k.startswith("extra_")}
+        return tree, extra
 
     # -- updating -------------------------------------------------------------------------------
-    def add_virtual(self, path: list[int], amount: int = 1) -> None:
-        np.add.at(self.edge_virtual, np.asarray(path, np.int64), amount)
-
     def backup(self, path: list[int], leaf_value: float, discount: float,
                rule: Literal["mean", "max"] = "mean") -> float:
         """Back the return `G_t = r_t + γ·G_{t+1}` up `path` (edge ids, root first); returns `G_0`.

@@ -1,87 +1,124 @@
 """VOOT: Monte-Carlo tree search with progressive widening and a VOO at every node (seed §2.1.1, §3.1).
 
-The Python driver owns the tree (`gtamp_jax.tree`); each iteration selects `batch` leaves with
-virtual loss, asks every leaf's proposer in one vmapped call, evaluates every transition in one
-jitted `vmap(problem.step)`, and backs the returns up. An infeasible κ is a dead end: its reward is
-the return and nothing recurses below it (§3.1).
+SIMULATE follows Algorithm 2: from the root it selects existing κ until a node widens, then keeps
+adding one new κ per depth down the fresh chain of nodes until a κ is infeasible (a dead end whose
+reward is the return, §3.1), a goal, or the depth limit (where the leaf value is 0 or a roll-out).
 
-Proposers work on κ normalised to the unit cube of its depth's box, so nodes of different
-operators share one vmapped proposal call; entries past an operator's width are set to 0 and,
-being 0 for every archived κ, do not change any Voronoi cell.
+The Python driver owns the tree (`gtamp_jax.tree`); each iteration runs `batch` simulations at once:
+their selections spread with virtual loss (`Tree.select_many`), and every depth of their expansions is one vmapped
+proposer call and one jitted `vmap(problem.step)` over all of them. With `batch = 1` this is the
+sequential algorithm, draw for draw.
 """
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from typing import Any, Literal
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from gtamp_jax.problem import Problem
-from gtamp_jax.spaces import Box
+from gtamp_jax import proposers
+from gtamp_jax.problem import Padded, Problem, check, padded
+from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
-from gtamp_jax.voo import VOO, VOOState
 
 __all__ = ["VOOTConfig", "SearchResult", "search"]
 
 
 @dataclasses.dataclass(frozen=True)
 class VOOTConfig:
-    """`widening`: "seed" adds a κ when `|A(s)| ≤ δ·N(s)` (Algorithm 2). `c`: UCB weight among
-    existing κ (0 is greedy). `backup`: "max" (deterministic problems) or "mean" (Algorithm 2).
-    `proposer`: "voo" or "uniform" (PW-UCT). `max_width`: most κ a node may hold (proposer archives
-    are padded to power-of-two widths, so compiles stay few as nodes widen)."""
+    """How VOOT expands, widens, chooses, backs up and proposes.
+
+    `expansion`: "chain" is Algorithm 2 as written (every fresh node widens at once, so a simulation
+    adds κ down to a dead end, a goal or the depth limit); "single" adds one κ per simulation and
+    values the fresh node by its leaf value (0, or a roll-out), the classic MCTS expansion.
+
+    `widening`: "seed" adds a κ when `|A(s)| ≤ δ·N(s)` (Algorithm 2); "reevaluate" is the reference
+    VOOT rule: after a new κ a node re-evaluates its κ `w·decay^depth` times (UCB with weight `c`)
+    before it samples again, and samples at once while its newest κ is infeasible.
+    `c`: UCB weight among existing κ (0 is greedy). `backup`: "max" (deterministic problems, the
+    reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
+    "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
+    size in the optimistic VOO and in DOO. `max_width`: most κ a node may hold once one is feasible (a node of only infeasible κ always widens). `max_depth`: depth
+    limit of the tree (0 = the horizon); a simulation that reaches it (or, with "single", its fresh
+    node) below the horizon takes a `rollout`-step uniform roll-out as its leaf value (0 steps: 0). `n_switch`: when > 0, the
+    root moves to its best child once it holds that many feasible κ (the reference's root switching).
+    """
 
     batch: int = 1
-    widening: Literal["seed"] = "seed"
+    expansion: Literal["chain", "single"] = "single"
+    widening: Literal["seed", "reevaluate"] = "reevaluate"
     delta: float = 0.5
+    w: float = 5.0
+    decay: float = 0.9
     c: float = 0.0
     backup: Literal["max", "mean"] = "max"
-    proposer: Literal["voo", "uniform"] = "voo"
+    proposer: Literal["voo", "uniform", "doo", "randdoo"] = "voo"
+    form: Literal["sampling", "optimistic"] = "sampling"
     omega: float = 0.3
+    lam: float = 0.5
     virtual_loss: float = 1.0
     max_width: int = 64
+    max_depth: int = 0
+    rollout: int = 0
+    n_switch: int = 0
 
     def validate(self) -> None:
-        if not isinstance(self.batch, int) or self.batch < 1:
-            raise ValueError(f"VOOT: batch must be an integer >= 1, got {self.batch!r}")
+        for name in ("batch", "max_width"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
+        for name in ("max_depth", "rollout", "n_switch"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
         if not self.delta > 0:
             raise ValueError(f"VOOT: delta must be > 0, got {self.delta!r}")
-        if self.c < 0:
-            raise ValueError(f"VOOT: c must be >= 0, got {self.c!r}")
+        if not self.w >= 0 or not 0 < self.decay <= 1:
+            raise ValueError(f"VOOT: w must be >= 0 and decay in (0, 1], got w={self.w!r}, decay={self.decay!r}")
+        if self.expansion not in ("chain", "single"):
+            raise ValueError(f"VOOT: expansion must be 'chain' or 'single', got {self.expansion!r}")
+        if self.widening not in ("seed", "reevaluate"):
+            raise ValueError(f"VOOT: widening must be 'seed' or 'reevaluate', got {self.widening!r}")
+        if not self.c >= 0 or not self.lam >= 0 or not self.virtual_loss >= 0:
+            raise ValueError(f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}")
         if self.backup not in ("max", "mean"):
             raise ValueError(f"VOOT: backup must be 'max' or 'mean', got {self.backup!r}")
-        if self.proposer not in ("voo", "uniform"):
-            raise ValueError(f"VOOT: proposer must be 'voo' or 'uniform', got {self.proposer!r}")
+        if self.proposer not in ("voo", "uniform", "doo", "randdoo"):
+            raise ValueError(f"VOOT: proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {self.proposer!r}")
+        if self.form not in ("sampling", "optimistic"):
+            raise ValueError(f"VOOT: form must be 'sampling' or 'optimistic', got {self.form!r}")
         if not 0.0 <= self.omega <= 1.0:
             raise ValueError(f"VOOT: omega must be in [0, 1], got {self.omega!r}")
 
 
 @dataclasses.dataclass(frozen=True)
 class SearchResult:
-    best_plan: list[np.ndarray]  # κ per depth of the best return found (empty if nothing feasible)
+    """`best_plan`: κ per depth of the best return found, its infeasible last κ left out (empty when
+    nothing was feasible); `best_return` scores it as the reference does, that last κ's reward
+    included. `history[i]`: best return after simulation i + 1."""
+
+    best_plan: list[np.ndarray]
     best_return: float
-    history: np.ndarray  # [simulations] best return after each simulation
+    history: np.ndarray
     status: str  # "goal", "feasible" (no goal reached) or "no feasible κ"
     num_simulations: int
+    num_evaluations: int  # transitions evaluated in the tree
     num_infeasible: int
-    wall_s: float
+    num_rollout_steps: int
+    root_switches: list[int]  # simulations after which the root moved down
+    wall_s: float  # search seconds, compiles excluded
     compile_s: float
     tree: Tree
+    states: Any  # the node states, one row per tree node
 
-
-@functools.partial(jax.jit, static_argnames=("omega",))
-def _propose(keys: jax.Array, points: jax.Array, values: jax.Array, count: jax.Array, omega: float) -> jax.Array:
-    """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
-    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), omega=omega, capacity=points.shape[1])
-
-    def one(key, p, v, n):
-        return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
-
-    return jax.vmap(one)(keys, points, values, count)
+    def save(self, path) -> None:
+        """The tree, its node states and the plan as one `.npz`, for learning from search."""
+        extra = {f"state_{i}": leaf for i, leaf in enumerate(jax.tree.leaves(self.states))}
+        extra["best_plan"] = np.asarray(self.best_plan, np.float32).reshape(len(self.best_plan), self.tree.kappa_dim)
+        extra["best_return"] = np.asarray(self.best_return)
+        self.tree.save(path, **extra)
 
 
 _EVALUATORS: dict = {}
@@ -93,14 +130,6 @@ def _evaluator(problem: Problem):
         return _EVALUATORS.setdefault(problem, jax.jit(jax.vmap(problem.step)))
     except TypeError:  # an unhashable problem gets a fresh one
         return jax.jit(jax.vmap(problem.step))
-
-
-def _timed(fn, *args, **kwargs):
-    """`fn(*args)` and the seconds it took if it had to compile, else 0."""
-    before = fn._cache_size()
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args, **kwargs))
-    return out, (time.perf_counter() - t0 if fn._cache_size() > before else 0.0)
 
 
 class _StateTable:
@@ -121,6 +150,195 @@ class _StateTable:
         for table, value in zip(jax.tree.leaves(self.rows), jax.tree.leaves(states)):
             table[nodes] = value
 
+    def used(self, n: int) -> Any:
+        return jax.tree.map(lambda a: a[:n].copy(), self.rows)
+
+
+def _pad(a: np.ndarray, size: int) -> np.ndarray:
+    """`a [m, ...]` padded to `[size, ...]` by repeating its first row."""
+    return a if a.shape[0] == size else np.concatenate([a, np.repeat(a[:1], size - a.shape[0], axis=0)])
+
+
+class _Search:
+    """One search's tree, node states, proposer and counters; `run` spends the budget."""
+
+    def __init__(self, problem: Problem, seed: int, cfg: VOOTConfig):
+        self.problem, self.cfg = problem, cfg
+        self.horizon = problem.horizon
+        self.limit = min(cfg.max_depth or self.horizon, self.horizon)
+        self.geometry: Padded = padded(problem)
+        self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam)
+        self.evaluate = _evaluator(problem)
+        self.tree = Tree(problem.kappa_dim)
+        self.tree.add_root()
+        self.states = _StateTable(problem.init_state())
+        self.key = jax.random.key(seed)
+        self.compile_s = 0.0
+        self.num_infeasible = self.num_rollout_steps = 0
+        self.reached_goal = False
+
+    # -- selection --------------------------------------------------------------------------------
+    def _widens(self, node: int, pending: int) -> bool:
+        t, cfg = self.tree, self.cfg
+        n = int(t.node_num_edges[node])
+        if n == 0 or t.node_num_feasible[node] == 0:  # selecting a dead end teaches nothing
+            return True
+        if n + pending >= cfg.max_width:
+            return False
+        if cfg.widening == "seed":
+            return n + pending <= cfg.delta * (t.node_visits[node] + pending)
+        if not t.edge_feasible[t.node_edges[node, n - 1]]:
+            return True
+        if t.node_reevals[node] < cfg.w * cfg.decay ** int(t.node_depth[node]):
+            t.node_reevals[node] += 1
+            return False
+        t.node_reevals[node] = 0
+        return True
+
+    def _descend(self, root: int, k: int) -> list[list]:
+        """Select `k` simulations from `root` down to where each expands, all lanes one depth at a
+        time: `[node, path, "expand" | "leaf" | "end"]` per lane. Lanes at one node first take
+        the widenings the rule allows, then share out the existing κ with `Tree.select_many`."""
+        t, cfg = self.tree, self.cfg
+        lanes = [[root, [], "expand"] for _ in range(k)]
+        groups = {root: list(range(k))}
+        while groups:
+            below: dict[int, list[int]] = {}
+            for node, members in groups.items():
+                if t.node_depth[node] >= self.limit:
+                    for i in members:
+                        lanes[i][2] = "leaf"
+                    continue
+                pending, choosing = 0, []
+                for i in members:
+                    if self._widens(node, pending):
+                        pending += 1
+                    else:
+                        choosing.append(i)
+                if not choosing:
+                    continue
+                for i, edge in zip(choosing, t.select_many(node, len(choosing), cfg.c, cfg.virtual_loss).tolist()):
+                    lanes[i][1].append(edge)
+                    child = int(t.edge_child[edge])
+                    lanes[i][0] = child
+                    if child == NO_CHILD:
+                        lanes[i][2] = "end"
+                    else:
+                        below.setdefault(child, []).append(i)
+            groups = below
+        return lanes
+
+    # -- expansion ----------------------------------------------------------------------------------
+    def _expand(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One new κ at each of `nodes`, evaluated in one call; returns the edges and their children
+        (`NO_CHILD` where infeasible or a goal)."""
+        t = self.tree
+        m = len(nodes)
+        size = proposers.bucket(m)
+        depth = t.node_depth[nodes]
+        self.key, k_ask = jax.random.split(self.key)
+        u, spent = self.proposer.propose(k_ask, t, nodes, depth)
+        self.compile_s += spent
+        kappa = self.geometry.from_unit(depth, np.clip(u, 0.0, 1.0))
+        out, spent = proposers.timed(self.evaluate, self.states.gather(_pad(nodes, size)),
+                                     _pad(depth, size).astype(np.int32), _pad(kappa, size))
+        self.compile_s += spent
+        out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
+        feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
+        edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
+        self.proposer.added(nodes, edges)
+        self.num_infeasible += int(np.sum(~feasible))
+        self.reached_goal |= bool(goal.any())
+        children = np.full(m, NO_CHILD, np.int64)
+        grow = feasible & ~goal
+        if grow.any():
+            children[grow] = t.add_children(edges[grow])
+            self.states.put(children[grow], jax.tree.map(lambda a: a[grow], out.state))
+        return edges, children
+
+    def _leaf_values(self, nodes: np.ndarray) -> np.ndarray:
+        """Roll-out returns `[m]` from `nodes` at the depth limit (zeros without roll-outs)."""
+        if not self.cfg.rollout or len(nodes) == 0:
+            return np.zeros(len(nodes))
+        size = proposers.bucket(len(nodes))
+        self.key, k_roll = jax.random.split(self.key)
+        depth = self.tree.node_depth[nodes].astype(np.int32)
+        values, spent = proposers.timed(rollout, self.problem, self.cfg.rollout, self.geometry,
+                                        jax.random.split(k_roll, size), self.states.gather(_pad(nodes, size)),
+                                        _pad(depth, size))
+        self.compile_s += spent
+        self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.rollout, self.horizon - depth)))
+        return np.asarray(values, np.float64)[: len(nodes)]
+
+    def simulate(self, root: int, k: int) -> list[tuple[list[int], float]]:
+        """`k` simulations from `root` at once; returns each one's path and leaf value, backed up."""
+        t = self.tree
+        lanes = self._descend(root, k)
+        active = [i for i, lane in enumerate(lanes) if lane[2] == "expand"]
+        while active:
+            nodes = np.asarray([lanes[i][0] for i in active], np.int64)
+            edges, children = self._expand(nodes)
+            still = []
+            for j, i in enumerate(active):
+                lanes[i][1] = lanes[i][1] + [int(edges[j])]
+                child = int(children[j])
+                lanes[i][0] = child
+                if child == NO_CHILD:
+                    lanes[i][2] = "end"
+                elif t.node_depth[child] >= self.limit or self.cfg.expansion == "single":
+                    lanes[i][2] = "leaf"
+                else:
+                    still.append(i)
+            active = still
+        at_leaf = [i for i, lane in enumerate(lanes) if lane[2] == "leaf" and t.node_depth[lane[0]] < self.horizon]
+        values = np.zeros(k)
+        values[at_leaf] = self._leaf_values(np.asarray([lanes[i][0] for i in at_leaf], np.int64))
+        out = []
+        for (node, path, _), value in zip(lanes, values):
+            t.backup(path, value, self.problem.discount, self.cfg.backup)
+            out.append((path, value))
+        return out
+
+    # -- the loop -----------------------------------------------------------------------------------
+    def plan_return(self, path: list[int]) -> float:
+        g = 0.0
+        for edge in reversed(path):
+            g = float(self.tree.edge_reward[edge]) + self.problem.discount * g
+        return g
+
+    def run(self, budget: int) -> SearchResult:
+        t, cfg = self.tree, self.cfg
+        history = np.full(budget, -np.inf)
+        best_return, best_path = -np.inf, []
+        root, prefix, switches = ROOT_INDEX, [], []
+        done = 0
+        t0 = time.perf_counter()
+        while done < budget:
+            k = min(cfg.batch, budget - done)
+            for i, (path, _) in enumerate(self.simulate(root, k)):
+                value = self.plan_return(prefix + path)
+                if path and value > best_return:
+                    best_return, best_path = value, prefix + path
+                history[done + i] = best_return
+            done += k
+            if cfg.n_switch and done < budget:
+                n = int(t.node_num_edges[root])
+                edges = t.node_edges[root, :n]
+                grown = edges[t.edge_child[edges] != NO_CHILD]
+                if len(grown) and int(t.edge_feasible[edges].sum()) >= cfg.n_switch:
+                    best = int(grown[np.argmax(t.edge_q[grown])])
+                    prefix, root = prefix + [best], int(t.edge_child[best])
+                    switches.append(done)
+        wall = time.perf_counter() - t0 - self.compile_s
+        plan = [e for e in best_path if t.edge_feasible[e]]
+        status = "goal" if self.reached_goal else ("feasible" if plan else "no feasible κ")
+        return SearchResult(
+            best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best_return), history=history,
+            status=status, num_simulations=budget, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
+            num_rollout_steps=self.num_rollout_steps, root_switches=switches, wall_s=wall, compile_s=self.compile_s,
+            tree=t, states=self.states.used(t.num_nodes),
+        )
+
 
 def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, **overrides) -> SearchResult:
     """Run `budget` simulations of VOOT on `problem`; `overrides` replace fields of `config`."""
@@ -128,109 +346,5 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
     cfg.validate()
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ValueError(f"VOOT: budget must be an integer >= 1, got {budget!r}")
-    if not 0.0 <= problem.discount <= 1.0:
-        raise ValueError(f"VOOT: problem.discount must be in [0, 1], got {problem.discount!r}")
-    kd = problem.kappa_dim
-    horizon = problem.horizon
-    lo = np.zeros((horizon, kd), np.float32)
-    width = np.ones((horizon, kd), np.float32)
-    used = np.zeros((horizon, kd), bool)
-    for t in range(horizon):
-        box: Box = problem.space(t)
-        lo[t, : box.dim], width[t, : box.dim], used[t, : box.dim] = box.lo, box.hi - box.lo, True
-
-    omega = 1.0 if cfg.proposer == "uniform" else float(cfg.omega)
-    init_state = problem.init_state()
-    evaluate = _evaluator(problem)
-
-    tree = Tree(kd)
-    tree.add_root()
-    states = _StateTable(init_state)
-    key = jax.random.key(seed)
-    history = np.full(budget, -np.inf)
-    best_return, best_path, reached_goal = -np.inf, [], False
-    done = num_infeasible = 0
-    compile_s = 0.0
-    t0 = time.perf_counter()
-    while done < budget:
-        k = min(cfg.batch, budget - done)
-        leaves, paths, pending_at = [], [], {}
-        for _ in range(k):
-            node, path = ROOT_INDEX, []
-            while True:
-                if tree.node_depth[node] >= horizon:
-                    break
-                n_edges = int(tree.node_num_edges[node])
-                pending = pending_at.get(node, 0)
-                widen = n_edges + pending <= cfg.delta * (tree.node_visits[node] + pending)
-                if n_edges == 0 or (n_edges + pending < cfg.max_width and widen):
-                    break
-                edge = tree.select(node, cfg.c, cfg.virtual_loss)
-                path.append(edge)
-                child = int(tree.edge_child[edge])
-                if child == NO_CHILD:
-                    node = -1
-                    break
-                node = child
-            leaves.append(node)
-            pending_at[node] = pending_at.get(node, 0) + 1
-            paths.append(path)
-            tree.add_virtual(path)
-        expand = [i for i, node in enumerate(leaves) if node >= 0 and tree.node_depth[node] < horizon]
-        returns = {i: 0.0 for i in range(k) if i not in expand}
-        if expand:
-            nodes = np.asarray([leaves[i] for i in expand])
-            m = len(nodes)
-            bucket = 1 << (m - 1).bit_length()
-            table, mask = tree.edges_of(nodes)
-            wide = max(16, 1 << (int(tree.node_num_edges[nodes].max()) - 1).bit_length())
-            table, mask = table[:, :wide], mask[:, :wide]
-            depth = tree.node_depth[nodes]
-            points = np.full((bucket, wide, kd), np.nan, np.float32)
-            values = np.full((bucket, wide), -np.inf, np.float32)
-            pad = np.where(mask, table, 0)
-            rows = (tree.edge_kappa[pad] - lo[depth][:, None]) / width[depth][:, None]
-            points[:m, : table.shape[1]] = np.where(mask[..., None], rows, np.nan)
-            points[:m] = np.where(used[depth][:, None, :] | np.isnan(points[:m]), points[:m], 0.0)
-            values[:m, : table.shape[1]] = np.where(mask, tree.edge_q[pad], -np.inf)
-            count = np.zeros(bucket, np.int32)
-            count[:m] = tree.node_num_edges[nodes]
-            key, k_ask = jax.random.split(key)
-            u, spent = _timed(_propose, jax.random.split(k_ask, bucket), points, values, count, omega=omega)
-            compile_s += spent
-            u = np.asarray(u)[:m]
-            u = np.where(used[depth], u, 0.0)
-            kappa = (lo[depth] + u * width[depth]).astype(np.float32)
-            fill = np.concatenate([nodes, np.full(bucket - m, nodes[0])])
-            batch_states = states.gather(fill)
-            padded_depth = np.concatenate([depth, np.full(bucket - m, depth[0])]).astype(np.int32)
-            padded_kappa = np.concatenate([kappa, np.repeat(kappa[:1], bucket - m, axis=0)])
-            out, spent = _timed(evaluate, batch_states, padded_depth, padded_kappa)
-            compile_s += spent
-            out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
-            reward = out.reward.astype(np.float64)
-            feasible, goal = out.feasible, out.goal
-            edges = tree.add_edges(nodes, kappa, reward, feasible, goal)
-            num_infeasible += int(np.sum(~feasible))
-            grow = feasible & ~goal
-            if grow.any():
-                children = tree.add_children(edges[grow])
-                states.put(children, jax.tree.map(lambda a: a[grow], out.state))
-            for j, i in enumerate(expand):
-                paths[i] = paths[i] + [int(edges[j])]
-                reached_goal |= bool(goal[j])
-        for i in range(k):
-            tree.add_virtual(paths[i], -1)
-            value = tree.backup(paths[i], returns.get(i, 0.0), problem.discount, cfg.backup)
-            if paths[i] and value > best_return:
-                best_return, best_path = value, paths[i]
-            history[done + i] = best_return
-        done += k
-    wall = time.perf_counter() - t0 - compile_s
-    feasible_plan = [e for e in best_path if tree.edge_feasible[e]]
-    status = "goal" if reached_goal else ("feasible" if feasible_plan else "no feasible κ")
-    return SearchResult(
-        best_plan=[tree.edge_kappa[e].copy() for e in feasible_plan], best_return=float(best_return),
-        history=history, status=status, num_simulations=budget, num_infeasible=num_infeasible,
-        wall_s=wall, compile_s=compile_s, tree=tree,
-    )
+    check(problem)
+    return _Search(problem, seed, cfg).run(budget)

@@ -57,7 +57,7 @@ def test_run_writes_results_plot_and_summary(tmp_path):
         (('name = "rastrigin"', 'name = "sphere"'), "objective.name: unknown objective 'sphere'"),
         (("options = { omega = 0.0 }", "options = { omega = 3.0 }"), "methods[1].options: VOO: omega must be"),
         (('method = "cmaes"', 'method = "bfgs"'), "methods[2].method: unknown 'bfgs'"),
-        (('kind = "blackbox"', 'kind = "poker"'), "kind: must be one of 'blackbox'"),
+        (('kind = "blackbox"', 'kind = "poker"'), "kind: must be one of 'blackbox', 'planning'"),
     ],
 )
 def test_a_malformed_config_exits_with_one_line_naming_the_key(tmp_path, edit, message):
@@ -80,3 +80,53 @@ def test_bad_override_and_missing_file(tmp_path):
     (tmp_path / "broken.toml").write_text("budget = [")
     proc = gtamp("run", str(tmp_path / "broken.toml"), cwd=tmp_path)
     assert proc.returncode == 2 and "not valid TOML" in proc.stderr
+
+
+PLANNING = """
+kind = "planning"
+name = "tiny-plan"
+budget = 40
+seeds = 2
+output_dir = "{out}"
+save_trees = true
+
+[problem]
+domain = "synthetic"
+objective = "griewank"
+dim = 3
+horizon = 3
+
+[[methods]]
+label = "voot"
+options = {{ batch = 4 }}
+
+[[methods]]
+label = "pw-uct"
+options = {{ proposer = "uniform", widening = "seed", c = 0.1 }}
+"""
+
+
+def test_planning_run_writes_results_trees_and_summary(tmp_path):
+    cfg = tmp_path / "plan.toml"
+    cfg.write_text(PLANNING.format(out=tmp_path / "results"))
+    proc = gtamp("run", str(cfg), "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "| voot | 2 |" in proc.stdout and "| pw-uct | 2 |" in proc.stdout
+    out = tmp_path / "results/tiny-plan"
+    rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert len(rows) == 4 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
+    assert (out / "best_return.png").stat().st_size > 1000
+    assert sorted(p.name for p in (out / "trees").iterdir()) == [
+        "pw-uct-seed0.npz", "pw-uct-seed1.npz", "voot-seed0.npz", "voot-seed1.npz"]
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('proposer = "uniform"', 'proposer = "cma"'), "methods[1].options: VOOT: proposer must be"),
+    (("dim = 3", "dim = 7"), "problem: Synthetic: no threshold for griewank-7"),
+    (("{{ batch = 4 }}", "{{ bacth = 4 }}"), "methods[0].options:"),
+])
+def test_a_malformed_planning_config_names_the_key(tmp_path, edit, message):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(PLANNING.replace(*edit).format(out=tmp_path))
+    proc = gtamp("run", str(cfg), cwd=tmp_path)
+    assert proc.returncode == 2 and message in proc.stderr, proc.stderr

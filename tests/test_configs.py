@@ -5,11 +5,16 @@ import pytest
 
 from experiments.blackbox import BlackboxConfig
 from experiments.config import from_dict, read
+from experiments.planning import PlanningConfig
 
-CONFIGS = sorted((Path(__file__).parent.parent / "configs" / "blackbox").glob("*.toml"))
+ROOT = Path(__file__).parent.parent / "configs"
+CONFIGS = sorted(ROOT.glob("*/*.toml"))
+SCHEMAS = {"blackbox": BlackboxConfig, "planning": PlanningConfig}
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
-def test_shipped_blackbox_configs_validate(path):
-    cfg = from_dict(BlackboxConfig, read(path))
+@pytest.mark.parametrize("path", CONFIGS, ids=[f"{p.parent.name}/{p.stem}" for p in CONFIGS])
+def test_shipped_configs_validate(path):
+    raw = read(path)
+    assert raw["kind"] == path.parent.name
+    cfg = from_dict(SCHEMAS[raw["kind"]], raw)
     assert cfg.methods and cfg.budget >= 1

@@ -40,15 +40,25 @@ def test_select_tries_unvisited_edges_first_then_ucb():
 
 
 def test_virtual_loss_spreads_a_batch_of_selections():
-    tree, edges = bandit([1.0, 0.9, 0.8])
-    picked = []
-    for _ in range(3):
-        e = tree.select(ROOT_INDEX, c=0.0, virtual_loss=1.0)
-        tree.add_virtual([e])
-        picked.append(e)
-    assert sorted(picked) == sorted(edges.tolist())
-    tree.add_virtual(picked, -1)
-    assert np.all(tree.edge_virtual == 0)
+    tree, edges = bandit([1.0, 0.9, 0.1])
+    # j-th pass through an edge of one visit scores Q − j/(1 + j): 1, .5, .33 | .9, .4, .23 | .1, ...
+    picked = tree.select_many(ROOT_INDEX, 4, c=0.0, virtual_loss=1.0)
+    assert sorted(picked.tolist()) == sorted([edges[0], edges[0], edges[1], edges[1]])
+    assert tree.select_many(ROOT_INDEX, 4, c=0.0, virtual_loss=0.0).tolist() == [edges[0]] * 4
+    assert tree.select_many(ROOT_INDEX, 1, c=0.0, virtual_loss=1.0).tolist() == [tree.select(ROOT_INDEX, 0.0)]
+
+
+def test_save_and_load_keep_every_field(tmp_path):
+    tree, edges = bandit([0.5, 1.5, -1.0])
+    tree.add_children(edges[:2])
+    tree.save(tmp_path / "t.npz", note=np.arange(3))
+    back, extra = Tree.load(tmp_path / "t.npz")
+    for name in Tree._NODE_FIELDS:
+        np.testing.assert_array_equal(getattr(back, name)[: back.num_nodes], getattr(tree, name)[: tree.num_nodes])
+    for name in Tree._EDGE_FIELDS:
+        np.testing.assert_array_equal(getattr(back, name)[: back.num_edges], getattr(tree, name)[: tree.num_edges])
+    np.testing.assert_array_equal(extra["note"], np.arange(3))
+    assert not list(tmp_path.glob(".*tmp*"))
 
 
 @pytest.mark.parametrize("rule", ["mean", "max"])

@@ -1,13 +1,15 @@
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from envs.synthetic import Synthetic
-from gtamp_jax import Box, voot
-from gtamp_jax.problem import Transition
-from gtamp_jax.tree import NO_CHILD, NO_PARENT
+from gtamp_jax import Box, proposers, voot
+from gtamp_jax.problem import Transition, padded
+from gtamp_jax.rollout import rollout
+from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,6 +30,129 @@ class Walls:
         return Transition(state, jnp.float32(-1.0), jnp.bool_(False), jnp.bool_(False))
 
 
+@dataclasses.dataclass(frozen=True)
+class TwoStep:
+    """Depth 0 wants κ near `A`, depth 1 wants κ near `1 − κ_0`: reward `1 − ‖κ − target‖²`, the best
+    plan (A, 1 − A) returns 2. κ farther than 0.6 from its target is infeasible."""
+
+    horizon: int = 2
+    discount: float = 1.0
+    kappa_dim: int = 2
+
+    def space(self, depth):
+        return Box([0.0, 0.0], [1.0, 1.0])
+
+    def init_state(self):
+        return jnp.zeros(2, jnp.float32)
+
+    def step(self, state, depth, kappa):
+        target = jnp.where(depth == 0, jnp.array([0.3, 0.8]), 1.0 - state)
+        sq = jnp.sum((kappa - target) ** 2)
+        feasible = sq <= 0.36
+        return Transition(jnp.where(feasible, kappa, state), (1.0 - sq).astype(jnp.float32), feasible, feasible & (depth == 1))
+
+
+@dataclasses.dataclass(frozen=True)
+class Ones:
+    """Every κ is feasible and earns 1; the horizon ends it."""
+
+    horizon: int = 6
+    discount: float = 0.9
+    kappa_dim: int = 1
+
+    def space(self, depth):
+        return Box([0.0], [1.0])
+
+    def init_state(self):
+        return jnp.zeros((), jnp.int32)
+
+    def step(self, state, depth, kappa):
+        return Transition(state + 1, jnp.float32(1.0), jnp.bool_(True), depth + 1 >= self.horizon)
+
+
+def sequential(problem, budget, seed, cfg):
+    """Algorithm 2 as a plain recursion over the same tree type, proposer and key schedule."""
+    geometry = padded(problem)
+    proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam)
+    tree = Tree(problem.kappa_dim)
+    tree.add_root()
+    states = {0: problem.init_state()}
+    key = jax.random.key(seed)
+
+    def widens(node):
+        n = tree.node_num_edges[node]
+        edges = tree.node_edges[node, :n]
+        if n == 0 or not tree.edge_feasible[edges].any():
+            return True
+        if n >= cfg.max_width:
+            return False
+        if cfg.widening == "seed":
+            return n <= cfg.delta * tree.node_visits[node]
+        if not tree.edge_feasible[edges[-1]]:
+            return True
+        if tree.node_reevals[node] < cfg.w * cfg.decay ** tree.node_depth[node]:
+            tree.node_reevals[node] += 1
+            return False
+        tree.node_reevals[node] = 0
+        return True
+
+    def simulate(node, fresh):
+        nonlocal key
+        depth = int(tree.node_depth[node])
+        if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
+            return []
+        if widens(node):
+            key, sub = jax.random.split(key)
+            u, _ = proposer.propose(sub, tree, np.array([node]), np.array([depth]))
+            kappa = geometry.from_unit(np.array([depth]), np.clip(u, 0, 1))
+            out = problem.step(states[node], jnp.int32(depth), jnp.asarray(kappa[0]))
+            feasible, goal = bool(out.feasible), bool(out.goal)
+            edge = int(tree.add_edges([node], kappa, [float(out.reward)], [feasible], [goal])[0])
+            proposer.added(np.array([node]), np.array([edge]))
+            if feasible and not goal:
+                child = int(tree.add_children([edge])[0])
+                states[child] = out.state
+                return [edge] + simulate(child, True)
+            return [edge]
+        edge = tree.select(node, cfg.c)
+        child = int(tree.edge_child[edge])
+        return [edge] if child == NO_CHILD else [edge] + simulate(child, False)
+
+    for _ in range(budget):
+        tree.backup(simulate(0, False), 0.0, problem.discount, cfg.backup)
+    return tree
+
+
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"expansion": "chain", "widening": "seed"},
+    {"widening": "seed", "c": 0.5, "backup": "mean"},
+    {"proposer": "doo", "expansion": "chain", "w": 2.0},
+    {"proposer": "randdoo", "c": 0.2},
+    {"proposer": "uniform", "widening": "seed", "c": 0.1},
+])
+def test_batch_of_one_is_the_sequential_algorithm(overrides):
+    p = Synthetic("griewank", 3, horizon=3)
+    cfg = dataclasses.replace(voot.VOOTConfig(batch=1), **overrides)
+    res = voot.search(p, 80, seed=4, config=cfg)
+    ref = sequential(p, 80, 4, cfg)
+    t = res.tree
+    assert (t.num_nodes, t.num_edges) == (ref.num_nodes, ref.num_edges)
+    np.testing.assert_allclose(t.edge_kappa[: t.num_edges], ref.edge_kappa[: ref.num_edges], rtol=1e-6)
+    np.testing.assert_array_equal(t.edge_node[: t.num_edges], ref.edge_node[: ref.num_edges])
+    np.testing.assert_array_equal(t.edge_visits[: t.num_edges], ref.edge_visits[: ref.num_edges])
+    np.testing.assert_allclose(t.edge_q[: t.num_edges], ref.edge_q[: ref.num_edges], rtol=1e-5)
+
+
+@pytest.mark.parametrize("proposer", ["voo", "doo", "randdoo"])
+def test_finds_the_two_depth_optimum(proposer):
+    res = voot.search(TwoStep(), 1000, seed=0, proposer=proposer, expansion="chain", c=0.3)
+    assert res.status == "goal" and res.best_return > 1.95  # within 0.22 of the optimum at each depth
+    k0, k1 = res.best_plan
+    np.testing.assert_allclose(k0, [0.3, 0.8], atol=0.22)
+    np.testing.assert_allclose(k1, 1.0 - k0, atol=0.22)
+
+
 def test_reaches_feasible_kappa_where_uniform_widening_does_not():
     p = Synthetic("griewank", 10, horizon=2)
     res = voot.search(p, 400, seed=0)
@@ -37,23 +162,36 @@ def test_reaches_feasible_kappa_where_uniform_widening_does_not():
     assert np.all(np.diff(res.history) >= 0)
 
 
-def test_infeasible_edges_never_recurse_and_widening_is_bounded():
-    cfg = voot.VOOTConfig(delta=0.5)
+@pytest.mark.parametrize("expansion", ["chain", "single"])
+def test_infeasible_edges_never_recurse_and_widening_is_bounded(expansion):
+    cfg = voot.VOOTConfig(widening="seed", delta=0.5, expansion=expansion, batch=4)
     res = voot.search(Synthetic("rastrigin", 3, horizon=4), 300, seed=1, config=cfg)
     t = res.tree
     edges = np.arange(t.num_edges)
     assert np.all(t.edge_child[edges[~t.edge_feasible[edges]]] == NO_CHILD)
     parents = t.node_parent_edge[1 : t.num_nodes]
     assert np.all(parents != NO_PARENT) and np.all(t.edge_feasible[parents])
-    nodes = np.arange(t.num_nodes)
-    assert np.all(t.node_num_edges[nodes] <= np.maximum(1, cfg.delta * t.node_visits[nodes] + 1))
-    assert res.num_infeasible == int(np.sum(~t.edge_feasible[edges]))
+    for node in range(t.num_nodes):  # a node of only infeasible κ widens freely; after its first feasible one,
+        kinds = t.edge_feasible[t.node_edges[node, : t.node_num_edges[node]]]  # |A| ≤ δ·N (+ lanes in flight)
+        if kinds.any():
+            assert len(kinds) - np.argmax(kinds) - 1 <= cfg.delta * t.node_visits[node] + cfg.batch
+    assert res.num_infeasible == int(np.sum(~t.edge_feasible[edges])) and res.num_evaluations == t.num_edges
+
+
+def test_reevaluation_widening_samples_anew_when_the_newest_kappa_is_spent():
+    res = voot.search(Ones(), 200, seed=0, expansion="chain", widening="reevaluate", w=3.0, decay=0.5)
+    t = res.tree
+    assert t.node_visits[0] == 200 and t.node_num_edges[0] == 50  # one new κ, then 3 re-evaluations
+    depth_one = t.node_depth[: t.num_nodes] == 1
+    assert np.all(t.node_reevals[: t.num_nodes][depth_one] <= 2)  # 3·0.5 = 1.5 re-evaluations per κ
+    visits, edges = t.node_visits[: t.num_nodes][depth_one], t.node_num_edges[: t.num_nodes][depth_one]
+    np.testing.assert_array_equal(edges, -(-visits // 3))
 
 
 def test_same_seed_same_search():
     p = Synthetic("griewank", 3, horizon=3)
-    a = voot.search(p, 150, seed=3)
-    b = voot.search(p, 150, seed=3)
+    a = voot.search(p, 150, seed=3, batch=4)
+    b = voot.search(p, 150, seed=3, batch=4)
     np.testing.assert_array_equal(a.history, b.history)
     np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
 
@@ -64,20 +202,84 @@ def test_batched_search_spends_the_budget():
     assert res.best_return > 90.0  # at least one feasible κ (bonus 100, Griewank-3 ≥ −2)
 
 
+def test_rollout_returns_the_discounted_rewards_to_the_horizon():
+    p = Ones()
+    geometry = padded(p)
+    states = jnp.zeros(3, jnp.int32)
+    values = rollout(p, 4, geometry, jax.random.split(jax.random.key(0), 3), states, jnp.array([0, 3, 5], jnp.int32))
+    gamma = p.discount
+    want = [sum(gamma**i for i in range(4)), sum(gamma**i for i in range(3)), 1.0]  # steps left: 4 of 6, 3, 1
+    np.testing.assert_allclose(values, want, rtol=1e-6)
+
+
+def test_rollout_values_leaves_at_the_depth_limit():
+    res = voot.search(Ones(), 20, seed=0, expansion="chain", max_depth=2, rollout=10)
+    assert res.num_rollout_steps == 20 * 4  # every simulation reaches depth 2 and rolls out the 4 steps left
+    g = Ones().discount
+    np.testing.assert_allclose(res.tree.edge_q[0], 1 + g + g**2 * sum(g**i for i in range(4)), rtol=1e-6)
+    assert len(res.best_plan) == 2  # roll-out κ never enter the plan
+
+
+def test_root_switching_commits_to_the_best_child():
+    p = Synthetic("rastrigin", 3, horizon=4)
+    res = voot.search(p, 300, seed=0, n_switch=2)
+    t = res.tree
+    assert res.root_switches and len(res.best_plan) >= len(res.root_switches)
+    first = int(t.node_edges[0, np.argmax(t.edge_q[t.node_edges[0, : t.node_num_edges[0]]])])
+    np.testing.assert_array_equal(res.best_plan[0], t.edge_kappa[first])
+
+
 def test_all_infeasible_gives_an_empty_plan_not_an_exception():
     res = voot.search(Walls(), 20, seed=0)
     assert res.status == "no feasible κ" and res.best_plan == [] and res.num_infeasible > 0
 
 
+def test_saved_search_loads_back(tmp_path):
+    res = voot.search(Synthetic("griewank", 3, horizon=3), 50, seed=0)
+    res.save(tmp_path / "tree.npz")
+    tree, extra = Tree.load(tmp_path / "tree.npz")
+    assert (tree.num_nodes, tree.num_edges) == (res.tree.num_nodes, res.tree.num_edges)
+    np.testing.assert_array_equal(tree.edge_q[: tree.num_edges], res.tree.edge_q[: res.tree.num_edges])
+    np.testing.assert_array_equal(extra["state_0"], res.states.depth)
+    np.testing.assert_array_equal(extra["best_plan"], np.asarray(res.best_plan).reshape(-1, 3))
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [({"budget": 0}, "budget must be"), ({"batch": 0}, "batch must be"), ({"delta": 0.0}, "delta must be"),
-     ({"proposer": "doo"}, "proposer must be")],
+     ({"proposer": "cma"}, "proposer must be"), ({"expansion": "all"}, "expansion must be"),
+     ({"rollout": -1}, "rollout must be")],
 )
-def test_bad_input(kwargs, match):
+def test_bad_settings(kwargs, match):
     args = {"budget": 10, **kwargs}
     budget = args.pop("budget")
     with pytest.raises(ValueError, match=match):
         voot.search(Synthetic("griewank", 3), budget, **args)
+
+
+@dataclasses.dataclass(frozen=True)
+class Broken(Walls):
+    fault: str = "reward"
+
+    def step(self, state, depth, kappa):
+        reward, feasible, new = jnp.float32(0.0), jnp.bool_(True), state
+        if self.fault == "reward":
+            reward = jnp.zeros(3)
+        elif self.fault == "feasible":
+            feasible = jnp.float32(1.0)
+        elif self.fault == "state":
+            new = jnp.zeros(2)
+        elif self.fault == "tuple":
+            return state, reward, feasible, feasible
+        return Transition(new, reward, feasible, jnp.bool_(False))
+
+
+@pytest.mark.parametrize("fault, match", [
+    ("reward", r"Transition.reward must be a floating scalar"), ("feasible", r"Transition.feasible must be a bool"),
+    ("state", r"Transition.state is float32\[2\]"), ("tuple", "must return a Transition"),
+])
+def test_a_problem_with_wrong_shapes_fails_naming_the_field(fault, match):
+    with pytest.raises(ValueError, match=match):
+        voot.search(Broken(fault=fault), 10)
     with pytest.raises(ValueError, match="discount must be"):
         voot.search(dataclasses.replace(Walls(), discount=-0.1), 10)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -14,7 +15,18 @@ from gtamp_jax.optimizers import partition
 from gtamp_jax.optimizers.partition import LEAF, PartitionOptimizer, PartitionState
 from gtamp_jax.spaces import Box
 
-__all__ = ["DOO"]
+__all__ = ["DOO", "doo_step"]
+
+
+def doo_step(s: PartitionState, weights: jax.Array, lam: float, diameter: jax.Array) -> PartitionState:
+    """Split the leaf with the largest Lipschitz bound under the metric `weights [d]`."""
+    leaf = s.status == LEAF
+    finite = leaf & jnp.isfinite(s.value)
+    top = jnp.max(jnp.where(finite, s.value, -jnp.inf))
+    bottom = jnp.min(jnp.where(finite, s.value, jnp.inf))
+    spread = jnp.where(top > bottom, top - bottom, 1.0)
+    bound = s.value + lam * spread * partition.half_diagonal(weights, s) / diameter
+    return partition.split(weights, s, jnp.argmax(jnp.where(leaf, bound, -jnp.inf)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,14 +42,7 @@ class DOO(PartitionOptimizer):
             raise ValueError(f"DOO: capacity must be an integer >= 3, got {self.capacity!r}")
 
     def step(self, s: PartitionState) -> PartitionState:
-        """Split the leaf with the largest Lipschitz bound."""
-        leaf = s.status == LEAF
-        finite = leaf & jnp.isfinite(s.value)
-        top = jnp.max(jnp.where(finite, s.value, -jnp.inf))
-        bottom = jnp.min(jnp.where(finite, s.value, jnp.inf))
-        spread = jnp.where(top > bottom, top - bottom, 1.0)
-        bound = s.value + self.lam * spread * partition.half_diagonal(self.space, s) / self.space.diameter
-        return partition.split(self.space, s, jnp.argmax(jnp.where(leaf, bound, -jnp.inf)))
+        return doo_step(s, jnp.asarray(self.space.weights, jnp.float32), self.lam, self.space.diameter)
 
     def max_steps(self, n: int) -> int:
         return n + 1

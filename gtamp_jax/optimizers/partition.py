@@ -45,18 +45,19 @@ def new_tree(space: Box, capacity: int) -> PartitionState:
     )
 
 
-def half_diagonal(space: Box, state: PartitionState) -> jax.Array:
-    """`[capacity]` distance from each cell's centre to its corners under the box metric."""
+def half_diagonal(weights: jax.Array, state: PartitionState) -> jax.Array:
+    """`[capacity]` distance from each cell's centre to its corners under the metric `weights [d]`."""
     width = state.hi - state.lo
-    return 0.5 * jnp.sqrt(jnp.sum(jnp.asarray(space.weights, jnp.float32) * width**2, -1))
+    return 0.5 * jnp.sqrt(jnp.sum(jnp.asarray(weights, jnp.float32) * width**2, -1))
 
 
-def split(space: Box, state: PartitionState, i: jax.Array) -> PartitionState:
-    """Replace cell `i` by its two halves along its widest dimension (no-op when the tree is full)."""
+def split(weights: jax.Array, state: PartitionState, i: jax.Array) -> PartitionState:
+    """Replace cell `i` by its two halves along its widest dimension under the metric `weights [d]`
+    (a dimension of weight 0 is never split); a no-op when the tree is full."""
     capacity = state.value.shape[0]
     fits = state.size + 2 <= capacity
     lo, hi = state.lo[i], state.hi[i]
-    j = jnp.argmax(jnp.asarray(space.weights, jnp.float32) * (hi - lo) ** 2)
+    j = jnp.argmax(jnp.asarray(weights, jnp.float32) * (hi - lo) ** 2)
     mid = 0.5 * (lo[j] + hi[j])
     a, b = state.size, state.size + 1
     idx = jnp.where(fits, jnp.stack([a, b]), capacity)
@@ -78,33 +79,38 @@ def grow(
     n: int,
     step: Callable[[PartitionState], PartitionState],
     max_steps: int,
+    weights: jax.Array | None = None,
+    count: jax.Array | None = None,
 ) -> tuple[jax.Array, PartitionState]:
     """Run `step` (one move of the tree algorithm) until `n` cells are pending; return their centres.
 
     Before any cell is evaluated the shallowest pending cell is split instead, so a first batch of
     `n` proposals is a regular grid. Should the tree be full, the missing proposals are uniform and
-    are not tracked.
+    are not tracked. `weights` is the metric of the splits (the space's by default); `count ≤ n`, a
+    traced number, asks for only the first `count` cells (the rest of the `n` rows are not tracked).
     """
+    weights = space.weights if weights is None else weights
+    count = n if count is None else count
 
     def pending(s: PartitionState) -> jax.Array:
         return jnp.sum(s.status == PENDING)
 
     def cond(carry):
         s, steps = carry
-        return (pending(s) < n) & (steps < max_steps) & (s.size + 2 <= s.value.shape[0])
+        return (pending(s) < count) & (steps < max_steps) & (s.size + 2 <= s.value.shape[0])
 
     def body(carry):
         s, steps = carry
         no_leaf = ~jnp.any(s.status == LEAF)
         shallowest = jnp.argmin(jnp.where(s.status == PENDING, s.depth, jnp.iinfo(jnp.int32).max))
-        s = jax.lax.cond(no_leaf, lambda t: split(space, t, shallowest), step, s)
+        s = jax.lax.cond(no_leaf, lambda t: split(weights, t, shallowest), step, s)
         return s, steps + 1
 
     state, _ = jax.lax.while_loop(cond, body, (state, jnp.zeros((), jnp.int32)))
     capacity = state.value.shape[0]
     order = jnp.where(state.status == PENDING, jnp.arange(capacity), capacity)
     slots = jnp.sort(order)[:n]
-    tracked = slots < capacity
+    tracked = (slots < capacity) & (jnp.arange(n) < count)
     safe = jnp.minimum(slots, capacity - 1)
     centres = 0.5 * (state.lo[safe] + state.hi[safe])
     x = jnp.where(tracked[:, None], centres, space.sample(key, n))

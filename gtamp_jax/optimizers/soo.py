@@ -33,7 +33,7 @@ class SOO(PartitionOptimizer):
         at_h = leaf & (s.depth == h)
         i = jnp.argmax(jnp.where(at_h, s.value, -jnp.inf))
         expand = jnp.any(at_h) & (s.value[i] >= s.sweep_best)
-        s = jax.lax.cond(expand, lambda t: partition.split(self.space, t, i), lambda t: t, s)
+        s = jax.lax.cond(expand, lambda t: partition.split(self.space.weights, t, i), lambda t: t, s)
         best = jnp.where(expand, s.value[i], s.sweep_best)
         h_max = jnp.minimum(
             jnp.floor(jnp.sqrt(s.num_evals.astype(jnp.float32))).astype(jnp.int32),

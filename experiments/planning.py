@@ -1,0 +1,123 @@
+"""Planning experiments: tree-search methods × seeds on one problem, written as JSONL + PNG + a table."""
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from tqdm import tqdm
+
+from envs.synthetic import Synthetic
+from experiments import plots, results
+from experiments.config import ConfigError
+from gtamp_jax import voot
+
+
+@dataclasses.dataclass(frozen=True)
+class ProblemConfig:
+    domain: Literal["synthetic"]
+    objective: str = "griewank"
+    dim: int = 10
+    horizon: int = 20
+    discount: float = 1.0
+
+    def validate(self, prefix: str) -> None:
+        try:
+            self.make()
+        except ValueError as err:
+            raise ConfigError(f"{prefix}: {err}") from None
+
+    def make(self):
+        return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    label: str
+    options: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def validate(self, prefix: str) -> None:
+        try:
+            self.config().validate()
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"{prefix}.options: {err}") from None
+
+    def config(self) -> voot.VOOTConfig:
+        return voot.VOOTConfig(**self.options)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanningConfig:
+    kind: Literal["planning"]
+    name: str
+    problem: ProblemConfig
+    methods: list[SearchConfig]
+    budget: int = 1000
+    seeds: int = 5
+    output_dir: str = "results"
+    save_trees: bool = False
+
+    def validate(self, prefix: str) -> None:
+        for key in ("budget", "seeds"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
+        if not self.methods:
+            raise ConfigError("methods: give at least one [[methods]] table")
+        labels = [m.label for m in self.methods]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"methods: labels must be distinct, got {labels}")
+        if not self.name or "/" in self.name:
+            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+
+
+def curve(history: np.ndarray, points: int = 200) -> tuple[list[int], list[float]]:
+    """The best-return curve at ≤ `points` simulation counts (1-based), for compact results files."""
+    at = np.unique(np.linspace(0, len(history) - 1, points).astype(int))
+    return (at + 1).tolist(), history[at].tolist()
+
+
+def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
+    """Run every method × seed, writing results as each finishes; returns the results folder."""
+    out = Path(cfg.output_dir) / cfg.name
+    problem = cfg.problem.make()
+    writer = results.Writer(out / "runs.jsonl")
+    jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
+    for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
+        started = time.time()
+        res = voot.search(problem, cfg.budget, seed=seed, config=m.config())
+        if cfg.save_trees:
+            res.save(out / "trees" / f"{m.label}-seed{seed}.npz")
+        at, hist = curve(res.history)
+        writer.append({
+            "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
+            "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
+            "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
+            "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
+            "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
+            "started_at": started, "versions": results.versions(),
+        })
+    rows = writer.rows
+    p = cfg.problem
+    plots.best_so_far(rows, out / "best_return.png", title=f"{p.objective}-{p.dim}, horizon {p.horizon}",
+                      xlabel="simulations", ylabel="best return so far")
+    print(summary_table(rows))
+    print(f"results: {out / 'runs.jsonl'}")
+    print(f"plot: {out / 'best_return.png'}")
+    return out
+
+
+def summary_table(rows: list[dict]) -> str:
+    """Markdown table: mean ± 95% CI of the best return, plan length and speed, per method."""
+    lines = ["| method | runs | best return (mean ± 95% CI) | plan length | simulations/s | compile s (once) |",
+             "|---|---|---|---|---|---|"]
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        mean, half = results.mean_ci([r["best_return"] for r in mine])
+        length = np.mean([r["plan_length"] for r in mine])
+        rate = np.sum([r["budget"] for r in mine]) / max(np.sum([r["wall_s"] for r in mine]), 1e-9)
+        comp = np.sum([r["compile_s"] for r in mine])
+        lines.append(f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {length:.1f} "
+                     f"| {rate:.0f} | {comp:.2f} |")
+    return "\n".join(lines)

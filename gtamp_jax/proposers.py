@@ -1,0 +1,218 @@
+"""Per-node κ proposers of the tree searches: VOO, uniform (PW-UCT), DOO and randomised DOO.
+
+Every proposer sees a node's own κ and their current Q values, on the unit cube of the node's
+operator (`gtamp_jax.problem.Padded`), and proposes one new κ per node for a batch of nodes in one
+jitted, vmapped call. Archives are padded to power-of-two widths and batches to power-of-two sizes,
+so a search compiles a handful of shapes, not one per node.
+"""
+from __future__ import annotations
+
+import functools
+import time
+from typing import Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gtamp_jax.optimizers import partition
+from gtamp_jax.optimizers.doo import doo_step
+from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState
+from gtamp_jax.problem import Padded
+from gtamp_jax.spaces import Box
+from gtamp_jax.tree import Tree
+from gtamp_jax.voo import VOO
+
+__all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "make", "bucket", "timed"]
+
+
+def bucket(n: int, least: int = 1) -> int:
+    """The power of two ≥ `max(n, least)`: padded sizes keep the number of compiled shapes small."""
+    return 1 << (max(n, least) - 1).bit_length()
+
+
+def timed(fn, *args, **kwargs):
+    """`fn(*args)` and the seconds it took if it had to compile, else 0."""
+    before = fn._cache_size()
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args, **kwargs))
+    return out, (time.perf_counter() - t0 if fn._cache_size() > before else 0.0)
+
+
+class Proposer(Protocol):
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
+        """Unit-cube κ `[len(nodes), kappa_dim]` for `nodes` (a node may repeat), and compile seconds."""
+
+    def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
+        """The κ last proposed for `nodes` became `edges`."""
+
+
+@functools.partial(jax.jit, static_argnames=("omega", "form", "lam"))
+def _voo_propose(keys: jax.Array, points: jax.Array, values: jax.Array, count: jax.Array,
+                 omega: float, form: str, lam: float) -> jax.Array:
+    """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
+    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), omega=omega, form=form, lam=lam,
+              capacity=points.shape[1], mc_samples=256)
+
+    def one(key, p, v, n):
+        return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
+
+    return jax.vmap(one)(keys, points, values, count)
+
+
+class VOOProposer:
+    """VOO at every node; stateless beyond the tree."""
+
+    def __init__(self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5):
+        self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
+
+    def propose(self, key, tree, nodes, depth):
+        m, kd = len(nodes), tree.kappa_dim
+        size = bucket(m)
+        table, mask = tree.edges_of(nodes)
+        wide = bucket(int(tree.node_num_edges[nodes].max()), 16)
+        table, mask = table[:, :wide], mask[:, :wide]
+        pad = np.where(mask, table, 0)
+        points = np.full((size, wide, kd), np.nan, np.float32)
+        values = np.full((size, wide), -np.inf, np.float32)
+        n = table.shape[1]
+        points[:m, :n] = np.where(mask[..., None], self.geometry.to_unit(depth[:, None], tree.edge_kappa[pad]), np.nan)
+        values[:m, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
+        count = np.zeros(size, np.int32)
+        count[:m] = tree.node_num_edges[nodes]
+        u, spent = timed(_voo_propose, jax.random.split(key, size), points, values, count,
+                         omega=self.omega, form=self.form, lam=self.lam)
+        return np.asarray(u)[:m], spent
+
+    def added(self, nodes, edges):
+        pass
+
+
+@functools.partial(jax.jit, static_argnames=("shape",))
+def _uniform(key: jax.Array, shape: tuple[int, int]) -> jax.Array:
+    return jax.random.uniform(key, shape)
+
+
+class UniformProposer:
+    """Uniform κ at every node, blind to the node's archive: the proposer of PW-UCT."""
+
+    def propose(self, key, tree, nodes, depth):
+        u, spent = timed(_uniform, key, (bucket(len(nodes)), tree.kappa_dim))
+        return np.asarray(u)[: len(nodes)], spent
+
+    def added(self, nodes, edges):
+        pass
+
+
+def _fresh(cells: int, kd: int) -> dict[str, np.ndarray]:
+    state = partition.new_tree(Box([0.0] * kd, [1.0] * kd), cells)
+    return {k: np.array(v) for k, v in state._asdict().items()} | {"edge": np.full(cells, -1, np.int64)}
+
+
+@functools.partial(jax.jit, static_argnames=("n", "lam", "randomized"))
+def _partition_propose(keys, state: PartitionState, count, weights, n: int, lam: float, randomized: bool):
+    """`count ≤ n` κ per node from its own partition tree: the centres (DOO) or uniform points
+    (randomised DOO) of its next cells; returns κ `[K, n, kd]`, the trees, and the asked cells `[K, n]`
+    (−1 where untracked)."""
+    unit = Box([0.0] * weights.shape[1], [1.0] * weights.shape[1])
+
+    def one(key, s, c, w):
+        k_full, k_cell = jax.random.split(key)
+        diameter = jnp.sqrt(jnp.sum(w))
+        x, s = partition.grow(unit, k_full, s, n, lambda t: doo_step(t, w, lam, diameter), n + 1, weights=w, count=c)
+        cells = s.value.shape[0]
+        slots = jnp.sort(jnp.where(s.status == ASKED, jnp.arange(cells), cells))[:n]
+        tracked = slots < cells
+        safe = jnp.minimum(slots, cells - 1)
+        inside = s.lo[safe] + jax.random.uniform(k_cell, x.shape) * (s.hi[safe] - s.lo[safe])
+        x = jnp.where(randomized & tracked[:, None], inside, x)
+        return x, s, jnp.where(tracked, slots, -1)
+
+    return jax.vmap(one)(keys, state, count, weights)
+
+
+class PartitionProposer:
+    """DOO (cell centres) or randomised DOO (uniform in the cell) with a binary partition tree per node.
+
+    A node's tree lives on the host between asks and grows in power-of-two capacities; its leaf
+    values are refreshed from the current Q of the κ evaluated in each cell before every ask. A node
+    asked several times in one batch asks for that many cells at once, as batched DOO does.
+    """
+
+    def __init__(self, geometry: Padded, lam: float, randomized: bool):
+        self.geometry, self.lam, self.randomized = geometry, float(lam), bool(randomized)
+        self.trees: dict[int, dict[str, np.ndarray]] = {}
+        self.asked: list[tuple[int, int]] = []
+
+    def _tree(self, node: int, kd: int, asks: int) -> dict[str, np.ndarray]:
+        t = self.trees.get(node)
+        if t is None:
+            t = self.trees[node] = _fresh(4, kd)
+        need = int(t["size"]) + 2 * asks + 2
+        if need > t["value"].shape[0]:
+            grown = _fresh(bucket(need), kd)
+            n = t["value"].shape[0]
+            for k, v in t.items():
+                if v.ndim:
+                    grown[k][:n] = v
+                else:
+                    grown[k] = v
+            t = self.trees[node] = grown
+        return t
+
+    def propose(self, key, tree, nodes, depth):
+        kd = tree.kappa_dim
+        unique, first, inverse, counts = np.unique(nodes, return_index=True, return_inverse=True, return_counts=True)
+        trees = [self._tree(int(node), kd, int(c)) for node, c in zip(unique, counts)]
+        cells = max(t["value"].shape[0] for t in trees)
+        size = bucket(len(unique))
+        trees += [trees[0]] * (size - len(unique))
+        batch = {k: np.stack([_padded(t[k], cells, k) for t in trees]) for k in trees[0]}
+        leaf = batch["status"] == LEAF
+        batch["value"] = np.where(leaf, tree.edge_q[np.maximum(batch["edge"], 0)], -np.inf).astype(np.float32)
+        state = PartitionState(**{k: batch[k] for k in PartitionState._fields})
+        count = np.concatenate([counts, np.zeros(size - len(unique), np.int64)]).astype(np.int32)
+        weights = self.geometry.weights[np.concatenate([depth[first], np.full(size - len(unique), depth[first[0]])])]
+        (x, new, slot), spent = timed(_partition_propose, jax.random.split(key, size), state, count, weights,
+                                      n=bucket(int(counts.max())), lam=self.lam, randomized=self.randomized)
+        x, slot = np.asarray(x), np.asarray(slot)
+        for i, node in enumerate(unique.tolist()):
+            t = self.trees[node]
+            n = t["value"].shape[0]
+            for k in PartitionState._fields:
+                v = np.array(getattr(new, k)[i])
+                t[k] = v[:n] if v.ndim else v
+        rank = np.zeros(len(nodes), np.int64)
+        seen: dict[int, int] = {}
+        for j, node in enumerate(nodes.tolist()):
+            rank[j] = seen.get(node, 0)
+            seen[node] = rank[j] + 1
+        self.asked = [(int(nodes[j]), int(slot[inverse[j], rank[j]])) for j in range(len(nodes))]
+        return x[inverse, rank], spent
+
+    def added(self, nodes, edges):
+        for (node, slot), edge in zip(self.asked, np.asarray(edges).tolist()):
+            if slot >= 0:
+                t = self.trees[node]
+                t["edge"][slot], t["status"][slot] = edge, LEAF
+                t["num_evals"] = t["num_evals"] + 1
+        self.asked = []
+
+
+def _padded(a: np.ndarray, cells: int, name: str) -> np.ndarray:
+    if a.ndim == 0 or a.shape[0] == cells:
+        return a
+    fill = {"value": -np.inf, "edge": -1}.get(name, 0)
+    out = np.full((cells, *a.shape[1:]), fill, a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+def make(name: str, geometry: Padded, omega: float, form: str, lam: float) -> Proposer:
+    if name == "voo":
+        return VOOProposer(geometry, omega, form, lam)
+    if name == "uniform":
+        return UniformProposer()
+    if name in ("doo", "randdoo"):
+        return PartitionProposer(geometry, lam, randomized=name == "randdoo")
+    raise ValueError(f"proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {name!r}")
