@@ -84,6 +84,11 @@ class Synthetic:
     def space(self, depth: int) -> Box:
         return objectives.get(self.objective, self.dim).space
 
+    def heuristic(self, states: SyntheticState, depth: np.ndarray) -> np.ndarray:
+        """Admissible ĥ for sequence search: the best reward, value maximum + bonus, at every depth left."""
+        best = objectives.get(self.objective, self.dim).maximum + self.bonus
+        return best * (self.horizon - np.asarray(depth, np.float64))
+
     def init_state(self) -> SyntheticState:
         return SyntheticState(depth=jnp.zeros((), jnp.int32))
 

@@ -12,7 +12,7 @@ from tqdm import tqdm
 from envs.synthetic import Synthetic
 from experiments import plots, results
 from experiments.config import ConfigError
-from gtamp_jax import voot
+from gtamp_jax import sequence_search, voot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,7 +35,10 @@ class ProblemConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
+    """`planner`: "voot" (options of `VOOTConfig`) or "sequence" (options of `SequenceConfig`)."""
+
     label: str
+    planner: Literal["voot", "sequence"] = "voot"
     options: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def validate(self, prefix: str) -> None:
@@ -44,8 +47,13 @@ class SearchConfig:
         except (ValueError, TypeError) as err:
             raise ConfigError(f"{prefix}.options: {err}") from None
 
-    def config(self) -> voot.VOOTConfig:
-        return voot.VOOTConfig(**self.options)
+    def config(self) -> voot.VOOTConfig | sequence_search.SequenceConfig:
+        schema = voot.VOOTConfig if self.planner == "voot" else sequence_search.SequenceConfig
+        return schema(**self.options)
+
+    def search(self, problem, budget: int, seed: int) -> voot.SearchResult:
+        planner = voot if self.planner == "voot" else sequence_search
+        return planner.search(problem, budget, seed=seed, config=self.config())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +62,7 @@ class PlanningConfig:
     name: str
     problem: ProblemConfig
     methods: list[SearchConfig]
-    budget: int = 1000
+    budget: int = 1000  # simulations for VOOT, evaluations for sequence search
     seeds: int = 5
     output_dir: str = "results"
     save_trees: bool = False
@@ -86,7 +94,7 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
         started = time.time()
-        res = voot.search(problem, cfg.budget, seed=seed, config=m.config())
+        res = m.search(problem, cfg.budget, seed=seed)
         if cfg.save_trees:
             res.save(out / "trees" / f"{m.label}-seed{seed}.npz")
         at, hist = curve(res.history)

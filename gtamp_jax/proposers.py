@@ -8,13 +8,13 @@ so a search compiles a handful of shapes, not one per node.
 from __future__ import annotations
 
 import functools
-import time
 from typing import Protocol
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gtamp_jax.batching import bucket, timed
 from gtamp_jax.optimizers import partition
 from gtamp_jax.optimizers.doo import doo_step
 from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState
@@ -23,20 +23,7 @@ from gtamp_jax.spaces import Box
 from gtamp_jax.tree import Tree
 from gtamp_jax.voo import VOO
 
-__all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "make", "bucket", "timed"]
-
-
-def bucket(n: int, least: int = 1) -> int:
-    """The power of two ≥ `max(n, least)`: padded sizes keep the number of compiled shapes small."""
-    return 1 << (max(n, least) - 1).bit_length()
-
-
-def timed(fn, *args, **kwargs):
-    """`fn(*args)` and the seconds it took if it had to compile, else 0."""
-    before = fn._cache_size()
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args, **kwargs))
-    return out, (time.perf_counter() - t0 if fn._cache_size() > before else 0.0)
+__all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "make"]
 
 
 class Proposer(Protocol):

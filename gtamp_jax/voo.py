@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gtamp_jax.cells import cell_radii
 from gtamp_jax.spaces import Box
 
 __all__ = ["VOO", "VOOState", "cell_radii"]
@@ -45,23 +46,6 @@ def best_index(key: jax.Array, values: jax.Array, valid: jax.Array) -> jax.Array
     top = jnp.max(masked)
     ties = valid & (masked == top)
     return jnp.argmax(jnp.where(ties, jax.random.uniform(key, values.shape), -1.0))
-
-
-def cell_radii(key: jax.Array, space: Box, points: jax.Array, valid: jax.Array, num_samples: int) -> jax.Array:
-    """Monte-Carlo estimate `[capacity]` of each Voronoi cell's largest distance to its generator.
-
-    `num_samples` uniform points are assigned to their nearest valid generator; a cell's radius is the
-    farthest sample it received (0 for a cell no sample hit). An underestimate that tightens with
-    `num_samples`, valid in any dimension and any metric of `space`.
-    """
-    mid = jnp.asarray((space.lo + space.hi) / 2, points.dtype)
-    u = space.sample(key, num_samples)
-    sq = space.pairwise_sq_distance(u - mid, jnp.where(valid[:, None], points - mid, 0.0))
-    sq = jnp.where(valid[None, :], sq, jnp.inf)
-    nearest = jnp.argmin(sq, axis=1)
-    dist = jnp.sqrt(jnp.min(sq, axis=1))
-    radii = jax.ops.segment_max(dist, nearest, num_segments=points.shape[0])
-    return jnp.where(valid, jnp.maximum(radii, 0.0), 0.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,12 +163,12 @@ class VOO:
             generator = best_index(k_pick, score, valid)
         else:
             generator = best_index(k_pick, state.values, valid)
-        in_cell = self._sample_in_cell(k_cell, state.points, valid, state.points[generator], n)
+        in_cell = self.sample_in_cell(k_cell, state.points, valid, state.points[generator], n)
         uniform = self.space.sample(k_uniform, n)
         use_uniform = (jax.random.uniform(k_mix, (n,)) < state.omega) | (state.count == 0)
         return jnp.where(use_uniform[:, None], uniform, in_cell)
 
-    def _sample_in_cell(self, key: jax.Array, points: jax.Array, valid: jax.Array, b: jax.Array, n: int) -> jax.Array:
+    def sample_in_cell(self, key: jax.Array, points: jax.Array, valid: jax.Array, b: jax.Array, n: int) -> jax.Array:
         """`n` independent points `[n, d]` in the Voronoi cell of `b`.
 
         Each proposal follows the reference's rejection chain: one draw at shrink level 1, 2, … and

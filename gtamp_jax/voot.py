@@ -19,6 +19,7 @@ import jax
 import numpy as np
 
 from gtamp_jax import proposers
+from gtamp_jax.batching import StateTable, bucket, evaluator, pad, timed
 from gtamp_jax.problem import Padded, Problem, check, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
@@ -112,6 +113,11 @@ class SearchResult:
     compile_s: float
     tree: Tree
     states: Any  # the node states, one row per tree node
+    skeleton: int = 0  # which skeleton the best plan belongs to (sequence search)
+    certificate: float | None = None  # open bound − best complete return when the search proved it
+    pruned: list[dict] = dataclasses.field(default_factory=list)  # skeletons pruned: when and why
+    evaluations_per_skeleton: list[int] = dataclasses.field(default_factory=list)
+    evaluations: np.ndarray | None = None  # [simulations] evaluations spent after each simulation's batch
 
     def save(self, path) -> None:
         """The tree, its node states and the plan as one `.npz`, for learning from search."""
@@ -119,44 +125,6 @@ class SearchResult:
         extra["best_plan"] = np.asarray(self.best_plan, np.float32).reshape(len(self.best_plan), self.tree.kappa_dim)
         extra["best_return"] = np.asarray(self.best_return)
         self.tree.save(path, **extra)
-
-
-_EVALUATORS: dict = {}
-
-
-def _evaluator(problem: Problem):
-    """`jit(vmap(problem.step))`, kept per problem so that repeated searches compile once."""
-    try:
-        return _EVALUATORS.setdefault(problem, jax.jit(jax.vmap(problem.step)))
-    except TypeError:  # an unhashable problem gets a fresh one
-        return jax.jit(jax.vmap(problem.step))
-
-
-class _StateTable:
-    """Node states as one pytree of NumPy arrays `[capacity, ...]` indexed by node id, doubling when full."""
-
-    def __init__(self, root_state: Any, capacity: int = 256):
-        self.rows = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], capacity, axis=0), root_state)
-
-    def gather(self, nodes: np.ndarray) -> Any:
-        return jax.tree.map(lambda a: a[nodes], self.rows)
-
-    def put(self, nodes: np.ndarray, states: Any) -> None:
-        need = int(nodes.max()) + 1
-        size = jax.tree.leaves(self.rows)[0].shape[0]
-        if need > size:
-            grow = max(2 * size, need)
-            self.rows = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[:1], grow - size, axis=0)]), self.rows)
-        for table, value in zip(jax.tree.leaves(self.rows), jax.tree.leaves(states)):
-            table[nodes] = value
-
-    def used(self, n: int) -> Any:
-        return jax.tree.map(lambda a: a[:n].copy(), self.rows)
-
-
-def _pad(a: np.ndarray, size: int) -> np.ndarray:
-    """`a [m, ...]` padded to `[size, ...]` by repeating its first row."""
-    return a if a.shape[0] == size else np.concatenate([a, np.repeat(a[:1], size - a.shape[0], axis=0)])
 
 
 class _Search:
@@ -168,10 +136,10 @@ class _Search:
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
         self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam)
-        self.evaluate = _evaluator(problem)
+        self.evaluate = evaluator(problem)
         self.tree = Tree(problem.kappa_dim)
         self.tree.add_root()
-        self.states = _StateTable(problem.init_state())
+        self.states = StateTable(problem.init_state())
         self.key = jax.random.key(seed)
         self.compile_s = 0.0
         self.num_infeasible = self.num_rollout_steps = 0
@@ -234,14 +202,14 @@ class _Search:
         (`NO_CHILD` where infeasible or a goal)."""
         t = self.tree
         m = len(nodes)
-        size = proposers.bucket(m)
+        size = bucket(m)
         depth = t.node_depth[nodes]
         self.key, k_ask = jax.random.split(self.key)
         u, spent = self.proposer.propose(k_ask, t, nodes, depth)
         self.compile_s += spent
         kappa = self.geometry.from_unit(depth, np.clip(u, 0.0, 1.0))
-        out, spent = proposers.timed(self.evaluate, self.states.gather(_pad(nodes, size)),
-                                     _pad(depth, size).astype(np.int32), _pad(kappa, size))
+        out, spent = timed(self.evaluate, self.states.gather(pad(nodes, size)),
+                                     pad(depth, size).astype(np.int32), pad(kappa, size))
         self.compile_s += spent
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
@@ -260,12 +228,12 @@ class _Search:
         """Roll-out returns `[m]` from `nodes` at the depth limit (zeros without roll-outs)."""
         if not self.cfg.rollout or len(nodes) == 0:
             return np.zeros(len(nodes))
-        size = proposers.bucket(len(nodes))
+        size = bucket(len(nodes))
         self.key, k_roll = jax.random.split(self.key)
         depth = self.tree.node_depth[nodes].astype(np.int32)
-        values, spent = proposers.timed(rollout, self.problem, self.cfg.rollout, self.geometry,
-                                        jax.random.split(k_roll, size), self.states.gather(_pad(nodes, size)),
-                                        _pad(depth, size))
+        values, spent = timed(rollout, self.problem, self.cfg.rollout, self.geometry,
+                                        jax.random.split(k_roll, size), self.states.gather(pad(nodes, size)),
+                                        pad(depth, size))
         self.compile_s += spent
         self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.rollout, self.horizon - depth)))
         return np.asarray(values, np.float64)[: len(nodes)]
@@ -309,6 +277,7 @@ class _Search:
     def run(self, budget: int) -> SearchResult:
         t, cfg = self.tree, self.cfg
         history = np.full(budget, -np.inf)
+        spent = np.zeros(budget, np.int64)
         best_return, best_path = -np.inf, []
         root, prefix, switches = ROOT_INDEX, [], []
         done = 0
@@ -320,6 +289,7 @@ class _Search:
                 if path and value > best_return:
                     best_return, best_path = value, prefix + path
                 history[done + i] = best_return
+            spent[done : done + k] = t.num_edges
             done += k
             if cfg.n_switch and done < budget:
                 n = int(t.node_num_edges[root])
@@ -336,7 +306,7 @@ class _Search:
             best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best_return), history=history,
             status=status, num_simulations=budget, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
             num_rollout_steps=self.num_rollout_steps, root_switches=switches, wall_s=wall, compile_s=self.compile_s,
-            tree=t, states=self.states.used(t.num_nodes),
+            tree=t, states=self.states.used(t.num_nodes), evaluations=spent,
         )
 
 

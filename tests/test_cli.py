@@ -103,6 +103,11 @@ options = {{ batch = 4 }}
 [[methods]]
 label = "pw-uct"
 options = {{ proposer = "uniform", widening = "seed", c = 0.1 }}
+
+[[methods]]
+label = "sequence"
+planner = "sequence"
+options = {{ batch = 4 }}
 """
 
 
@@ -111,19 +116,22 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path):
     cfg.write_text(PLANNING.format(out=tmp_path / "results"))
     proc = gtamp("run", str(cfg), "--quiet", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert "| voot | 2 |" in proc.stdout and "| pw-uct | 2 |" in proc.stdout
+    assert "| voot | 2 |" in proc.stdout and "| pw-uct | 2 |" in proc.stdout and "| sequence | 2 |" in proc.stdout
     out = tmp_path / "results/tiny-plan"
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
-    assert len(rows) == 4 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
+    assert len(rows) == 6 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
     assert (out / "best_return.png").stat().st_size > 1000
     assert sorted(p.name for p in (out / "trees").iterdir()) == [
-        "pw-uct-seed0.npz", "pw-uct-seed1.npz", "voot-seed0.npz", "voot-seed1.npz"]
+        "pw-uct-seed0.npz", "pw-uct-seed1.npz", "sequence-seed0.npz", "sequence-seed1.npz",
+        "voot-seed0.npz", "voot-seed1.npz"]
 
 
 @pytest.mark.parametrize("edit, message", [
     (('proposer = "uniform"', 'proposer = "cma"'), "methods[1].options: VOOT: proposer must be"),
     (("dim = 3", "dim = 7"), "problem: Synthetic: no threshold for griewank-7"),
-    (("{{ batch = 4 }}", "{{ bacth = 4 }}"), "methods[0].options:"),
+    (("{{ batch = 4 }}\n\n[[methods]]\nlabel = \"pw", "{{ bacth = 4 }}\n\n[[methods]]\nlabel = \"pw"), "methods[0].options:"),
+    (('planner = "sequence"\noptions = {{ batch = 4 }}', 'planner = "sequence"\noptions = {{ lam = -1.0 }}'),
+     "methods[2].options: sequence search: lam must be"),
 ])
 def test_a_malformed_planning_config_names_the_key(tmp_path, edit, message):
     cfg = tmp_path / "bad.toml"

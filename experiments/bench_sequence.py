@@ -1,0 +1,152 @@
+"""Sequence-search benchmark: best-first search over κ prefixes (with and without the radius term)
+against VOOT and PW-UCT on the synthetic domains, best return vs evaluations, plus skeleton pruning.
+
+    python -m experiments.bench_sequence [--seeds 10] [--budget 10000] [--jobs 2] [--resume] [--domains ...]
+
+Sequence search spends `budget` evaluations; VOOT and PW-UCT run `budget` simulations (fewer
+evaluations: a simulation that selects a dead end evaluates nothing) and are plotted against the
+evaluations they spent. Each finished run is appended to `OUT/runs.jsonl` at once (`--resume` re-runs
+only what is missing). Writes one PNG per domain and the `sequence` section of benchmarks/RESULTS.md.
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import platform
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from experiments import plots, results
+from experiments.bench_blackbox import write_section
+
+DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (10, 20)]
+METHODS = {
+    "sequence": ("sequence", {}),
+    "best-first": ("sequence", {"use_radius": False}),
+    "voot": ("voot", {}),
+    "pw-uct w=0.5 c=0.1": ("voot", {"proposer": "uniform", "widening": "seed", "delta": 0.5, "c": 0.1}),
+}
+
+
+def one_run(name: str, dim: int, label: str, seed: int, budget: int) -> dict:
+    from envs.synthetic import Synthetic
+    from gtamp_jax import sequence_search, voot
+
+    planner, options = METHODS[label]
+    search = sequence_search.search if planner == "sequence" else voot.search
+    res = search(Synthetic(name, dim), budget, seed=seed, **options)
+    spent = np.asarray(res.evaluations)
+    marks = np.unique(np.linspace(1, budget, 100).astype(int))
+    # best return once `m` evaluations were spent: the last simulation whose evaluations are ≤ m
+    upto = np.searchsorted(spent, marks, side="right") - 1
+    curve = np.where(upto >= 0, res.history[np.maximum(upto, 0)], -np.inf)
+    return {"objective": name, "dim": dim, "method": label, "seed": seed, "budget": budget,
+            "best_return": res.best_return, "num_evaluations": int(spent[-1]), "status": res.status,
+            "curve_at": marks.tolist(), "history": curve.tolist(), "wall_s": res.wall_s, "compile_s": res.compile_s}
+
+
+def pruning_demo() -> dict:
+    """Two skeletons of one Griewank-3 domain, the second strictly worse (every reward 150 lower, ĥ
+    admissible for each): the worse one is pruned and the budget moves to the other."""
+    from envs.synthetic import Synthetic
+    from gtamp_jax import sequence_search
+    from gtamp_jax.problem import Transition
+
+    class Worse(Synthetic):
+        def step(self, state, depth, kappa):
+            out = super().step(state, depth, kappa)
+            return Transition(out.state, out.reward - 150.0, out.feasible, out.goal)
+
+        def heuristic(self, states, depth):
+            return super().heuristic(states, depth) - 150.0 * (self.horizon - np.asarray(depth, np.float64))
+
+    good, worse = Synthetic("griewank", 3, horizon=5), Worse("griewank", 3, horizon=5)
+    res = sequence_search.search([worse, good], 2000, seed=0)
+    return {"pruned": res.pruned, "evaluations_per_skeleton": res.evaluations_per_skeleton,
+            "best_return": res.best_return, "skeleton": res.skeleton}
+
+
+def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: str) -> str:
+    by: dict = {}
+    for r in rows:
+        by.setdefault((r["objective"], r["dim"], r["method"]), []).append(r)
+    methods = list(METHODS)
+    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+           f"Synthetic domains of the planning benchmark (horizon 20, reference scoring), {seeds} seeds. "
+           f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
+           f"distance, ĥ = (bonus + maximum) per depth left. VOOT / PW-UCT: {budget} simulations, evaluations "
+           "spent in brackets. Mean ± 95% CI of the best return.", "",
+           "| domain | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    for name, dim in DOMAINS:
+        line = [f"{name}-{dim}"]
+        for m in methods:
+            mine = by.get((name, dim, m))
+            if not mine:
+                line.append("—")
+                continue
+            mean, half = results.mean_ci([r["best_return"] for r in mine])
+            evals = np.mean([r["num_evaluations"] for r in mine])
+            line.append(f"{results.fmt(mean)} ± {results.fmt(half)} ({evals:.0f})")
+        out.append("| " + " | ".join(line) + " |")
+    out += ["", "Wall seconds per run after compile:", "", "| domain | " + " | ".join(methods) + " |",
+            "|---|" + "---|" * len(methods)]
+    for name, dim in DOMAINS:
+        cols = [f"{np.mean([r['wall_s'] for r in by[(name, dim, m)]]):.1f}" if (name, dim, m) in by else "—" for m in methods]
+        out.append(f"| {name}-{dim} | " + " | ".join(cols) + " |")
+    (pruned,) = demo["pruned"] or [None]
+    out += ["", "Skeleton switching: two skeletons of Griewank-3, horizon 5, the second with every reward 150 "
+            "lower (and its ĥ lowered to match), 2000 evaluations in one queue: "
+            + (f"skeleton {pruned['skeleton']} pruned after {pruned['evaluations']} evaluations (best bound "
+               f"{pruned['best_bound']:.1f} < best complete return {pruned['incumbent']:.1f}); "
+               if pruned else "nothing pruned; ")
+            + f"evaluations per skeleton {demo['evaluations_per_skeleton']}, best return {demo['best_return']:.1f} "
+              f"from skeleton {demo['skeleton']}."]
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--budget", type=int, default=10_000)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", default="benchmarks/sequence")
+    parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument("--resume", action="store_true", help="keep the runs already in OUT and run the rest")
+    parser.add_argument("--domains", nargs="*", default=[f"{n}-{d}" for n, d in DOMAINS], help="e.g. griewank-10")
+    args = parser.parse_args(argv)
+    wanted = [(n, d) for n, d in DOMAINS if f"{n}-{d}" in args.domains]
+    out = Path(args.out)
+    writer = results.Writer(out / "runs.jsonl")
+    done = {}
+    if args.resume and (out / "runs.jsonl").exists():
+        done = {(r["objective"], r["dim"], r["method"], r["seed"]): r for r in results.read(out / "runs.jsonl")}
+    for row in done.values():
+        writer.append(row)
+    jobs = [(n, d, m, s) for n, d in wanted for m in METHODS for s in range(args.seeds) if (n, d, m, s) not in done]
+    with ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        demo_future = pool.submit(pruning_demo)
+        futures = [pool.submit(one_run, *job, args.budget) for job in jobs]
+        for future in as_completed(futures):
+            row = future.result()
+            writer.append(row)
+            print(f"{row['objective']}-{row['dim']} {row['method']} seed {row['seed']}: {row['best_return']:.1f} "
+                  f"({row['num_evaluations']} evaluations) in {row['wall_s']:.1f} s", flush=True)
+        demo = demo_future.result()
+    rows = sorted(writer.rows, key=lambda r: (DOMAINS.index((r["objective"], r["dim"])), list(METHODS).index(r["method"]), r["seed"]))
+    for name, dim in DOMAINS:
+        mine = [r for r in rows if r["objective"] == name and r["dim"] == dim]
+        if mine:
+            plots.best_so_far(mine, out / f"{name}{dim}.png", title=f"{name}-{dim}, horizon 20",
+                              xlabel="evaluations", ylabel="best return so far")
+    command = f"python -m experiments.bench_sequence --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
+    write_section(Path(args.results), "sequence", summarise(rows, demo, args.seeds, args.budget, command))
+    print(f"wrote {args.results} and {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,339 @@
+"""Best-first search over κ prefixes with Voronoi bounds, and plan-skeleton switching (seed §2.1.2).
+
+A prefix `K^d = (κ_1..κ_d)` is a path of the prefix tree; each κ_t owns the Voronoi cell `V_t` among
+its siblings (the κ tried at position t under the same prefix), so the siblings of a node partition
+the operator's box. The bound of a prefix is
+
+    B(K^d) = Σ_{t≤d} γ^{t-1} r_t  +  λ · Σ_{t≤d} γ^{t-1} radius(V_t)  +  γ^d ĥ(s_d)
+
+(radii on the unit cube of each operator, ĥ an admissible estimate of the value still to come;
+0 after a goal and after an infeasible κ, a dead end whose cell's only optimism is its radius). The open prefixes are the tree's frontier: a prefix whose last node has been extended
+is represented by its extensions, whose cells cover every continuation. Each iteration takes the
+`batch` open prefixes of largest bound and cuts each where its optimism is largest: refining κ_t
+(a VOO sample inside V_t, which splits the cell and adds a sibling prefix) when `λ·γ^{t-1}·radius_t`
+is largest, or extending by κ_{d+1} (a uniform sample; the new cell is the whole box) when
+`γ^d·ĥ(s_d)` is. All cuts are evaluated in one batched call per skeleton.
+
+Several skeletons share one queue; a skeleton whose best bound falls below the best complete return
+found is pruned. The search stops at the budget, or when the best complete return is within
+`tolerance` of every open bound: a certificate of optimality when ĥ is admissible and the radii hold
+the Lipschitz slack. Plain best-first (`use_radius = False`) has no bound on unexplored cells, so it
+neither certifies nor prunes; it spends the budget.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from typing import Any, Callable, Literal, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gtamp_jax import cells
+from gtamp_jax.batching import StateTable, bucket, evaluator, pad, timed
+from gtamp_jax.problem import Problem, check, padded
+from gtamp_jax.spaces import Box
+from gtamp_jax.tree import NO_CHILD, NO_PARENT, ROOT_INDEX, Tree
+from gtamp_jax.voo import VOO
+from gtamp_jax.voot import SearchResult
+
+__all__ = ["SequenceConfig", "search"]
+
+Heuristic = Callable[[Any, np.ndarray], np.ndarray]
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceConfig:
+    """`batch`: prefixes cut per iteration. `lam`: λ, return per unit of unit-cube distance, either
+    absolute or (`lam_units = "reward_range"`) in units of the range of one-step rewards seen so
+    far, so one value serves problems of any reward scale (the bound is then a heuristic one).
+    `use_radius`: False drops the radius term (plain best-first). `tolerance`: certificate gap.
+    `exact_max_dim`: operators of at most this many dims get exact cell radii (scipy), wider ones
+    Monte-Carlo radii from `mc_samples` points."""
+
+    batch: int = 8
+    lam: float = 0.2
+    lam_units: Literal["reward_range", "absolute"] = "reward_range"
+    use_radius: bool = True
+    tolerance: float = 1e-6
+    exact_max_dim: int = 3
+    mc_samples: int = 1024
+
+    def validate(self) -> None:
+        if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
+            raise ValueError(f"sequence search: batch must be an integer >= 1, got {self.batch!r}")
+        if not (isinstance(self.lam, (int, float)) and np.isfinite(self.lam) and self.lam >= 0):
+            raise ValueError(f"sequence search: lam must be a finite number >= 0, got {self.lam!r}")
+        if self.lam_units not in ("reward_range", "absolute"):
+            raise ValueError(f"sequence search: lam_units must be 'reward_range' or 'absolute', got {self.lam_units!r}")
+        if not self.tolerance >= 0:
+            raise ValueError(f"sequence search: tolerance must be >= 0, got {self.tolerance!r}")
+        if self.exact_max_dim < 0 or self.mc_samples < 1:
+            raise ValueError("sequence search: exact_max_dim must be >= 0 and mc_samples >= 1")
+
+
+@jax.jit
+def _cut(keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Array, extend: jax.Array) -> jax.Array:
+    """Per lane a unit-cube κ: uniform when extending, else inside the cell of `points[generator]`."""
+    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), capacity=points.shape[1])
+
+    def one(key, p, v, g, ext):
+        k_cell, k_uniform = jax.random.split(key)
+        inside = voo.sample_in_cell(k_cell, jnp.where(v[:, None], p, 0.0), v, p[g], 1)[0]
+        return jnp.where(ext, jax.random.uniform(k_uniform, p.shape[1:]), inside)
+
+    return jax.vmap(one)(keys, points, valid, generator, extend)
+
+
+class _Skeleton:
+    """One skeleton's prefix tree with its per-edge prefix return, radius, ĥ and path table."""
+
+    def __init__(self, index: int, problem: Problem, heuristic: Heuristic, cfg: SequenceConfig):
+        check(problem)
+        self.index, self.problem, self.heuristic, self.cfg = index, problem, heuristic, cfg
+        self.geometry = padded(problem)
+        self.horizon, self.gamma = problem.horizon, float(problem.discount)
+        self.tree = Tree(problem.kappa_dim)
+        self.tree.add_root()
+        self.states = StateTable(problem.init_state())
+        self.evaluate = evaluator(problem)
+        self.root_h = float(np.asarray(heuristic(self.states.gather(np.array([0])), np.array([0])))[0])
+        self.units = {t: _unit_box(problem.space(t).dim, self.geometry.weights[t]) for t in range(self.horizon)}
+        cap = 256
+        self.ret = np.zeros(cap)  # [E] Σ γ^{t-1} r_t of the prefix ending in the edge
+        self.radius = np.zeros(cap)  # [E] radius of the edge's cell among its siblings
+        self.h = np.zeros(cap)  # [E] ĥ after the edge (0 for a goal or at the horizon)
+        self.gap = np.full(cap, np.inf)  # [E] distance to the nearest sibling
+        self.paths = np.full((cap, self.horizon), -1, np.int64)  # [E, H] the prefix's edges, root first
+        self.pruned: dict | None = None
+        self.evaluations = 0
+
+    def _reserve(self, n: int) -> None:
+        cap = self.ret.shape[0]
+        if n <= cap:
+            return
+        size = max(2 * cap, n)
+        for name, fill in (("ret", 0.0), ("radius", 0.0), ("h", 0.0), ("gap", np.inf), ("paths", -1)):
+            old = getattr(self, name)
+            new = np.full((size, *old.shape[1:]), fill, old.dtype)
+            new[:cap] = old
+            setattr(self, name, new)
+
+    def lam(self) -> float:
+        """λ in return per unit-cube distance."""
+        if self.cfg.lam_units == "absolute":
+            return self.cfg.lam
+        r = self.tree.edge_reward[: self.tree.num_edges]
+        return self.cfg.lam * (float(r.max() - r.min()) if r.size > 1 else 1.0)
+
+    def depth(self) -> np.ndarray:
+        t = self.tree
+        return t.node_depth[t.edge_node[: t.num_edges]] + 1
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds `[n]` of the open prefixes and their last edges `[n]` (−1: the empty prefix)."""
+        t, e = self.tree, self.tree.num_edges
+        if e == 0:
+            return np.array([self.root_h]), np.array([-1])
+        depth = self.depth()
+        child = t.edge_child[:e]
+        open_ = (child == NO_CHILD) | (t.node_num_edges[np.maximum(child, 0)] == 0)
+        paths = self.paths[:e]
+        weights = np.where(paths >= 0, self.gamma ** np.arange(self.horizon)[None, :], 0.0)
+        slack = np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.use_radius else 0.0
+        bound = self.ret[:e] + self.lam() * slack + self.gamma**depth * self.h[:e]
+        edges = np.flatnonzero(open_)
+        return bound[edges], edges
+
+    def complete_best(self) -> float:
+        t, e = self.tree, self.tree.num_edges
+        done = t.edge_goal[:e] | (t.edge_feasible[:e] & (self.depth() >= self.horizon))
+        return float(self.ret[:e][done].max()) if done.any() else -np.inf
+
+    def plan_cut(self, edge: int) -> tuple[int, int, bool]:
+        """Where to cut the prefix ending in `edge`: (node to add a κ at, generator edge, extend?)."""
+        t = self.tree
+        if edge < 0:
+            return ROOT_INDEX, -1, True
+        d = int(t.node_depth[t.edge_node[edge]]) + 1
+        path = self.paths[edge, :d]
+        child = int(t.edge_child[edge])
+        can_extend = child != NO_CHILD and t.node_num_edges[child] == 0 and d < self.horizon
+        share = self.lam() * self.gamma ** np.arange(d) * self.radius[path] if self.cfg.use_radius else np.zeros(d)
+        if can_extend and self.gamma**d * self.h[edge] >= share.max():
+            return child, -1, True
+        position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
+        generator = int(path[position])
+        return int(t.edge_node[generator]), generator, False
+
+    def add(self, nodes: np.ndarray, u: np.ndarray) -> None:
+        """Evaluate unit-cube κ `u [m, kd]` at `nodes [m]` in one call and file the new prefixes."""
+        t = self.tree
+        m = len(nodes)
+        size = bucket(m)
+        depth = t.node_depth[nodes]
+        kappa = self.geometry.from_unit(depth, np.clip(u, 0.0, 1.0))
+        out = self.evaluate(self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32), pad(kappa, size))
+        out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
+        feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
+        reward = out.reward.astype(np.float64)
+        edges = t.add_edges(nodes, kappa, reward, feasible, goal)
+        self._reserve(t.num_edges)
+        parent = t.node_parent_edge[nodes]
+        has_parent = parent != NO_PARENT
+        self.ret[edges] = np.where(has_parent, self.ret[np.maximum(parent, 0)], 0.0) + self.gamma**depth * reward
+        self.paths[edges] = np.where(has_parent[:, None], self.paths[np.maximum(parent, 0)], -1)
+        self.paths[edges, depth] = edges
+        grow = feasible & ~goal
+        after = nodes.copy()
+        if grow.any():
+            children = t.add_children(edges[grow])
+            self.states.put(children, jax.tree.map(lambda a: a[grow], out.state))
+            after[grow] = children
+        h = np.asarray(self.heuristic(self.states.gather(after), depth + 1), np.float64).reshape(m)
+        self.h[edges] = np.where(grow & (depth + 1 < self.horizon), h, 0.0)
+        self.evaluations += m
+        for node in np.unique(nodes).tolist():
+            self._update_radii(node, edges[nodes == node])
+
+    def _update_radii(self, node: int, new: np.ndarray) -> None:
+        """Radii of `node`'s cells after its `new` edges joined. A cell changes only if a new point's
+        bisector can reach it (‖p − x_i‖ / 2 < radius_i); nearest-sibling distances are kept per edge."""
+        t = self.tree
+        edges = t.node_edges[node, : t.node_num_edges[node]]
+        depth = int(t.node_depth[node])
+        unit = self.units[depth]
+        points = self.geometry.to_unit(np.full(len(edges), depth), t.edge_kappa[edges])[:, : unit.dim]
+        fresh = np.isin(edges, new)
+        to_new = np.sqrt(np.sum(np.asarray(unit.weights) * (points[:, None] - points[None, fresh]) ** 2, -1))  # [n, k]
+        to_new[fresh] = np.where(np.arange(len(edges))[fresh, None] == np.flatnonzero(fresh)[None, :], np.inf, to_new[fresh])
+        closest_new = to_new.min(axis=1)
+        self.gap[edges] = np.where(fresh, np.inf, np.minimum(self.gap[edges], closest_new))
+        if fresh.sum() < len(edges):
+            old = ~fresh
+            to_old = np.sqrt(np.sum(np.asarray(unit.weights) * (points[fresh][:, None] - points[None, old]) ** 2, -1))
+            self.gap[edges[fresh]] = np.minimum(to_old.min(axis=1), closest_new[fresh])
+        else:
+            self.gap[edges[fresh]] = closest_new[fresh]
+        stale = fresh | (closest_new / 2 < self.radius[edges])
+        if unit.dim <= self.cfg.exact_max_dim:
+            self.radius[edges[stale]] = cells.exact_radii(unit, points, np.flatnonzero(stale))[stale]
+        else:
+            key = jax.random.fold_in(jax.random.key(self.index), t.num_edges)
+            estimate = cells.radii(key, unit, points, exact_max_dim=-1, mc_samples=self.cfg.mc_samples,
+                                   nearest=self.gap[edges])
+            self.radius[edges[stale]] = estimate[stale]
+
+
+@functools.lru_cache(maxsize=None)
+def _unit_cached(dim: int, weights: tuple[float, ...]) -> Box:
+    return Box([0.0] * dim, [1.0] * dim, weights=weights)
+
+
+def _unit_box(dim: int, weights: np.ndarray) -> Box:
+    """The unit cube of an operator with its metric; one object per distinct operator, so the jitted
+    radius estimate compiles once per shape, not once per depth."""
+    return _unit_cached(dim, tuple(float(w) for w in weights[:dim]))
+
+
+def _zero_heuristic(states: Any, depth: np.ndarray) -> np.ndarray:
+    return np.zeros(len(depth))
+
+
+def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, config: SequenceConfig | None = None,
+           heuristic: Heuristic | None = None, **overrides) -> SearchResult:
+    """Best-first sequence search on one skeleton or several sharing one queue, for `budget` evaluations.
+
+    `heuristic(states, depth) -> [n]`: an admissible estimate of the return still to come from a batch
+    of states after `depth` operators; by default each problem's own `heuristic`, else 0.
+    """
+    cfg = dataclasses.replace(config or SequenceConfig(), **overrides)
+    cfg.validate()
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+        raise ValueError(f"sequence search: budget must be an integer >= 1, got {budget!r}")
+    skeletons = [problems] if not isinstance(problems, (list, tuple)) else list(problems)
+    if not skeletons:
+        raise ValueError("sequence search: give at least one problem (skeleton)")
+    runs = [_Skeleton(i, p, heuristic or getattr(p, "heuristic", _zero_heuristic), cfg) for i, p in enumerate(skeletons)]
+    key = jax.random.key(seed)
+    history = np.full(budget, -np.inf)
+    best, best_at, incumbent = -np.inf, (0, -1), -np.inf
+    done, certificate, compile_s = 0, None, 0.0
+    t0 = time.perf_counter()
+    while done < budget:
+        live = [r for r in runs if r.pruned is None]
+        open_ = [r.bounds() for r in live]
+        bound = np.concatenate([b for b, _ in open_]) if live else np.zeros(0)
+        if bound.size == 0:
+            break
+        owner = np.concatenate([np.full(len(b), r.index) for r, (b, _) in zip(live, open_)])
+        last = np.concatenate([e for _, e in open_])
+        top = float(bound.max())
+        if cfg.use_radius and incumbent >= top - cfg.tolerance:
+            certificate = top - incumbent
+            break
+        k = min(cfg.batch, budget - done, bound.size)
+        order = np.argsort(-bound, kind="stable")[:k]
+        chosen = [(float(bound[i]), int(owner[i]), int(last[i])) for i in order]
+        lanes = [(s, *runs[s].plan_cut(e)) for _, s, e in chosen]
+        m = len(lanes)
+        size = bucket(m)
+        kd = max(r.tree.kappa_dim for r in runs)
+        wide = bucket(max(int(runs[s].tree.node_num_edges[n]) for s, n, _, _ in lanes), 16)
+        points = np.zeros((size, wide, kd), np.float32)
+        valid = np.zeros((size, wide), bool)
+        generator = np.zeros(size, np.int32)
+        extend = np.ones(size, bool)
+        for j, (s, node, gen, ext) in enumerate(lanes):
+            run = runs[s]
+            edges = run.tree.node_edges[node, : run.tree.node_num_edges[node]]
+            depth = np.full(len(edges), run.tree.node_depth[node])
+            points[j, : len(edges), : run.tree.kappa_dim] = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
+            valid[j, : len(edges)] = True
+            extend[j] = ext
+            generator[j] = int(np.flatnonzero(edges == gen)[0]) if not ext else 0
+        key, sub = jax.random.split(key)
+        u, spent = timed(_cut, jax.random.split(sub, size), points, valid, generator, extend)
+        compile_s += spent
+        u = np.asarray(u)
+        for s in sorted({s for s, _, _, _ in lanes}):
+            mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
+            run = runs[s]
+            first = run.tree.num_edges
+            before = run.evaluate._cache_size() + cells._mc._cache_size()
+            t_eval = time.perf_counter()
+            run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
+            if run.evaluate._cache_size() + cells._mc._cache_size() > before:  # a call that compiled
+                compile_s += time.perf_counter() - t_eval
+            new = np.arange(first, run.tree.num_edges)
+            for i, e in enumerate(new):
+                if run.ret[e] > best:
+                    best, best_at = float(run.ret[e]), (s, int(e))
+                history[done + i] = best
+            done += len(new)
+            incumbent = max(incumbent, run.complete_best())
+        for run in runs if cfg.use_radius else []:
+            if run.pruned is None:
+                b, _ = run.bounds()
+                if b.size and b.max() < incumbent - cfg.tolerance:
+                    run.pruned = {"evaluations": done, "best_bound": float(b.max()), "incumbent": incumbent,
+                                  "why": "best bound below the best complete return"}
+    history[done:] = best
+    s, edge = best_at
+    run = runs[s]
+    t = run.tree
+    path = [int(e) for e in run.paths[edge, : int(t.node_depth[t.edge_node[edge]]) + 1]] if edge >= 0 else []
+    plan = [e for e in path if t.edge_feasible[e]]
+    goal = any(r.tree.edge_goal[: r.tree.num_edges].any() for r in runs)
+    status = "goal" if goal else ("feasible" if plan else "no feasible κ")
+    return SearchResult(
+        best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best), history=history, status=status,
+        num_simulations=done, num_evaluations=done,
+        num_infeasible=int(sum(np.sum(~r.tree.edge_feasible[: r.tree.num_edges]) for r in runs)),
+        num_rollout_steps=0, root_switches=[], wall_s=time.perf_counter() - t0 - compile_s, compile_s=compile_s,
+        tree=t, states=run.states.used(t.num_nodes), skeleton=s, certificate=certificate,
+        pruned=[{"skeleton": r.index, **r.pruned} for r in runs if r.pruned is not None],
+        evaluations_per_skeleton=[r.evaluations for r in runs], evaluations=np.arange(1, budget + 1),
+    )

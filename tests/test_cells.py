@@ -1,0 +1,45 @@
+import jax
+import numpy as np
+
+from gtamp_jax import Box
+from gtamp_jax.cells import cell_radii, exact_radii, radii
+
+
+def test_exact_and_monte_carlo_radii_agree_in_two_dimensions():
+    space = Box([0.0, 0.0], [2.0, 1.0])
+    points = np.random.default_rng(0).uniform([0, 0], [2, 1], (20, 2)).astype(np.float32)
+    exact = exact_radii(space, points)
+    mc = np.asarray(cell_radii(jax.random.key(0), space, points, np.ones(20, bool), 200_000))
+    assert np.all(mc <= exact + 1e-5)  # the estimate only sees points inside the cell
+    np.testing.assert_allclose(mc, exact, rtol=0.05)
+
+
+def test_a_lone_point_owns_the_box_and_radii_never_grow_as_cells_split():
+    space = Box([0.0, 0.0, 0.0], [1.0, 2.0, 1.0])
+    rng = np.random.default_rng(1)
+    points = rng.uniform(space.lo, space.hi, (12, 3))
+    corners = np.array(np.meshgrid(*zip(space.lo, space.hi))).T.reshape(-1, 3)
+    np.testing.assert_allclose(exact_radii(space, points[:1])[0], np.max(np.linalg.norm(corners - points[0], axis=1)))
+    previous = exact_radii(space, points[:1])
+    for n in range(2, 13):
+        now = exact_radii(space, points[:n])
+        assert np.all(now[: n - 1] <= previous + 1e-9)
+        previous = now
+
+
+def test_weights_are_a_change_of_coordinates():
+    weighted = Box([0.0, 0.0], [1.0, 1.0], weights=[4.0, 1.0])
+    plain = Box([0.0, 0.0], [2.0, 1.0])
+    points = np.random.default_rng(2).uniform(0, 1, (8, 2))
+    np.testing.assert_allclose(exact_radii(weighted, points), exact_radii(plain, points * [2.0, 1.0]), rtol=1e-9)
+
+
+def test_radii_picks_exact_in_few_dimensions_and_floors_the_estimate_elsewhere():
+    low = Box([0.0] * 2, [1.0] * 2)
+    points = np.random.default_rng(3).uniform(0, 1, (6, 2)).astype(np.float32)
+    np.testing.assert_allclose(radii(jax.random.key(0), low, points), exact_radii(low, points), rtol=1e-6)
+    high = Box([0.0] * 8, [1.0] * 8)
+    points = np.random.default_rng(4).uniform(0, 1, (40, 8)).astype(np.float32)
+    r = radii(jax.random.key(0), high, points, mc_samples=16)  # too few samples to reach every cell
+    gap = np.sqrt(np.min(np.where(np.eye(40, dtype=bool), np.inf, np.sum((points[:, None] - points[None]) ** 2, -1)), 1))
+    assert np.all(r >= gap / 2 - 1e-6) and np.all(r <= np.sqrt(8))

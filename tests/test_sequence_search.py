@@ -1,0 +1,103 @@
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs.synthetic import Synthetic
+from gtamp_jax import Box, sequence_search
+from gtamp_jax.problem import Transition
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoStep:
+    """Depth 0 wants κ near (0.3, 0.8), depth 1 near 1 − κ_0; reward `base − ‖κ − target‖²`, feasible
+    within 0.6 of the target. With base 1 the best plan returns 2; base −1 is the same skeleton made
+    strictly worse."""
+
+    base: float = 1.0
+    horizon: int = 2
+    discount: float = 1.0
+    kappa_dim: int = 2
+
+    def space(self, depth):
+        return Box([0.0, 0.0], [1.0, 1.0])
+
+    def init_state(self):
+        return jnp.zeros(2, jnp.float32)
+
+    def step(self, state, depth, kappa):
+        target = jnp.where(depth == 0, jnp.array([0.3, 0.8]), 1.0 - state)
+        sq = jnp.sum((kappa - target) ** 2)
+        feasible = sq <= 0.36
+        reward = (self.base - sq).astype(jnp.float32)
+        return Transition(jnp.where(feasible, kappa, state), reward, feasible, feasible & (depth == 1))
+
+    def heuristic(self, states, depth):
+        return self.base * (self.horizon - np.asarray(depth, np.float64))  # the best reward at each depth left
+
+
+@dataclasses.dataclass(frozen=True)
+class Vee:
+    """One operator on [0, 1]: reward −|κ − 0.3|, Lipschitz 1, every κ feasible and a goal."""
+
+    horizon: int = 1
+    discount: float = 1.0
+    kappa_dim: int = 1
+
+    def space(self, depth):
+        return Box([0.0], [1.0])
+
+    def init_state(self):
+        return jnp.zeros(())
+
+    def step(self, state, depth, kappa):
+        return Transition(state, -jnp.abs(kappa[0] - 0.3).astype(jnp.float32), jnp.bool_(True), jnp.bool_(True))
+
+
+def test_finds_the_two_depth_optimum():
+    res = sequence_search.search(TwoStep(), 600, seed=0)
+    assert res.status == "goal" and res.best_return > 1.95
+    k0, k1 = res.best_plan
+    np.testing.assert_allclose(k0, [0.3, 0.8], atol=0.22)
+    np.testing.assert_allclose(k1, 1.0 - k0, atol=0.22)
+    assert np.all(np.diff(res.history) >= 0) and res.num_evaluations == 600
+
+
+def test_a_true_lipschitz_bound_certifies_the_optimum():
+    res = sequence_search.search(Vee(), 400, seed=0, lam=1.0, lam_units="absolute", tolerance=0.01, batch=1)
+    assert res.certificate is not None and 0 <= res.certificate <= 0.01
+    assert res.best_return >= -0.01 and res.num_evaluations < 400
+    plain = sequence_search.search(Vee(), 50, seed=0, use_radius=False)  # no bound on unexplored cells
+    assert plain.certificate is None and plain.num_evaluations == 50
+
+
+def test_a_strictly_worse_skeleton_is_pruned_and_the_budget_moves_on():
+    res = sequence_search.search([TwoStep(base=-1.0), TwoStep()], 300, seed=0)
+    assert res.skeleton == 1 and res.best_return > 1.5
+    (pruned,) = res.pruned
+    assert pruned["skeleton"] == 0 and pruned["best_bound"] < pruned["incumbent"]
+    assert res.evaluations_per_skeleton[0] <= pruned["evaluations"] < 300
+    assert res.evaluations_per_skeleton[1] > 250
+
+
+def test_plain_best_first_and_batches_still_reach_the_goal():
+    for overrides in ({"use_radius": False}, {"batch": 16}):
+        res = sequence_search.search(TwoStep(), 400, seed=1, **overrides)
+        assert res.status == "goal" and res.best_return > 1.5
+
+
+def test_same_seed_same_search():
+    p = Synthetic("griewank", 10, horizon=4)
+    a, b = (sequence_search.search(p, 200, seed=5) for _ in range(2))
+    np.testing.assert_array_equal(a.history, b.history)
+    np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
+
+
+@pytest.mark.parametrize("args, kwargs, match", [
+    (([], 10), {}, "at least one problem"), ((TwoStep(), 10), {"lam": -1.0}, "lam must be"),
+    ((TwoStep(), 0), {}, "budget must be"), ((TwoStep(), 10), {"batch": 0}, "batch must be"),
+])
+def test_bad_input(args, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sequence_search.search(*args, **kwargs)
