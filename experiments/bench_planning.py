@@ -11,16 +11,15 @@ simulations.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import platform
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import jax
 import numpy as np
 
-from experiments import plots, results
+from experiments import bench, plots, results
 from experiments.bench_blackbox import write_section
 from experiments.planning import curve
 
@@ -69,22 +68,10 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
         "evaluated at cell centres / uniformly in the cell. Griewank and Rastrigin have their optimum moved "
         "off the box centre (`Synthetic.shift`), else a partition method's first κ is the optimum.",
         "",
-        "| domain | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods),
     ]
-    for name, dim in DOMAINS:
-        line = [f"{name}-{dim}"]
-        for m in methods:
-            mine = by.get((name, dim, m))
-            line.append(_cell([r["best_return"] for r in mine]) if mine else "—")
-        out.append("| " + " | ".join(line) + " |")
-    out += ["", "Wall seconds per run after compile:", "", "| domain | " + " | ".join(methods) + " |",
-            "|---|" + "---|" * len(methods)]
-    for name, dim in DOMAINS:
-        line = [f"{name}-{dim}"]
-        for m in methods:
-            mine = by.get((name, dim, m))
-            line.append(f"{np.mean([r['wall_s'] for r in mine]):.2f}" if mine else "—")
-        out.append("| " + " | ".join(line) + " |")
+    out += bench.table(rows, DOMAINS, methods, lambda runs: _cell([r["best_return"] for r in runs]))
+    out += ["", "Wall seconds per run after compile:", ""]
+    out += bench.table(rows, DOMAINS, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.2f}")
     marks = [c for c in CHECKPOINTS if c <= budget]
     out += ["", "Griewank-10 against the original code run with its own settings (best return at each number of "
             "simulations):", "", "| method | " + " | ".join(str(c) for c in marks) + " |", "|---|" + "---|" * len(marks)]
@@ -112,43 +99,26 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--budget", type=int, default=10_000)
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--out", default="benchmarks/planning")
-    parser.add_argument("--results", default="benchmarks/RESULTS.md")
-    parser.add_argument("--resume", action="store_true", help="keep the runs already in OUT and run the rest")
-    parser.add_argument("--domains", nargs="*", default=[f"{n}-{d}" for n, d in DOMAINS], help="e.g. griewank-10")
-    args = parser.parse_args(argv)
-    wanted = [(n, d) for n, d in DOMAINS if f"{n}-{d}" in args.domains]
+    args = bench.arguments(__doc__, "benchmarks/planning", DOMAINS, argv)
     out = Path(args.out)
-    writer = results.Writer(out / "runs.jsonl")
-    speed_writer = results.Writer(out / "speed.jsonl")
-    done, speed_done = {}, {}
-    if args.resume and (out / "runs.jsonl").exists():
-        done = {(r["objective"], r["dim"], r["method"], r["seed"]): r for r in results.read(out / "runs.jsonl")}
-    if args.resume and (out / "speed.jsonl").exists():
-        speed_done = {(r["batch"], r["seed"]): r for r in results.read(out / "speed.jsonl")}
-    for row in done.values():
-        writer.append(row)
-    for row in speed_done.values():
-        speed_writer.append(row)
-    jobs = [(name, dim, label, options, seed) for name, dim in wanted for label, options in METHODS.items()
+    key = lambda r: (r["objective"], r["dim"], r["method"], r["seed"])  # noqa: E731
+    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
+    speed_writer, speed_done = bench.resumable(out / "speed.jsonl", lambda r: (r["batch"], r["seed"]), args.resume)
+    jobs = [(name, dim, label, options, seed) for name, dim in args.wanted for label, options in METHODS.items()
             for seed in range(args.seeds) if (name, dim, label, seed) not in done]
-    with ProcessPoolExecutor(args.jobs, mp_context=__import__("multiprocessing").get_context("spawn")) as pool:
-        futures = {pool.submit(one_run, *job, args.budget): job for job in jobs}
+    with bench.pool(args.jobs) as workers:
+        futures = {workers.submit(one_run, *job, args.budget): job for job in jobs}
         for k in (1, 32):
             for seed in range(SPEED_SEEDS):
                 if (k, seed) not in speed_done:
-                    futures[pool.submit(one_run, "griewank", 10, "voot", {}, seed, args.budget, k)] = ("speed", k)
+                    futures[workers.submit(one_run, "griewank", 10, "voot", {}, seed, args.budget, k)] = ("speed", k)
         for future in as_completed(futures):
             row = future.result()
-            tag = futures[future]
-            (speed_writer if tag[0] == "speed" else writer).append(row)
+            (speed_writer if futures[future][0] == "speed" else writer).append(row)
             print(f"{row['objective']}-{row['dim']} {row['method']} K={row['batch']} seed {row['seed']}: "
                   f"{row['best_return']:.1f} in {row['wall_s']:.1f} s", flush=True)
-    rows = sorted(writer.rows, key=lambda r: (DOMAINS.index((r["objective"], r["dim"])), list(METHODS).index(r["method"]), r["seed"]))
+    order = lambda r: (DOMAINS.index((r["objective"], r["dim"])), list(METHODS).index(r["method"]), r["seed"])  # noqa: E731
+    rows = sorted(writer.rows, key=order)
     for name, dim in DOMAINS:
         mine = [r for r in rows if r["objective"] == name and r["dim"] == dim]
         if mine:

@@ -10,17 +10,15 @@ only what is missing). Writes one PNG per domain and the `sequence` section of b
 """
 from __future__ import annotations
 
-import argparse
-import multiprocessing
 import os
 import platform
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import jax
 import numpy as np
 
-from experiments import plots, results
+from experiments import bench, plots, results
 from experiments.bench_blackbox import write_section
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (10, 20)]
@@ -71,32 +69,22 @@ def pruning_demo() -> dict:
 
 
 def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: str) -> str:
-    by: dict = {}
-    for r in rows:
-        by.setdefault((r["objective"], r["dim"], r["method"]), []).append(r)
     methods = list(METHODS)
     out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           f"Synthetic domains of the planning benchmark (horizon 20, reference scoring), {seeds} seeds. "
+           f"Synthetic domains of the planning benchmark (horizon 20, reference scoring); seeds per domain: "
+           + ", ".join(f"{n}-{d} {len({r['seed'] for r in rows if (r['objective'], r['dim']) == (n, d)})}" for n, d in DOMAINS)
+           + ". "
            f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
            f"distance, ĥ = (bonus + maximum) per depth left. VOOT / PW-UCT: {budget} simulations, evaluations "
-           "spent in brackets. Mean ± 95% CI of the best return.", "",
-           "| domain | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
-    for name, dim in DOMAINS:
-        line = [f"{name}-{dim}"]
-        for m in methods:
-            mine = by.get((name, dim, m))
-            if not mine:
-                line.append("—")
-                continue
-            mean, half = results.mean_ci([r["best_return"] for r in mine])
-            evals = np.mean([r["num_evaluations"] for r in mine])
-            line.append(f"{results.fmt(mean)} ± {results.fmt(half)} ({evals:.0f})")
-        out.append("| " + " | ".join(line) + " |")
-    out += ["", "Wall seconds per run after compile:", "", "| domain | " + " | ".join(methods) + " |",
-            "|---|" + "---|" * len(methods)]
-    for name, dim in DOMAINS:
-        cols = [f"{np.mean([r['wall_s'] for r in by[(name, dim, m)]]):.1f}" if (name, dim, m) in by else "—" for m in methods]
-        out.append(f"| {name}-{dim} | " + " | ".join(cols) + " |")
+           "spent in brackets. Mean ± 95% CI of the best return.", ""]
+
+    def best(runs):
+        mean, half = results.mean_ci([r["best_return"] for r in runs])
+        return f"{results.fmt(mean)} ± {results.fmt(half)} ({np.mean([r['num_evaluations'] for r in runs]):.0f})"
+
+    out += bench.table(rows, DOMAINS, methods, best)
+    out += ["", "Wall seconds per run after compile:", ""]
+    out += bench.table(rows, DOMAINS, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.1f}")
     (pruned,) = demo["pruned"] or [None]
     out += ["", "Skeleton switching: two skeletons of Griewank-3, horizon 5, the second with every reward 150 "
             "lower (and its ĥ lowered to match), 2000 evaluations in one queue: "
@@ -109,34 +97,21 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--budget", type=int, default=10_000)
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--out", default="benchmarks/sequence")
-    parser.add_argument("--results", default="benchmarks/RESULTS.md")
-    parser.add_argument("--resume", action="store_true", help="keep the runs already in OUT and run the rest")
-    parser.add_argument("--domains", nargs="*", default=[f"{n}-{d}" for n, d in DOMAINS], help="e.g. griewank-10")
-    args = parser.parse_args(argv)
-    wanted = [(n, d) for n, d in DOMAINS if f"{n}-{d}" in args.domains]
+    args = bench.arguments(__doc__, "benchmarks/sequence", DOMAINS, argv)
     out = Path(args.out)
-    writer = results.Writer(out / "runs.jsonl")
-    done = {}
-    if args.resume and (out / "runs.jsonl").exists():
-        done = {(r["objective"], r["dim"], r["method"], r["seed"]): r for r in results.read(out / "runs.jsonl")}
-    for row in done.values():
-        writer.append(row)
-    jobs = [(n, d, m, s) for n, d in wanted for m in METHODS for s in range(args.seeds) if (n, d, m, s) not in done]
-    with ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        demo_future = pool.submit(pruning_demo)
-        futures = [pool.submit(one_run, *job, args.budget) for job in jobs]
-        for future in as_completed(futures):
+    key = lambda r: (r["objective"], r["dim"], r["method"], r["seed"])  # noqa: E731
+    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
+    jobs = [(n, d, m, s) for n, d in args.wanted for m in METHODS for s in range(args.seeds) if (n, d, m, s) not in done]
+    with bench.pool(args.jobs) as workers:
+        demo_future = workers.submit(pruning_demo)
+        for future in as_completed([workers.submit(one_run, *job, args.budget) for job in jobs]):
             row = future.result()
             writer.append(row)
             print(f"{row['objective']}-{row['dim']} {row['method']} seed {row['seed']}: {row['best_return']:.1f} "
                   f"({row['num_evaluations']} evaluations) in {row['wall_s']:.1f} s", flush=True)
         demo = demo_future.result()
-    rows = sorted(writer.rows, key=lambda r: (DOMAINS.index((r["objective"], r["dim"])), list(METHODS).index(r["method"]), r["seed"]))
+    order = lambda r: (DOMAINS.index((r["objective"], r["dim"])), list(METHODS).index(r["method"]), r["seed"])  # noqa: E731
+    rows = sorted(writer.rows, key=order)
     for name, dim in DOMAINS:
         mine = [r for r in rows if r["objective"] == name and r["dim"] == dim]
         if mine:

@@ -16,7 +16,7 @@ from scipy.spatial import HalfspaceIntersection
 
 from gtamp_jax.spaces import Box
 
-__all__ = ["cell_radii", "exact_radii", "radii"]
+__all__ = ["cell_radii", "exact_radii", "mc_radii", "radii"]
 
 
 def cell_radii(key: jax.Array, space: Box, points: jax.Array, valid: jax.Array, num_samples: int) -> jax.Array:
@@ -34,6 +34,9 @@ def cell_radii(key: jax.Array, space: Box, points: jax.Array, valid: jax.Array, 
     dist = jnp.sqrt(jnp.min(sq, axis=1))
     radii = jax.ops.segment_max(dist, nearest, num_segments=points.shape[0])
     return jnp.where(valid, jnp.maximum(radii, 0.0), 0.0)
+
+
+mc_radii = jax.jit(cell_radii, static_argnames=("space", "num_samples"))
 
 
 def exact_radii(space: Box, points: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
@@ -100,12 +103,10 @@ def radii(key: jax.Array, space: Box, points: np.ndarray, exact_max_dim: int = 3
     padded = np.zeros((size, space.dim), np.float32)
     padded[:n] = points
     valid = np.arange(size) < n
-    estimate = np.asarray(_mc(key, space, padded, valid, mc_samples))[:n]
+    estimate = np.asarray(mc_radii(key, space, padded, valid, mc_samples))[:n]
     if nearest is None:
         sq = np.sum(np.asarray(space.weights) * (points[:, None] - points[None]) ** 2, -1)
         np.fill_diagonal(sq, np.inf)
         nearest = np.sqrt(np.min(sq, axis=1)) if n > 1 else np.zeros(n)
     return np.maximum(estimate, np.where(np.isfinite(nearest), nearest / 2, 0.0))
 
-
-_mc = jax.jit(cell_radii, static_argnames=("space", "num_samples"))

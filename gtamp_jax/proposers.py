@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gtamp_jax.batching import bucket, timed
+from gtamp_jax.evaluate import bucket, timed
 from gtamp_jax.optimizers import partition
 from gtamp_jax.optimizers.doo import doo_step
 from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState

@@ -7,8 +7,9 @@ the operator's box. The bound of a prefix is
     B(K^d) = Σ_{t≤d} γ^{t-1} r_t  +  λ · Σ_{t≤d} γ^{t-1} radius(V_t)  +  γ^d ĥ(s_d)
 
 (radii on the unit cube of each operator, ĥ an admissible estimate of the value still to come;
-0 after a goal and after an infeasible κ, a dead end whose cell's only optimism is its radius). The open prefixes are the tree's frontier: a prefix whose last node has been extended
-is represented by its extensions, whose cells cover every continuation. Each iteration takes the
+0 after a goal and after an infeasible κ, a dead end whose cell's only optimism is its radius).
+The open prefixes are the tree's frontier: a prefix whose last node has been extended is
+represented by its extensions, whose cells cover every continuation. Each iteration takes the
 `batch` open prefixes of largest bound and cuts each where its optimism is largest: refining κ_t
 (a VOO sample inside V_t, which splits the cell and adds a sibling prefix) when `λ·γ^{t-1}·radius_t`
 is largest, or extending by κ_{d+1} (a uniform sample; the new cell is the whole box) when
@@ -32,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gtamp_jax import cells
-from gtamp_jax.batching import StateTable, bucket, evaluator, pad, timed
+from gtamp_jax.evaluate import StateTable, bucket, evaluator, pad, timed
 from gtamp_jax.problem import Problem, check, padded
 from gtamp_jax.spaces import Box
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, ROOT_INDEX, Tree
@@ -302,10 +303,10 @@ def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, co
             mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
             run = runs[s]
             first = run.tree.num_edges
-            before = run.evaluate._cache_size() + cells._mc._cache_size()
+            before = run.evaluate._cache_size() + cells.mc_radii._cache_size()
             t_eval = time.perf_counter()
             run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
-            if run.evaluate._cache_size() + cells._mc._cache_size() > before:  # a call that compiled
+            if run.evaluate._cache_size() + cells.mc_radii._cache_size() > before:  # a call that compiled
                 compile_s += time.perf_counter() - t_eval
             new = np.arange(first, run.tree.num_edges)
             for i, e in enumerate(new):

@@ -19,7 +19,7 @@ import jax
 import numpy as np
 
 from gtamp_jax import proposers
-from gtamp_jax.batching import StateTable, bucket, evaluator, pad, timed
+from gtamp_jax.evaluate import StateTable, bucket, evaluator, pad, timed
 from gtamp_jax.problem import Padded, Problem, check, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
@@ -41,10 +41,12 @@ class VOOTConfig:
     `c`: UCB weight among existing κ (0 is greedy). `backup`: "max" (deterministic problems, the
     reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
     "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
-    size in the optimistic VOO and in DOO. `max_width`: most κ a node may hold once one is feasible (a node of only infeasible κ always widens). `max_depth`: depth
-    limit of the tree (0 = the horizon); a simulation that reaches it (or, with "single", its fresh
-    node) below the horizon takes a `rollout`-step uniform roll-out as its leaf value (0 steps: 0). `n_switch`: when > 0, the
-    root moves to its best child once it holds that many feasible κ (the reference's root switching).
+    size in the optimistic VOO and in DOO. `max_width`: most κ a node may hold once one of them is
+    feasible (a node of only infeasible κ always widens: selecting a dead end teaches nothing).
+    `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
+    "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
+    value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
+    that many feasible κ (the reference's root switching).
     """
 
     batch: int = 1
@@ -83,7 +85,8 @@ class VOOTConfig:
         if self.widening not in ("seed", "reevaluate"):
             raise ValueError(f"VOOT: widening must be 'seed' or 'reevaluate', got {self.widening!r}")
         if not self.c >= 0 or not self.lam >= 0 or not self.virtual_loss >= 0:
-            raise ValueError(f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}")
+            raise ValueError(f"VOOT: c, lam and virtual_loss must be >= 0, got "
+                             f"{self.c!r}, {self.lam!r}, {self.virtual_loss!r}")
         if self.backup not in ("max", "mean"):
             raise ValueError(f"VOOT: backup must be 'max' or 'mean', got {self.backup!r}")
         if self.proposer not in ("voo", "uniform", "doo", "randdoo"):

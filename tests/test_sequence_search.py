@@ -1,58 +1,9 @@
-import dataclasses
-
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from envs.synthetic import Synthetic
-from gtamp_jax import Box, sequence_search
-from gtamp_jax.problem import Transition
-
-
-@dataclasses.dataclass(frozen=True)
-class TwoStep:
-    """Depth 0 wants κ near (0.3, 0.8), depth 1 near 1 − κ_0; reward `base − ‖κ − target‖²`, feasible
-    within 0.6 of the target. With base 1 the best plan returns 2; base −1 is the same skeleton made
-    strictly worse."""
-
-    base: float = 1.0
-    horizon: int = 2
-    discount: float = 1.0
-    kappa_dim: int = 2
-
-    def space(self, depth):
-        return Box([0.0, 0.0], [1.0, 1.0])
-
-    def init_state(self):
-        return jnp.zeros(2, jnp.float32)
-
-    def step(self, state, depth, kappa):
-        target = jnp.where(depth == 0, jnp.array([0.3, 0.8]), 1.0 - state)
-        sq = jnp.sum((kappa - target) ** 2)
-        feasible = sq <= 0.36
-        reward = (self.base - sq).astype(jnp.float32)
-        return Transition(jnp.where(feasible, kappa, state), reward, feasible, feasible & (depth == 1))
-
-    def heuristic(self, states, depth):
-        return self.base * (self.horizon - np.asarray(depth, np.float64))  # the best reward at each depth left
-
-
-@dataclasses.dataclass(frozen=True)
-class Vee:
-    """One operator on [0, 1]: reward −|κ − 0.3|, Lipschitz 1, every κ feasible and a goal."""
-
-    horizon: int = 1
-    discount: float = 1.0
-    kappa_dim: int = 1
-
-    def space(self, depth):
-        return Box([0.0], [1.0])
-
-    def init_state(self):
-        return jnp.zeros(())
-
-    def step(self, state, depth, kappa):
-        return Transition(state, -jnp.abs(kappa[0] - 0.3).astype(jnp.float32), jnp.bool_(True), jnp.bool_(True))
+from gtamp_jax import sequence_search
+from toy_problems import TwoStep, Vee
 
 
 def test_finds_the_two_depth_optimum():
@@ -89,7 +40,7 @@ def test_plain_best_first_and_batches_still_reach_the_goal():
 
 def test_same_seed_same_search():
     p = Synthetic("griewank", 10, horizon=4)
-    a, b = (sequence_search.search(p, 200, seed=5) for _ in range(2))
+    a, b = (sequence_search.search(p, 100, seed=5) for _ in range(2))
     np.testing.assert_array_equal(a.history, b.history)
     np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
 

@@ -6,68 +6,11 @@ import numpy as np
 import pytest
 
 from envs.synthetic import Synthetic
-from gtamp_jax import Box, proposers, voot
+from gtamp_jax import proposers, voot
 from gtamp_jax.problem import Transition, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
-
-
-@dataclasses.dataclass(frozen=True)
-class Walls:
-    """Every κ is infeasible."""
-
-    horizon: int = 3
-    discount: float = 1.0
-    kappa_dim: int = 2
-
-    def space(self, depth):
-        return Box([0.0, 0.0], [1.0, 1.0])
-
-    def init_state(self):
-        return jnp.zeros(())
-
-    def step(self, state, depth, kappa):
-        return Transition(state, jnp.float32(-1.0), jnp.bool_(False), jnp.bool_(False))
-
-
-@dataclasses.dataclass(frozen=True)
-class TwoStep:
-    """Depth 0 wants κ near `A`, depth 1 wants κ near `1 − κ_0`: reward `1 − ‖κ − target‖²`, the best
-    plan (A, 1 − A) returns 2. κ farther than 0.6 from its target is infeasible."""
-
-    horizon: int = 2
-    discount: float = 1.0
-    kappa_dim: int = 2
-
-    def space(self, depth):
-        return Box([0.0, 0.0], [1.0, 1.0])
-
-    def init_state(self):
-        return jnp.zeros(2, jnp.float32)
-
-    def step(self, state, depth, kappa):
-        target = jnp.where(depth == 0, jnp.array([0.3, 0.8]), 1.0 - state)
-        sq = jnp.sum((kappa - target) ** 2)
-        feasible = sq <= 0.36
-        return Transition(jnp.where(feasible, kappa, state), (1.0 - sq).astype(jnp.float32), feasible, feasible & (depth == 1))
-
-
-@dataclasses.dataclass(frozen=True)
-class Ones:
-    """Every κ is feasible and earns 1; the horizon ends it."""
-
-    horizon: int = 6
-    discount: float = 0.9
-    kappa_dim: int = 1
-
-    def space(self, depth):
-        return Box([0.0], [1.0])
-
-    def init_state(self):
-        return jnp.zeros((), jnp.int32)
-
-    def step(self, state, depth, kappa):
-        return Transition(state + 1, jnp.float32(1.0), jnp.bool_(True), depth + 1 >= self.horizon)
+from toy_problems import Ones, TwoStep, Walls
 
 
 def sequential(problem, budget, seed, cfg):

@@ -1,5 +1,6 @@
-"""The host side of batched evaluation shared by the tree searches: padded batch sizes, node states
-as NumPy tables, one jitted `vmap(problem.step)` per problem, and compile-time accounting."""
+"""The batched evaluator seam of the tree searches: `(states[K], depth[K], κ[K]) -> Transition[K]` in
+one jitted `vmap(problem.step)` per problem; node states as NumPy tables, power-of-two batch sizes,
+and compile-time accounting."""
 from __future__ import annotations
 
 import time

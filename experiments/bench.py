@@ -1,0 +1,50 @@
+"""What the planning benchmark scripts share: their command line, resumable results files, a worker
+pool of separate JAX processes, and the mean ± CI table of one number per domain and method."""
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Callable
+
+from experiments import results
+
+
+def arguments(doc: str, out: str, domains: list[tuple[str, int]], argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--budget", type=int, default=10_000)
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes, each with its own JAX runtime")
+    parser.add_argument("--out", default=out)
+    parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument("--resume", action="store_true", help="keep the runs already in OUT and run the rest")
+    parser.add_argument("--domains", nargs="*", default=[f"{n}-{d}" for n, d in domains], help="e.g. griewank-10")
+    args = parser.parse_args(argv)
+    args.wanted = [(n, d) for n, d in domains if f"{n}-{d}" in args.domains]
+    return args
+
+
+def resumable(path: Path, key: Callable[[dict], tuple], resume: bool) -> tuple[results.Writer, set]:
+    """A writer holding the finished rows of `path` (when resuming) and the keys of those rows."""
+    writer = results.Writer(path)
+    if resume and path.exists():
+        for row in results.read(path):
+            writer.append(row)
+    return writer, {key(r) for r in writer.rows}
+
+
+def pool(jobs: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
+def table(rows: list[dict], domains: list[tuple[str, int]], methods: list[str], cell: Callable[[list[dict]], str]) -> list[str]:
+    """Markdown lines: one row per domain, one column per method, `cell(runs)` in each (— if none)."""
+    by: dict = {}
+    for r in rows:
+        by.setdefault((r["objective"], r["dim"], r["method"]), []).append(r)
+    lines = ["| domain | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    for name, dim in domains:
+        cols = [cell(by[(name, dim, m)]) if (name, dim, m) in by else "—" for m in methods]
+        lines.append(f"| {name}-{dim} | " + " | ".join(cols) + " |")
+    return lines

@@ -1,0 +1,90 @@
+"""Small problems with known answers for the planner tests."""
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from gtamp_jax import Box
+from gtamp_jax.problem import Transition
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoStep:
+    """Depth 0 wants κ near (0.3, 0.8), depth 1 near 1 − κ_0; reward `base − ‖κ − target‖²`, feasible
+    within 0.6 of the target. With base 1 the best plan returns 2; base −1 is the same skeleton made
+    strictly worse."""
+
+    base: float = 1.0
+    horizon: int = 2
+    discount: float = 1.0
+    kappa_dim: int = 2
+
+    def space(self, depth):
+        return Box([0.0, 0.0], [1.0, 1.0])
+
+    def init_state(self):
+        return jnp.zeros(2, jnp.float32)
+
+    def step(self, state, depth, kappa):
+        target = jnp.where(depth == 0, jnp.array([0.3, 0.8]), 1.0 - state)
+        sq = jnp.sum((kappa - target) ** 2)
+        feasible = sq <= 0.36
+        reward = (self.base - sq).astype(jnp.float32)
+        return Transition(jnp.where(feasible, kappa, state), reward, feasible, feasible & (depth == 1))
+
+    def heuristic(self, states, depth):
+        return self.base * (self.horizon - np.asarray(depth, np.float64))  # the best reward at each depth left
+
+
+@dataclasses.dataclass(frozen=True)
+class Vee:
+    """One operator on [0, 1]: reward −|κ − 0.3|, Lipschitz 1, every κ feasible and a goal."""
+
+    horizon: int = 1
+    discount: float = 1.0
+    kappa_dim: int = 1
+
+    def space(self, depth):
+        return Box([0.0], [1.0])
+
+    def init_state(self):
+        return jnp.zeros(())
+
+    def step(self, state, depth, kappa):
+        return Transition(state, -jnp.abs(kappa[0] - 0.3).astype(jnp.float32), jnp.bool_(True), jnp.bool_(True))
+
+
+@dataclasses.dataclass(frozen=True)
+class Walls:
+    """Every κ is infeasible."""
+
+    horizon: int = 3
+    discount: float = 1.0
+    kappa_dim: int = 2
+
+    def space(self, depth):
+        return Box([0.0, 0.0], [1.0, 1.0])
+
+    def init_state(self):
+        return jnp.zeros(())
+
+    def step(self, state, depth, kappa):
+        return Transition(state, jnp.float32(-1.0), jnp.bool_(False), jnp.bool_(False))
+
+
+@dataclasses.dataclass(frozen=True)
+class Ones:
+    """Every κ is feasible and earns 1; the horizon ends it."""
+
+    horizon: int = 6
+    discount: float = 0.9
+    kappa_dim: int = 1
+
+    def space(self, depth):
+        return Box([0.0], [1.0])
+
+    def init_state(self):
+        return jnp.zeros((), jnp.int32)
+
+    def step(self, state, depth, kappa):
+        return Transition(state + 1, jnp.float32(1.0), jnp.bool_(True), depth + 1 >= self.horizon)
