@@ -1,0 +1,201 @@
+"""Collision verdicts for batches of robot configurations: one seam, two engines.
+
+A configuration is the robot (base x, y, yaw; gripper yaw, extension, height), every object's floor
+pose, what the robot carries (an object index, its pose in the base frame) and which object the gripper
+may touch (the one being picked). The carried object's body is parked below the floor and the base's
+`carry` box takes its size and pose, so every check is "robot geoms against walls and objects".
+
+- `mujoco`: native MuJoCo through `mujoco.batch.Batch` (C threads, the GIL released), contacts and
+  constraints disabled, signed distances from one geom-distance sensor per (robot geom, obstacle) pair.
+- `mjx`: `jit(vmap(kinematics + collision))` over `mjx.Model`/`mjx.Data`, the carry box's size and pose
+  written into the model per element, penetration read from the contacts; batch sizes padded to powers
+  of two (at least `min_batch`) so that recompiles are rare, and compiled kernels kept in JAX's
+  persistent cache (`cache_dir`, `$GTAMP_JAX_CACHE`; None: off) so that later processes skip XLA.
+
+Both answer `feasible[b]`: no penetration deeper than `tol` (metres) outside the allowed pair.
+"""
+from __future__ import annotations
+
+import os
+import time
+from typing import NamedTuple
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from envs.scene import PARK_Z, Scene, free_carry, yaw_quat
+from gtamp_jax.evaluate import bucket, pad
+
+__all__ = ["Configs", "MJXChecker", "NativeChecker", "TOL", "checker", "configs"]
+
+TOL = 1e-3  # penetration (m) below which surfaces count as touching, not colliding
+DEFAULT_CACHE = os.environ.get("GTAMP_JAX_CACHE", "~/.cache/gtamp-jax/xla")  # MJX's compiled kernels persist here
+
+
+class Configs(NamedTuple):
+    """A batch of configurations to check (NumPy, leading axis B)."""
+
+    robot: np.ndarray  # [B, 6] base x, y, yaw, gripper yaw, extension, height
+    objects: np.ndarray  # [B, N, 3] object x, y, yaw on the floor
+    held: np.ndarray  # [B] int, -1 when nothing is carried
+    carry: np.ndarray  # [B, 3] the held object's x, y, yaw in the base frame
+    touch: np.ndarray  # [B] int, the object the gripper may touch (-1: none)
+
+
+def configs(robot, objects, held=None, carry=None, touch=None) -> Configs:
+    robot = np.asarray(robot, np.float64)
+    b = robot.shape[0]
+    fill = lambda v, shape: np.full(shape, -1, np.int64) if v is None else np.asarray(v)
+    return Configs(robot, np.asarray(objects, np.float64), fill(held, (b,)).astype(np.int64),
+                   np.zeros((b, 3)) if carry is None else np.asarray(carry, np.float64), fill(touch, (b,)).astype(np.int64))
+
+
+class _Layout:
+    """Configurations → qpos rows and carry-box fields, shared by both engines."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.half = np.array([o.size for o in scene.spec.objects], np.float64) / 2  # [N, 3]
+        self.qpos0 = scene.model.qpos0.copy()
+
+    def qpos(self, c: Configs) -> np.ndarray:
+        s, b = self.scene, c.robot.shape[0]
+        q = np.repeat(self.qpos0[None], b, axis=0)
+        q[:, s.robot_qpos] = c.robot
+        n = s.num_objects
+        cols = s.object_qpos[:, None] + np.arange(7)[None]  # [N, 7]
+        z = np.broadcast_to(self.half[:, 2], (b, n)).copy()
+        rows = np.arange(b)
+        held = c.held >= 0
+        z[rows[held], c.held[held]] = PARK_Z
+        q[:, cols] = np.concatenate([c.objects[..., :2], z[..., None], yaw_quat(c.objects[..., 2])], -1)
+        return q
+
+    def carry(self, c: Configs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The carry box's half size, position and quaternion in the base frame: `[B, 3], [B, 3], [B, 4]`."""
+        held = c.held >= 0
+        half = np.where(held[:, None], self.half[np.maximum(c.held, 0)], 0.01)
+        pos = np.concatenate([c.carry[:, :2], half[:, 2:]], -1)
+        pos[~held] = (0, 0, PARK_Z)
+        return half, pos, yaw_quat(np.where(held, c.carry[:, 2], 0.0))
+
+
+class NativeChecker:
+    """Native MuJoCo on `nthread` threads (0: all cores)."""
+
+    name = "mujoco"
+
+    def __init__(self, scene: Scene, nthread: int = 0, tol: float = TOL):
+        self.scene, self.tol, self.layout = scene, tol, _Layout(scene)
+        self.nthread = nthread or os.cpu_count() or 1
+        s = mujoco.MjSpec.from_string(scene.xml)
+        s.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        names = [scene.model.geom(g).name for g in scene.robot_geoms], [scene.model.geom(g).name for g in scene.obstacle_geoms]
+        for a in names[0]:
+            for o in names[1]:
+                sensor = s.add_sensor(type=mujoco.mjtSensor.mjSENS_GEOMDIST, objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=a,
+                                      reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=o)
+                sensor.cutoff = 0.01
+        self.model = free_carry(s.compile())
+        self.shape = (len(names[0]), len(names[1]))
+        self._batches: dict[int, tuple] = {}
+        self.compile_s = 0.0
+
+    def _batch(self, size: int):
+        if size not in self._batches:
+            batch = mujoco.batch.Batch(self.model, nsim=size, nthread=self.nthread)
+            fields = [batch.expand(f) for f in ("geom_size", "geom_pos", "geom_quat", "geom_rbound", "geom_aabb")]
+            self._batches[size] = (batch, batch.bind("qpos"), batch.bind("sensordata"), fields)
+        return self._batches[size]
+
+    def distances(self, c: Configs) -> np.ndarray:
+        """Signed distances `[B, 3, W + N]` of (base, gripper, carry) to every wall and object (capped at 1 cm)."""
+        b = c.robot.shape[0]
+        batch, qpos, sensordata, (size, pos, quat, rbound, aabb) = self._batch(bucket(b, 16))
+        g = self.scene.carry_geom
+        half, cpos, cquat = self.layout.carry(c)
+        qpos[:b] = self.layout.qpos(c)
+        size[:b, g], pos[:b, g], quat[:b, g] = half, cpos, cquat
+        rbound[:b, g] = np.linalg.norm(half, axis=-1)
+        aabb[:b, g] = np.concatenate([np.zeros_like(half), half], -1)
+        batch.forward(np.arange(b), stage=int(mujoco.mjtStage.mjSTAGE_POS))
+        return sensordata[:b].reshape(b, *self.shape).copy()
+
+    def __call__(self, c: Configs) -> np.ndarray:
+        return _verdict(self.scene, self.distances(c), c.touch, self.tol)
+
+
+def _verdict(scene: Scene, dist: np.ndarray, touch: np.ndarray, tol: float) -> np.ndarray:
+    """Feasible where no robot geom penetrates an obstacle deeper than `tol`, the gripper–`touch` pair aside."""
+    dist = dist.copy()
+    rows = np.flatnonzero(touch >= 0)
+    dist[rows, 1, len(scene.wall_geoms) + touch[rows]] = np.inf
+    return dist.min(axis=(1, 2)) >= -tol
+
+
+class MJXChecker:
+    """MJX kinematics and collision, `jit(vmap)` over the batch."""
+
+    name = "mjx"
+
+    def __init__(self, scene: Scene, tol: float = TOL, min_batch: int = 64, cache_dir: str | None = DEFAULT_CACHE):
+        import jax
+        import jax.numpy as jnp
+        from mujoco import mjx
+
+        self.scene, self.tol, self.layout, self.min_batch = scene, tol, _Layout(scene), min_batch
+        if cache_dir and not jax.config.jax_compilation_cache_dir:
+            jax.config.update("jax_compilation_cache_dir", os.path.expanduser(cache_dir))
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        model = free_carry(mujoco.MjModel.from_xml_string(scene.xml))
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        mx = mjx.put_model(model)
+        data = mjx.make_data(mx)
+        g = scene.carry_geom
+        robot = np.asarray(scene.robot_geoms)
+        obstacles = np.asarray(scene.obstacle_geoms)
+
+        def one(qpos, half, pos, quat):
+            m = mx.replace(geom_size=mx.geom_size.at[g].set(half), geom_pos=mx.geom_pos.at[g].set(pos),
+                           geom_quat=mx.geom_quat.at[g].set(quat), geom_rbound=mx.geom_rbound.at[g].set(jnp.linalg.norm(half)),
+                           geom_aabb=mx.geom_aabb.at[g].set(jnp.concatenate([jnp.zeros(3), half])))
+            d = mjx.collision(m, mjx.kinematics(m, data.replace(qpos=qpos)))
+            c = d._impl.contact if hasattr(d, "_impl") and hasattr(d._impl, "contact") else d.contact
+            # each contact's (robot geom, obstacle) cell; contacts of other pairs cannot exist by the filter
+            a = jnp.argmax(c.geom[:, :, None] == robot[None, None], axis=-1)
+            is_robot = jnp.any(c.geom[:, :, None] == robot[None, None], axis=-1)
+            side = jnp.where(is_robot[:, 0], 0, 1)
+            ri = jnp.take_along_axis(a, side[:, None], 1)[:, 0]
+            other = jnp.take_along_axis(c.geom, (1 - side)[:, None], 1)[:, 0]
+            oi = jnp.argmax(other[:, None] == obstacles[None], axis=-1)
+            cell = jnp.full((3, len(obstacles)), 0.01).at[ri, oi].min(jnp.minimum(c.dist, 0.01))
+            return cell
+
+        self._fn = jax.jit(jax.vmap(one))
+        self.compile_s = 0.0
+        self._sizes: set[int] = set()
+
+    def distances(self, c: Configs) -> np.ndarray:
+        b = c.robot.shape[0]
+        size = bucket(b, self.min_batch)
+        half, pos, quat = self.layout.carry(c)
+        args = [pad(a.astype(np.float32), size) for a in (self.layout.qpos(c), half, pos, quat)]
+        t0 = time.perf_counter()
+        out = np.asarray(self._fn(*args))[:b]
+        if size not in self._sizes:
+            self._sizes.add(size)
+            self.compile_s += time.perf_counter() - t0
+        return out
+
+    def __call__(self, c: Configs) -> np.ndarray:
+        return _verdict(self.scene, self.distances(c), c.touch, self.tol)
+
+
+def checker(scene: Scene, engine: str = "mujoco", **kwargs) -> NativeChecker | MJXChecker:
+    """The checker of `engine` ("mujoco" or "mjx") for `scene`."""
+    if engine == "mujoco":
+        return NativeChecker(scene, **kwargs)
+    if engine == "mjx":
+        return MJXChecker(scene, **kwargs)
+    raise ValueError(f"engine must be 'mujoco' or 'mjx', got {engine!r}")

@@ -1,0 +1,172 @@
+"""A G-TAMP spec as a problem of the shared protocol (`gtamp_jax.problem.Problem`).
+
+The skeleton is a list of operators (by default pick then place of every task object in the task's
+order). `step` is pure JAX on the outside — planners `jit(vmap(step))` it like any problem — and hands
+the whole batch to the host through one `jax.pure_callback`, where the operators' geometry runs in NumPy,
+the collision verdicts come from the chosen engine ("mujoco" or "mjx") and base motions from the lazy
+roadmap. Rewards: `placed` per object newly in its key region, minus `length` per metre of motion
+(`envs.motion` cost); an infeasible κ scores `infeasible` and ends the branch.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs import checks, motion, operators
+from envs.operators import Operator, World
+from envs.scene import Scene, build
+from envs.spec import Spec
+from gtamp_jax.problem import Transition
+from gtamp_jax.spaces import Box
+
+__all__ = ["GTAMP", "Rewards", "default_skeleton"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Rewards:
+    placed: float = 1.0  # per object newly inside its key region
+    length: float = 0.1  # per unit of motion cost
+    infeasible: float = -2.0  # an infeasible κ's reward (the branch ends)
+    goal: float = 0.0  # extra on reaching the goal
+
+
+def default_skeleton(spec: Spec) -> list[Operator]:
+    """Pick and place each task object into its key region, in the task's order."""
+    out = []
+    for g in spec.task:
+        for name in g.objects:
+            i = spec.index(name)
+            out += [Operator("pick", (i,)), Operator("place", (i,), g.region)]
+    return out
+
+
+class GTAMP:
+    """`GTAMP(spec, engine="mujoco")`: the protocol's problem for one skeleton of `spec`.
+
+    `pick_kappa`: the fixed pick κ that k-place operators use for their objects. `estimate_motion`: score
+    motions by straight-line cost without checking them (the roll-out shortcut of §3.2); the verdict of
+    every configuration is still the engine's. `roadmap`: keyword arguments of `envs.motion.Roadmap`.
+    """
+
+    def __init__(self, spec: Spec, engine: str = "mujoco", skeleton: Sequence[Operator] | None = None,
+                 rewards: Rewards = Rewards(), discount: float = 1.0, pick_kappa: Sequence[float] | None = None,
+                 estimate_motion: bool = False, roadmap: dict | None = None, scene: Scene | None = None, **engine_options):
+        self.spec, self.rewards, self.discount = spec, rewards, float(discount)
+        self.scene = scene or build(spec)
+        self.check = checks.checker(self.scene, engine, **engine_options)
+        self.roadmap = motion.Roadmap(self.scene, self.check, **(roadmap or {}))
+        self.skeleton = list(default_skeleton(spec) if skeleton is None else skeleton)
+        if not self.skeleton:
+            raise ValueError("skeleton: needs at least one operator")
+        for t, op in enumerate(self.skeleton):
+            if op.kind not in ("pick", "place", "kplace"):
+                raise ValueError(f"skeleton[{t}].kind: {op.kind!r} is not one of 'pick', 'place', 'kplace'")
+            if any(not 0 <= o < len(spec.objects) for o in op.objects) or not op.objects:
+                raise ValueError(f"skeleton[{t}].objects: {op.objects} must name objects 0..{len(spec.objects) - 1}")
+            if op.kind != "pick" and op.region not in spec.regions:
+                raise ValueError(f"skeleton[{t}].region: unknown region {op.region!r}; regions are {sorted(spec.regions)}")
+        self.horizon = len(self.skeleton)
+        self.kappa_dim = max(op.dim for op in self.skeleton)
+        self.estimate_motion = estimate_motion
+        self.pick_kappa = np.array(pick_kappa if pick_kappa is not None else [0.0, 0.5, 0.5, 0.3, np.pi, 0.0])
+        self.key = {spec.index(o): g.region for g in spec.task for o in g.objects}
+        self.task_objects = np.array(sorted(self.key), np.int64)
+        self.num_motion_checks = 0
+
+    def space(self, depth: int) -> Box:
+        op = self.skeleton[depth]
+        if op.kind == "pick":
+            return Box(*operators.PICK_BOX)
+        lo, hi = operators.place_box(self.spec, op.region)
+        k = 1 if op.kind == "place" else len(op.objects)
+        return Box(np.tile(lo, k), np.tile(hi, k))
+
+    def init_state(self) -> World:
+        n = len(self.spec.objects)
+        return World(robot=jnp.asarray(self.spec.robot.start, jnp.float32), arm=jnp.zeros(3, jnp.float32),
+                     objects=jnp.asarray([o.pose for o in self.spec.objects], jnp.float32),
+                     held=jnp.asarray(-1, jnp.int32), carry=jnp.zeros(3, jnp.float32), placed=jnp.zeros(n, bool))
+
+    def step(self, state: World, depth: jax.Array, kappa: jax.Array) -> Transition:
+        out_shape = Transition(jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.asarray(a).dtype), state),
+                               jax.ShapeDtypeStruct((), jnp.float32), jax.ShapeDtypeStruct((), jnp.bool_),
+                               jax.ShapeDtypeStruct((), jnp.bool_))
+        return jax.pure_callback(self._host, out_shape, state, depth, kappa, vmap_method="broadcast_all")
+
+    def _host(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> Transition:
+        batched = np.ndim(depth) == 1
+        if not batched:
+            state, depth, kappa = jax.tree.map(lambda a: np.asarray(a)[None], (state, depth, kappa))
+        out = self.step_batch(World(*map(np.asarray, state)), np.asarray(depth), np.asarray(kappa))
+        if not batched:
+            out = jax.tree.map(lambda a: a[0], out)
+        return out
+
+    def step_batch(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> Transition:
+        """`step` for a batch on the host: `state` leaves `[B, ...]`, `depth [B]`, `kappa [B, kappa_dim]`."""
+        b = len(depth)
+        work = World(*(np.array(a, dtype=np.float64 if np.issubdtype(np.asarray(a).dtype, np.floating) else None) for a in state))
+        reward = np.zeros(b)
+        feasible = np.ones(b, bool)
+        nxt = World(*(a.copy() for a in work))
+        for t in np.unique(depth):
+            rows = np.flatnonzero(depth == t)
+            op = self.skeleton[int(t)]
+            s = World(*(a[rows] for a in work))
+            k = np.asarray(kappa[rows], np.float64)
+            if op.kind == "kplace":
+                ok, r = np.ones(len(rows), bool), np.zeros(len(rows))
+                for j, o in enumerate(op.objects):
+                    obj = np.full(len(rows), o)
+                    s, ok_p, r_p = self._apply(s, lambda s: operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (len(rows), 1))), ok)
+                    s, ok_q, r_q = self._apply(s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region),
+                                                                           k[:, 3 * j:3 * j + 3]), ok_p)
+                    ok, r = ok_q, r + r_p + r_q
+            else:
+                obj = np.full(len(rows), op.objects[0])
+                if op.kind == "pick":
+                    s, ok, r = self._apply(s, lambda s: operators.pick(self.spec, s, obj, k[:, :6]), np.ones(len(rows), bool))
+                else:
+                    s, ok, r = self._apply(s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3]),
+                                           np.ones(len(rows), bool))
+            for field, value in zip(nxt, s):
+                field[rows] = value
+            feasible[rows], reward[rows] = ok, r
+        goal = feasible & nxt.placed[:, self.task_objects].all(-1)
+        reward = np.where(feasible, reward + self.rewards.goal * goal, self.rewards.infeasible)
+        keep = lambda new, old: np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
+        nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state)))
+        return Transition(nxt, reward.astype(np.float32), feasible, goal)
+
+    def _key(self, obj: np.ndarray, region: str) -> np.ndarray:
+        return np.array([self.key.get(int(o)) == region for o in obj])
+
+    def _apply(self, s: World, operator, alive: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
+        """Run one operator on the rows still `alive`: geometry, the end configuration, then the motion."""
+        d = operator(s)
+        ok = alive & d.ok
+        rows = np.flatnonzero(ok)
+        if len(rows):
+            ok[rows] = self.check(checks.Configs(*(a[rows] for a in d.config)))
+        rows = np.flatnonzero(ok)
+        length = np.zeros(len(ok))
+        if len(rows):
+            if self.estimate_motion:
+                length[rows] = motion.estimate(s.robot[rows], d.goal_base[rows])
+            else:
+                m = self.roadmap.plan(s.robot[rows], d.goal_base[rows], checks.Configs(*(a[rows] for a in d.motion)))
+                self.num_motion_checks += m.checks
+                ok[rows] = m.feasible
+                length[rows] = np.where(m.feasible, m.length, 0.0)
+        reward = self.rewards.placed * d.placed - self.rewards.length * length
+        after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
+        return after, ok, reward
+
+    def describe(self) -> list[str]:
+        """The skeleton in words, one line per depth."""
+        name = lambda i: self.spec.objects[i].name
+        return [f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})" for op in self.skeleton]

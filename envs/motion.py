@@ -1,0 +1,244 @@
+"""Motion feasibility of the robot base: a lazy roadmap (seed §3.2, §8).
+
+The roadmap is a grid of base poses (x, y on a `step` lattice × `n_yaw` headings) built once per scene
+against static geometry: nodes where the bare base touches no wall and edges (8 neighbours at a heading,
+turns in place) whose interpolated poses are all clear. A query re-checks the edges of its current
+shortest path against the movable objects and what the robot carries, all queries' edges in one batch
+per round, drops the blocked ones and searches again (lazy PRM) until a path holds or none is left.
+Shortest paths come from `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions
+that the spec connects, the path passes through their connecting region. Cost = metres driven +
+`turn` metres per radian turned.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from envs.checks import Configs
+from envs.scene import Scene
+
+__all__ = ["Motion", "Roadmap", "estimate"]
+
+TURN = 0.2  # metres of cost per radian turned
+CHUNK = 1024  # configurations per checker call: bounds the batch shapes an engine compiles
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def estimate(start: np.ndarray, goal: np.ndarray, turn: float = TURN) -> np.ndarray:
+    """Straight-line cost `[B]` from `start [B, 3]` to `goal [B, 3]`, no checks: the roll-out estimate."""
+    return np.linalg.norm(goal[..., :2] - start[..., :2], axis=-1) + turn * np.abs(_wrap(goal[..., 2] - start[..., 2]))
+
+
+def _segment(a: np.ndarray, b: np.ndarray, points: int) -> np.ndarray:
+    """`points` poses from `a [..., 3]` to `b [..., 3]` (both included), the heading the short way round."""
+    t = np.linspace(0.0, 1.0, points)[:, None]
+    d = np.concatenate([b[..., :2] - a[..., :2], _wrap(b[..., 2:] - a[..., 2:])], -1)
+    return a[..., None, :] + t * d[..., None, :]
+
+
+@dataclasses.dataclass
+class Motion:
+    """Answers of a batch of queries."""
+
+    feasible: np.ndarray  # [B] bool
+    length: np.ndarray  # [B] cost of the path (inf where infeasible)
+    paths: list[np.ndarray]  # B arrays of poses [m, 3] (empty where infeasible)
+    checks: int  # configurations checked
+
+
+class Roadmap:
+    """The grid roadmap of `scene`, checked with `check` (a `envs.checks` checker)."""
+
+    def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
+                 connect: int = 6, turn: float = TURN, max_rounds: int = 50):
+        self.scene, self.check, self.turn, self.connect, self.max_rounds = scene, check, turn, connect, max_rounds
+        self.resolution = resolution
+        spec = scene.spec
+        (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
+        xs = np.arange(x0 + step / 2, x1, step)
+        ys = np.arange(y0 + step / 2, y1, step)
+        yaws = _wrap(np.arange(n_yaw) * 2 * np.pi / n_yaw)
+        gx, gy, gk = np.meshgrid(np.arange(len(xs)), np.arange(len(ys)), np.arange(n_yaw), indexing="ij")
+        grid = np.stack([gx.ravel(), gy.ravel(), gk.ravel()], -1)
+        poses = np.stack([xs[grid[:, 0]], ys[grid[:, 1]], yaws[grid[:, 2]]], -1)
+        self.num_checks = 0
+        ok = self._clear(poses[:, None])
+        index = -np.ones((len(xs), len(ys), n_yaw), np.int64)
+        keep = np.flatnonzero(ok)
+        index[tuple(grid[keep].T)] = np.arange(len(keep))
+        self.nodes, grid = poses[keep], grid[keep]
+        moves = [(1, 0, 0), (0, 1, 0), (1, 1, 0), (1, -1, 0), (0, 0, 1)]
+        src, dst = [], []
+        for dx, dy, dk in moves:
+            j = grid + np.array([dx, dy, dk])
+            j[:, 2] %= n_yaw
+            inside = (j[:, 0] < len(xs)) & (j[:, 1] >= 0) & (j[:, 1] < len(ys))
+            target = np.full(len(grid), -1)
+            target[inside] = index[tuple(j[inside].T)]
+            has = target >= 0
+            src.append(np.flatnonzero(has))
+            dst.append(target[has])
+        src, dst = np.concatenate(src), np.concatenate(dst)
+        self.points = max(2, math.ceil(step * math.sqrt(2) / resolution) + 1)
+        clear = self._clear(_segment(self.nodes[src], self.nodes[dst], self.points))
+        self.src, self.dst = src[clear], dst[clear]
+        self.cost = estimate(self.nodes[self.src], self.nodes[self.dst], turn)
+        self.edge_poses = _segment(self.nodes[self.src], self.nodes[self.dst], self.points)  # [E, M, 3]
+        self.static_checks = self.num_checks
+
+    @property
+    def num_nodes(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def num_edges(self) -> int:
+        return len(self.src)
+
+    def _clear(self, poses: np.ndarray, template: Configs | None = None, rows: np.ndarray | None = None) -> np.ndarray:
+        """Whether every pose of `poses [K, M, 3]` is collision-free: the bare base with every object parked
+        (static), or with `template` row `rows[k]`'s objects, gripper and carried object."""
+        k, m = poses.shape[:2]
+        flat = poses.reshape(-1, 3)
+        if template is None:
+            n = self.scene.num_objects
+            robot = np.concatenate([flat, np.zeros((len(flat), 3))], -1)
+            objects = np.zeros((len(flat), n, 3))
+            c = Configs(robot, objects, np.full(len(flat), -1), np.zeros((len(flat), 3)), np.full(len(flat), -1))
+            c = _park_all(c, self.scene)
+        else:
+            r = np.repeat(rows, m)
+            c = Configs(np.concatenate([flat, template.robot[r, 3:]], -1), template.objects[r], template.held[r],
+                        template.carry[r], template.touch[r])
+        self.num_checks += len(flat)
+        ok = np.empty(len(flat), bool)
+        for a in range(0, len(flat), CHUNK):
+            ok[a:a + CHUNK] = self.check(Configs(*(f[a:a + CHUNK] for f in c)))
+        return ok.reshape(k, m).all(-1)
+
+    def _via(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """Roadmap nodes of the connecting region between the regions of `start` and `goal`, if any."""
+        spec = self.scene.spec
+        where = lambda p: {n for n, r in spec.regions.items() if r.contains(p[None, None, :2])[0]}
+        a, b = where(start), where(goal)
+        for c in spec.connecting:
+            i, j = c.between
+            if (i in a and j in b and i not in b) or (j in a and i in b and j not in b):
+                return np.flatnonzero(c.region.contains(self.nodes[:, None, :2]))
+        return None
+
+    def plan(self, start: np.ndarray, goal: np.ndarray, template: Configs) -> Motion:
+        """Paths from `start [B, 3]` to `goal [B, 3]` among `template`'s objects, carrying what it carries
+        (its robot columns 3: give the gripper's pose). Queries that share the start and everything but
+        the goal share one search: one Dijkstra tree per round and one verdict per edge."""
+        b = len(start)
+        before = self.num_checks
+        feasible, length, paths = np.zeros(b, bool), np.full(b, np.inf), [np.zeros((0, 3)) for _ in range(b)]
+        pts = lambda a, z: max(2, math.ceil(np.max(estimate(a, z, 1.0), initial=0) / self.resolution) + 1)
+        direct = self._clear(_segment(start, goal, pts(start, goal)), template, np.arange(b))
+        vias = [self._via(start[q], goal[q]) for q in range(b)]
+        for q in range(b):
+            if direct[q] and vias[q] is None:
+                feasible[q], length[q] = True, float(estimate(start[q], goal[q], self.turn))
+                paths[q] = np.stack([start[q], goal[q]])
+        rest = [q for q in range(b) if not feasible[q]]
+        groups: dict[bytes, list[int]] = {}
+        for q in rest:
+            key = b"".join(np.ascontiguousarray(a[q]).tobytes() for a in (template.robot[:, 3:], template.objects,
+                                                                          template.held, template.carry, start))
+            groups.setdefault(key, []).append(q)
+        for group in groups.values():
+            self._group(np.array(group), start, goal, template, vias, feasible, length, paths)
+        return Motion(feasible, length, paths, self.num_checks - before)
+
+    def _group(self, group, start, goal, template, vias, feasible, length, paths) -> None:
+        """Lazy search for queries `group` that share a start and obstacles; fills the answers in place."""
+        n, g, q0 = self.num_nodes, len(group), group[0]
+        ends = np.concatenate([start[q0][None], goal[group]])
+        near = np.argsort(estimate(ends[:, None], self.nodes[None], self.turn), axis=1)[:, :self.connect]  # [1 + g, c]
+        seg_a, seg_b = np.repeat(ends, self.connect, axis=0), self.nodes[near.ravel()]
+        points = max(2, math.ceil(np.max(estimate(seg_a, seg_b, 1.0), initial=0) / self.resolution) + 1)
+        joined = self._clear(_segment(seg_a, seg_b, points), template, np.full(len(seg_a), q0)).reshape(1 + g, self.connect)
+        cost = estimate(seg_a, seg_b, self.turn).reshape(1 + g, self.connect)
+        if not joined[0].any():
+            return
+        blocked = np.zeros(self.num_edges, bool)
+        verified = np.zeros(self.num_edges, bool)
+        todo = [i for i in range(g) if joined[1 + i].any()]
+        for _ in range(self.max_rounds):
+            if not todo:
+                return
+            open_ = ~blocked
+            s_n, s_c = near[0][joined[0]], cost[0][joined[0]]
+            g_src, g_dst, g_w = [], [], []
+            for i in todo:
+                g_src.append(near[1 + i][joined[1 + i]])
+                g_dst.append(np.full(joined[1 + i].sum(), n + 1 + i))
+                g_w.append(cost[1 + i][joined[1 + i]])
+            src = np.concatenate([self.src[open_], self.dst[open_], np.full(len(s_n), n)] + g_src)
+            dst = np.concatenate([self.dst[open_], self.src[open_], s_n] + g_dst)
+            w = np.concatenate([self.cost[open_], self.cost[open_], s_c] + g_w) + 1e-9
+            graph = csr_matrix((w, (src, dst)), shape=(n + 1 + g, n + 1 + g))
+            d_s, p_s = dijkstra(graph, indices=n, return_predecessors=True)
+            with_via = [i for i in todo if vias[group[i]] is not None]
+            if with_via:
+                d_g, p_g = dijkstra(graph.T.tocsr(), indices=[n + 1 + i for i in with_via], return_predecessors=True)
+            routes = {}
+            for i in todo:
+                via = vias[group[i]]
+                if via is None:
+                    if np.isfinite(d_s[n + 1 + i]):
+                        routes[i] = (_chain(p_s, n + 1 + i), d_s[n + 1 + i])
+                elif len(via):
+                    j = with_via.index(i)
+                    total = d_s[via] + d_g[j][via]
+                    k = int(np.argmin(total))
+                    if np.isfinite(total[k]):
+                        routes[i] = (_chain(p_s, via[k]) + _chain(p_g[j], via[k])[::-1][1:], total[k])
+            todo = [i for i in todo if i in routes]
+            routes = {i: (np.array([c for c in chain if c < n], np.int64), c) for i, (chain, c) in routes.items()}
+            edges = {i: self._edges(nodes) for i, (nodes, _) in routes.items()}
+            need = np.unique(np.concatenate([e for e in edges.values()] + [np.zeros(0, np.int64)]))
+            need = need[~verified[need]]
+            if len(need):
+                blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q0))
+                verified[need] = True
+            still = []
+            for i in todo:
+                if blocked[edges[i]].any():
+                    still.append(i)
+                    continue
+                q = group[i]
+                feasible[q], length[q] = True, routes[i][1]
+                paths[q] = np.concatenate([start[q][None], self.nodes[routes[i][0]], goal[q][None]])
+            todo = still
+
+    def _edges(self, nodes: np.ndarray) -> np.ndarray:
+        """Edge ids along consecutive `nodes` (either direction)."""
+        if len(nodes) < 2:
+            return np.zeros(0, np.int64)
+        if not hasattr(self, "_lookup"):
+            self._lookup = {}
+            for e, (u, v) in enumerate(zip(self.src, self.dst)):
+                self._lookup[(u, v)] = self._lookup[(v, u)] = e
+        return np.array([self._lookup[(u, v)] for u, v in zip(nodes[:-1], nodes[1:])], np.int64)
+
+
+def _chain(pred: np.ndarray, end: int) -> list[int]:
+    out = [end]
+    while pred[out[-1]] >= 0:
+        out.append(int(pred[out[-1]]))
+    return out[::-1]
+
+
+def _park_all(c: Configs, scene: Scene) -> Configs:
+    """Every object out of the way: the static roadmap sees walls only."""
+    far = np.full_like(c.objects, 0.0)
+    far[..., 0] = scene.spec.workspace.hi[0] + 100.0 + 10.0 * np.arange(scene.num_objects)
+    return c._replace(objects=far)

@@ -1,0 +1,208 @@
+"""The G-TAMP world: scene, collision verdicts on both engines, motion and the pick/place operators."""
+import copy
+import tomllib
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from envs import checks, gtamp, motion, operators, scene, spec
+from gtamp_jax import voot
+from gtamp_jax.problem import Problem, check
+
+ROOT = Path(__file__).resolve().parents[2]
+TWO_ROOMS = ROOT / "configs" / "problems" / "two_rooms.toml"
+PICK_B1 = [0.0, 0.5, 0.5, 0.3, np.pi, 0.0]  # from the west of b1, facing it
+PLACE_B1 = [5.0, 1.0, 0.0]  # inside the shelf
+
+
+@pytest.fixture(scope="module")
+def rooms():
+    return spec.load(TWO_ROOMS)
+
+
+@pytest.fixture(scope="module")
+def native(rooms):
+    return gtamp.GTAMP(rooms, engine="mujoco")
+
+
+def door_spec(door: float = 0.8) -> spec.Spec:
+    """A 4 x 2 room split at x = 2 by a wall with a door `door` wide around y = 1; a big box waits east."""
+    half = (2.0 - door) / 2
+    return spec.parse({
+        "workspace": {"lo": [0, 0], "hi": [4, 2]},
+        "regions": {"east": {"lo": [2.2, 0], "hi": [4, 2]}},
+        "robot": {"start": [0.6, 1.0, 0.0]},
+        "walls": [{"center": [2.0, half / 2], "size": [0.1, half, 0.5]},
+                  {"center": [2.0, 2 - half / 2], "size": [0.1, half, 0.5]}],
+        "objects": [{"name": "big", "size": [0.85, 0.85, 0.3], "pose": [3.4, 1.0, 0.0]}],
+        "task": [{"region": "east", "objects": ["big"]}],
+    })
+
+
+def test_the_scene_compiles_with_one_body_per_object_and_only_robot_pairs(rooms):
+    sc = scene.build(rooms)
+    m = sc.model
+    assert sc.num_objects == 3 and len(sc.wall_geoms) == 4 + 2
+    assert [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) for g in sc.object_geoms] == \
+        ["object:b1", "object:b2", "object:crate"]
+    can = lambda a, b: bool(m.geom_contype[a] & m.geom_conaffinity[b]) or bool(m.geom_contype[b] & m.geom_conaffinity[a])
+    for a in range(m.ngeom):
+        for b in range(a + 1, m.ngeom):
+            robot = a in sc.robot_geoms or b in sc.robot_geoms
+            assert can(a, b) == (robot and (a in sc.obstacle_geoms or b in sc.obstacle_geoms)), (m.geom(a).name, m.geom(b).name)
+    assert mujoco.MjModel.from_xml_string(sc.xml).ngeom == m.ngeom  # the MJCF round-trips
+
+
+def test_native_verdicts_match_plain_mj_collision(rooms):
+    """The sensor-based native path against mj_kinematics + mj_collision on the same configurations."""
+    sc = scene.build(rooms)
+    rng = np.random.default_rng(0)
+    b, n = 300, sc.num_objects
+    objects = np.repeat(np.array([o.pose for o in rooms.objects])[None], b, 0)
+    robot = np.column_stack([rng.uniform(0, 6, b), rng.uniform(0, 4, b), rng.uniform(-3, 3, b),
+                             rng.uniform(-.5, .5, b), rng.uniform(0, .45, b), rng.uniform(0, .3, b)])
+    c = checks.configs(robot, objects, rng.integers(-1, n, b),
+                       np.column_stack([rng.uniform(.3, .6, b), rng.uniform(-.1, .1, b), rng.uniform(-3, 3, b)]),
+                       rng.integers(-1, n, b))
+    got = checks.checker(sc, "mujoco")(c)
+    layout = checks._Layout(sc)
+    half, pos, quat = layout.carry(c)
+    qpos = layout.qpos(c)
+    m = scene.free_carry(mujoco.MjModel.from_xml_string(sc.xml))
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)  # the base's bounding volumes predate the carry box
+    d = mujoco.MjData(m)
+    want = np.empty(b, bool)
+    for i in range(b):
+        g = sc.carry_geom
+        m.geom_size[g], m.geom_pos[g], m.geom_quat[g] = half[i], pos[i], quat[i]
+        m.geom_rbound[g], m.geom_aabb[g] = np.linalg.norm(half[i]), np.r_[0, 0, 0, half[i]]
+        d.qpos[:] = qpos[i]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        hits = [(d.contact.geom1[k], d.contact.geom2[k]) for k in range(d.ncon) if d.contact.dist[k] < -checks.TOL]
+        touch = sc.object_geoms[c.touch[i]] if c.touch[i] >= 0 else -1
+        want[i] = not [h for h in hits if set(h) != {sc.gripper_geom, touch}]
+    assert 0.2 < want.mean() < 0.9
+    np.testing.assert_array_equal(got, want)
+
+
+def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, native):
+    s0 = native.init_state()
+    step = jax.jit(native.step)
+    k = lambda v: jnp.asarray(np.pad(v, (0, native.kappa_dim - len(v))), jnp.float32)
+    picked = step(s0, jnp.int32(0), k(PICK_B1))
+    assert bool(picked.feasible) and int(picked.state.held) == 0
+    # the base stands west of b1 at distance 0.25 + 0.3 * (reach + radius); the motion from the start
+    base = np.asarray(picked.state.robot)
+    radius = 0.5 * np.hypot(0.3, 0.3)
+    np.testing.assert_allclose(base, [2.0 - 0.25 - 0.3 * (0.45 + radius), 0.8, 0.0], atol=1e-5)
+    roadmap_cost = native.roadmap.plan(np.array([rooms.robot.start]), base[None].astype(np.float64),
+                                       checks.Configs(np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]),
+                                                      np.array([-1]), np.zeros((1, 3)), np.array([-1]))).length[0]
+    assert float(picked.reward) == pytest.approx(-0.1 * roadmap_cost, abs=1e-5)
+    placed = step(picked.state, jnp.int32(1), k(PLACE_B1))
+    assert bool(placed.feasible) and bool(placed.state.placed[0]) and int(placed.state.held) == -1
+    np.testing.assert_allclose(np.asarray(placed.state.objects[0]), PLACE_B1, atol=1e-5)
+    assert 0.4 < float(placed.reward) < 1.0  # one object placed, minus the drive through the door
+    # blocked: a pick whose base would stand in the south boundary wall; a place outside the shelf;
+    # a place onto the crate's spot; a pick with the hand full
+    south = step(s0, jnp.int32(0), k([0.0, 0.5, 0.5, 1.0, -np.pi / 2, 0.0]))
+    assert not bool(south.feasible) and float(south.reward) == -2.0
+    np.testing.assert_array_equal(np.asarray(south.state.objects), np.asarray(s0.objects))
+    assert not bool(step(picked.state, jnp.int32(1), k([4.62, 1.0, 0.0])).feasible)  # half outside
+    crowded = picked.state._replace(objects=picked.state.objects.at[2].set(jnp.array([5.0, 1.0, 0.0])))
+    assert not bool(step(crowded, jnp.int32(1), k(PLACE_B1)).feasible)
+    assert not bool(step(picked.state, jnp.int32(0), k(PICK_B1)).feasible)
+
+
+def test_a_pick_out_of_reach_or_missing_the_object_is_infeasible(rooms):
+    s = operators.World(np.array([[1.0, 2.0, 0.0]] * 3), np.zeros((3, 3)), np.array([[o.pose for o in rooms.objects]] * 3),
+                        np.full(3, -1), np.zeros((3, 3)), np.zeros((3, 3), bool))
+    far = [0.0, 1.0, 0.5, 1.0, np.pi, 0.0]  # base at the far end, fingers deep: beyond reach
+    miss = [np.pi / 6, 0.5, 0.5, 1.0, np.pi, np.pi / 6]  # turned away: the ray passes the box
+    ok = operators.pick(rooms, s, np.zeros(3, int), np.array([PICK_B1, far, miss])).ok
+    np.testing.assert_array_equal(ok, [True, False, False])
+
+
+def test_the_motion_goes_around_the_divider_through_the_door(rooms, native):
+    start, goal = np.array([[1.0, 1.0, 0.0]]), np.array([[4.0, 1.0, 0.0]])
+    tmpl = checks.Configs(np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]), np.array([-1]),
+                          np.zeros((1, 3)), np.array([-1]))
+    m = native.roadmap.plan(start, goal, tmpl)
+    assert m.feasible[0]
+    path = m.paths[0]
+    assert m.length[0] > 4.4  # the straight line (3 m) crosses the wall; via the door's corner (3, 2.6): 4.45 m
+    crossing = path[np.argmin(np.abs(path[:, 0] - 3.0))]
+    assert 2.5 < crossing[1] < 3.8
+    assert native.check(checks.Configs(np.concatenate([path, np.zeros((len(path), 3))], -1),
+                                       np.repeat(tmpl.objects, len(path), 0), np.full(len(path), -1),
+                                       np.zeros((len(path), 3)), np.full(len(path), -1))).all()
+    assert motion.estimate(start, goal)[0] == pytest.approx(3.0)
+
+
+def test_a_held_object_collides_along_the_path():
+    s = door_spec()
+    problem = gtamp.GTAMP(s, engine="mujoco")
+    start, goal = np.array([[0.6, 1.0, 0.0]]), np.array([[3.0, 0.4, 0.0]])
+    objects = np.array([[[3.4, 1.6, 0.0]]])
+    empty = checks.Configs(np.zeros((1, 6)), objects, np.array([-1]), np.zeros((1, 3)), np.array([-1]))
+    carrying = empty._replace(held=np.array([0]), carry=np.array([[0.75, 0.0, 0.0]]))
+    assert problem.roadmap.plan(start, goal, empty).feasible[0]
+    assert not problem.roadmap.plan(start, goal, carrying).feasible[0]  # 0.85 m of box through a 0.8 m door
+
+
+def test_k_place_places_k_objects_with_fixed_picks(rooms):
+    data = copy.deepcopy(tomllib.load(open(TWO_ROOMS, "rb")))
+    p = gtamp.GTAMP(spec.parse(data), engine="mujoco",
+                    skeleton=[operators.Operator("kplace", (0, 1), "shelf")], pick_kappa=[0.0, 0.5, 0.5, 0.3, np.pi / 2, 0.0])
+    assert p.kappa_dim == 6 and p.space(0).dim == 6
+    s0 = p.init_state()
+    out = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.4, 0.5, 0.0], jnp.float32))
+    assert bool(out.feasible) and bool(out.goal) and np.asarray(out.state.placed)[:2].all()
+    bad = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.05, 1.05, 0.0], jnp.float32))
+    assert not bool(bad.feasible)  # the second box onto the first
+
+
+def test_the_problem_follows_the_protocol_and_voot_solves_it(native):
+    assert isinstance(native, Problem)
+    check(native)
+    assert native.describe() == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"]
+    res = voot.search(native, 300, seed=0, config=voot.VOOTConfig(batch=8))
+    assert res.status == "goal" and len(res.best_plan) == 4
+
+
+def test_bad_skeletons_and_engines_fail(rooms):
+    with pytest.raises(ValueError, match=r"skeleton\[0\]\.region: unknown region 'attic'"):
+        gtamp.GTAMP(rooms, skeleton=[operators.Operator("place", (0,), "attic")])
+    with pytest.raises(ValueError, match=r"skeleton\[0\]\.kind: 'push'"):
+        gtamp.GTAMP(rooms, skeleton=[operators.Operator("push", (0,))])
+    with pytest.raises(ValueError, match="engine must be 'mujoco' or 'mjx'"):
+        gtamp.GTAMP(rooms, engine="bullet")
+
+
+@pytest.mark.timeout(900)
+def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native):
+    """≥ 1,000 random κ over pick, place and a second pick, with motions, on MJX and native MuJoCo."""
+    mjx = gtamp.GTAMP(rooms, engine="mjx")
+    rng = np.random.default_rng(3)
+    s0 = jax.tree.map(np.asarray, native.init_state())
+    picked = native.step_batch(jax.tree.map(lambda a: a[None], s0), np.array([0]), np.array([PICK_B1], np.float32)).state
+    placed = native.step_batch(picked, np.array([1]), np.array([PLACE_B1 + [0, 0, 0]], np.float32)).state
+    cases = [(jax.tree.map(lambda a: a[None], s0), 0, 450), (picked, 1, 450), (placed, 2, 300)]
+    seen = 0
+    for state, depth, count in cases:
+        box = native.space(depth)
+        kappa = np.zeros((count, native.kappa_dim), np.float32)
+        kappa[:, :box.dim] = rng.uniform(box.lo, box.hi, (count, box.dim))
+        states = operators.World(*(np.repeat(a, count, 0) for a in state))
+        a = native.step_batch(states, np.full(count, depth), kappa)
+        b = mjx.step_batch(states, np.full(count, depth), kappa)
+        assert 0.05 < a.feasible.mean() < 0.95
+        np.testing.assert_array_equal(a.feasible, b.feasible)
+        np.testing.assert_allclose(a.reward, b.reward, atol=1e-4)
+        seen += count
+    assert seen >= 1000
