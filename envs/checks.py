@@ -13,6 +13,10 @@ may touch (the one being picked). The carried object's body is parked below the 
   persistent cache (`cache_dir`, `$GTAMP_JAX_CACHE`; None: off) so that later processes skip XLA.
 
 Both answer `feasible[b]`: no penetration deeper than `tol` (metres) outside the allowed pair.
+
+`settle(configs, obj, steps)` runs physics instead (both engines): the scene's variant in which objects,
+walls and the floor collide and the robot takes no part, `steps` MuJoCo steps from rest, and returns
+how far each configuration's object `obj[b]` moved — a placed object that slides or is pushed is unstable.
 """
 from __future__ import annotations
 
@@ -27,7 +31,7 @@ import numpy as np
 from envs.scene import PARK_Z, Scene, free_carry, yaw_quat
 from gtamp_jax.evaluate import bucket, pad
 
-__all__ = ["Configs", "MJXChecker", "NativeChecker", "TOL", "checker", "configs"]
+__all__ = ["Configs", "MJXChecker", "NativeChecker", "TOL", "checker", "configs", "physics_model"]
 
 TOL = 1e-3  # penetration (m) below which surfaces count as touching, not colliding
 DEFAULT_CACHE = os.environ.get("GTAMP_JAX_CACHE", "~/.cache/gtamp-jax/xla")  # MJX's compiled kernels persist here
@@ -81,6 +85,25 @@ class _Layout:
         return half, pos, yaw_quat(np.where(held, c.carry[:, 2], 0.0))
 
 
+def physics_model(scene: Scene) -> mujoco.MjModel:
+    """The scene with contacts among floor, walls and objects (the robot out of play, weightless)."""
+    s = mujoco.MjSpec.from_string(scene.xml)
+    for g in s.geoms:
+        solid = g.name == "floor" or g.name.startswith("wall:") or g.name.startswith("object:")
+        g.contype, g.conaffinity = (2, 2) if solid else (0, 0)
+    for body in s.bodies:
+        if body.name.startswith("robot"):
+            body.gravcomp = 1.0
+    s.option.solver = mujoco.mjtSolver.mjSOL_CG  # MJX's Newton solver can hang under vmap on the CPU
+    return free_carry(s.compile())
+
+
+def _moved(before: np.ndarray, after: np.ndarray, scene: Scene, obj: np.ndarray) -> np.ndarray:
+    cols = scene.object_qpos[obj][:, None] + np.arange(3)[None]
+    rows = np.arange(len(obj))[:, None]
+    return np.linalg.norm(after[rows, cols] - before[rows, cols], axis=-1)
+
+
 class NativeChecker:
     """Native MuJoCo on `nthread` threads (0: all cores)."""
 
@@ -100,6 +123,7 @@ class NativeChecker:
         self.model = free_carry(s.compile())
         self.shape = (len(names[0]), len(names[1]))
         self._batches: dict[int, tuple] = {}
+        self.physics, self._physics = physics_model(scene), {}
         self.compile_s = 0.0
 
     def _batch(self, size: int):
@@ -124,6 +148,19 @@ class NativeChecker:
 
     def __call__(self, c: Configs) -> np.ndarray:
         return _verdict(self.scene, self.distances(c), c.touch, self.tol)
+
+    def settle(self, c: Configs, obj: np.ndarray, steps: int) -> np.ndarray:
+        """How far (m) object `obj[b]` moves in `steps` physics steps from configuration `c[b]`."""
+        b = c.robot.shape[0]
+        size = bucket(b, 16)
+        if size not in self._physics:
+            batch = mujoco.batch.Batch(self.physics, nsim=size, nthread=self.nthread)
+            self._physics[size] = (batch, batch.bind("qpos"), batch.bind("qvel"))
+        batch, qpos, qvel = self._physics[size]
+        start = self.layout.qpos(c)
+        qpos[:b], qvel[:b] = start, 0.0
+        batch.step(np.arange(b), nstep=steps)
+        return _moved(start, qpos[:b].copy(), self.scene, obj)
 
 
 def _verdict(scene: Scene, dist: np.ndarray, touch: np.ndarray, tol: float) -> np.ndarray:
@@ -173,8 +210,16 @@ class MJXChecker:
             return cell
 
         self._fn = jax.jit(jax.vmap(one))
+        physics = mjx.put_model(physics_model(scene))
+        rest = mjx.make_data(physics)
+
+        def settle(qpos, steps):
+            step = lambda d, _: (mjx.step(physics, d), None)
+            return jax.lax.scan(step, rest.replace(qpos=qpos), None, length=steps)[0].qpos
+
+        self._settle = jax.jit(jax.vmap(settle, in_axes=(0, None)), static_argnums=1)
         self.compile_s = 0.0
-        self._sizes: set[int] = set()
+        self._sizes: set = set()
 
     def distances(self, c: Configs) -> np.ndarray:
         b = c.robot.shape[0]
@@ -183,13 +228,27 @@ class MJXChecker:
         args = [pad(a.astype(np.float32), size) for a in (self.layout.qpos(c), half, pos, quat)]
         t0 = time.perf_counter()
         out = np.asarray(self._fn(*args))[:b]
-        if size not in self._sizes:
-            self._sizes.add(size)
-            self.compile_s += time.perf_counter() - t0
+        self._count(size, t0)
         return out
+
+    def _count(self, key, t0: float) -> None:
+        """Charge a call's seconds to compilation the first time a shape is seen."""
+        if key not in self._sizes:
+            self._sizes.add(key)
+            self.compile_s += time.perf_counter() - t0
 
     def __call__(self, c: Configs) -> np.ndarray:
         return _verdict(self.scene, self.distances(c), c.touch, self.tol)
+
+    def settle(self, c: Configs, obj: np.ndarray, steps: int) -> np.ndarray:
+        """How far (m) object `obj[b]` moves in `steps` physics steps from configuration `c[b]`."""
+        b = c.robot.shape[0]
+        size = bucket(b, self.min_batch)
+        start = self.layout.qpos(c)
+        t0 = time.perf_counter()
+        after = np.asarray(self._settle(pad(start.astype(np.float32), size), steps))[:b]
+        self._count(("settle", size, steps), t0)
+        return _moved(start, after.astype(np.float64), self.scene, obj)
 
 
 def checker(scene: Scene, engine: str = "mujoco", **kwargs) -> NativeChecker | MJXChecker:

@@ -50,11 +50,17 @@ class GTAMP:
     `pick_kappa`: the fixed pick κ that k-place operators use for their objects. `estimate_motion`: score
     motions by straight-line cost without checking them (the roll-out shortcut of §3.2); the verdict of
     every configuration is still the engine's. `roadmap`: keyword arguments of `envs.motion.Roadmap`.
+    `settle`: physics steps after each place (0: none); the place is infeasible when the object then
+    moves more than `settle_tol` metres.
     """
 
     def __init__(self, spec: Spec, engine: str = "mujoco", skeleton: Sequence[Operator] | None = None,
                  rewards: Rewards = Rewards(), discount: float = 1.0, pick_kappa: Sequence[float] | None = None,
-                 estimate_motion: bool = False, roadmap: dict | None = None, scene: Scene | None = None, **engine_options):
+                 estimate_motion: bool = False, roadmap: dict | None = None, settle: int = 0, settle_tol: float = 0.01,
+                 scene: Scene | None = None, **engine_options):
+        if settle < 0 or settle_tol <= 0:
+            raise ValueError(f"settle must be >= 0 steps and settle_tol > 0 m, got {settle} and {settle_tol}")
+        self.settle, self.settle_tol = int(settle), float(settle_tol)
         self.spec, self.rewards, self.discount = spec, rewards, float(discount)
         self.scene = scene or build(spec)
         self.check = checks.checker(self.scene, engine, **engine_options)
@@ -152,6 +158,11 @@ class GTAMP:
         rows = np.flatnonzero(ok)
         if len(rows):
             ok[rows] = self.check(checks.Configs(*(a[rows] for a in d.config)))
+        rows = np.flatnonzero(ok & (d.settle >= 0))
+        if self.settle and len(rows):
+            rest = checks.Configs(d.config.robot[rows], d.after.objects[rows], np.full(len(rows), -1),
+                                  np.zeros((len(rows), 3)), np.full(len(rows), -1))
+            ok[rows] = self.check.settle(rest, d.settle[rows], self.settle) <= self.settle_tol
         rows = np.flatnonzero(ok)
         length = np.zeros(len(ok))
         if len(rows):

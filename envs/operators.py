@@ -88,6 +88,7 @@ class Decided(NamedTuple):
     motion: Configs  # [B] template for the motion: objects, gripper and carried object on the way
     after: World  # [B] the next state
     placed: np.ndarray  # [B] int: objects newly in their key region
+    settle: np.ndarray  # [B] int: the object left standing (to settle), -1 for none
 
 
 def _ray_box(origin: np.ndarray, direction: np.ndarray, center: np.ndarray, yaw: np.ndarray,
@@ -126,7 +127,7 @@ def pick(spec: Spec, state: World, obj: np.ndarray, kappa: np.ndarray) -> Decide
     config = Configs(np.concatenate([base, arm], -1), state.objects, np.full(b, -1), np.zeros((b, 3)), obj)
     motion = Configs(np.concatenate([base, np.zeros((b, 3))], -1), state.objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
     after = state._replace(robot=base, arm=arm, held=obj.astype(state.held.dtype), carry=to_base(base, pose))
-    return Decided(ok, config, base, motion, after, np.zeros(b, np.int64))
+    return Decided(ok, config, base, motion, after, np.zeros(b, np.int64), np.full(b, -1))
 
 
 def place(spec: Spec, state: World, obj: np.ndarray, region: str, key: np.ndarray, kappa: np.ndarray) -> Decided:
@@ -150,4 +151,4 @@ def place(spec: Spec, state: World, obj: np.ndarray, region: str, key: np.ndarra
     placed[rows, obj] |= key
     after = state._replace(robot=base, arm=np.zeros_like(state.arm), objects=objects, held=np.full_like(state.held, -1),
                            carry=np.zeros_like(state.carry), placed=placed)
-    return Decided(ok, carrying, base, motion, after, newly.astype(np.int64))
+    return Decided(ok, carrying, base, motion, after, newly.astype(np.int64), obj)

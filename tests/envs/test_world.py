@@ -184,10 +184,14 @@ def test_bad_skeletons_and_engines_fail(rooms):
         gtamp.GTAMP(rooms, engine="bullet")
 
 
+@pytest.fixture(scope="module")
+def mjx(rooms):
+    return gtamp.GTAMP(rooms, engine="mjx")
+
+
 @pytest.mark.timeout(900)
-def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native):
+def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native, mjx):
     """≥ 1,000 random κ over pick, place and a second pick, with motions, on MJX and native MuJoCo."""
-    mjx = gtamp.GTAMP(rooms, engine="mjx")
     rng = np.random.default_rng(3)
     s0 = jax.tree.map(np.asarray, native.init_state())
     picked = native.step_batch(jax.tree.map(lambda a: a[None], s0), np.array([0]), np.array([PICK_B1], np.float32)).state
@@ -206,3 +210,22 @@ def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native):
         np.testing.assert_allclose(a.reward, b.reward, atol=1e-4)
         seen += count
     assert seen >= 1000
+
+
+@pytest.mark.timeout(900)
+def test_settling_flags_a_pushed_object_on_both_engines(rooms, native, mjx):
+    objects = np.array([[o.pose for o in rooms.objects]] * 3)
+    objects[1, 0], objects[1, 2] = [2.0, 0.8, 0.0], [2.28, 0.8, 0.0]  # b1 and the crate overlap by 4.5 cm
+    objects[2, 0] = [2.12, 3.1, 0.0]  # b1 14.5 cm into the crate
+    c = checks.configs(np.tile([1.0, 2.0, 0, 0, 0, 0], (3, 1)), objects)
+    a = native.check.settle(c, np.zeros(3, int), 100)
+    b = mjx.check.settle(c, np.zeros(3, int), 100)
+    assert a[0] < 0.002 and a[1] > 0.01 and a[2] > 0.1
+    np.testing.assert_allclose(a, b, atol=0.005)
+    settled = gtamp.GTAMP(rooms, engine="mujoco", settle=100, scene=native.scene)
+    s0 = jax.tree.map(lambda x: np.asarray(x)[None], settled.init_state())
+    picked = settled.step_batch(s0, np.array([0]), np.array([PICK_B1], np.float32))
+    placed = settled.step_batch(picked.state, np.array([1]), np.array([PLACE_B1 + [0, 0, 0]], np.float32))
+    assert placed.feasible[0]
+    with pytest.raises(ValueError, match="settle must be >= 0"):
+        gtamp.GTAMP(rooms, settle=-1)
