@@ -8,7 +8,8 @@ may touch (the one being picked). The carried object's body is parked below the 
 - `mujoco`: native MuJoCo through `mujoco.batch.Batch` (C threads, the GIL released), contacts and
   constraints disabled, signed distances from one geom-distance sensor per (robot geom, obstacle) pair.
 - `mjx`: `jit(vmap(kinematics + collision))` over `mjx.Model`/`mjx.Data`, the carry box's size and pose
-  written into the model per element, penetration read from the contacts; batch sizes padded to powers
+  written into the model per element, penetration read from the contacts after MJX's bounding-sphere
+  broad phase (`broadphase` nearest pairs, exact by a fallback); batch sizes padded to powers
   of two (at least `min_batch`) so that recompiles are rare, and compiled kernels kept in JAX's
   persistent cache (`cache_dir`, `$GTAMP_JAX_CACHE`; None: off) so that later processes skip XLA.
 
@@ -176,7 +177,8 @@ class MJXChecker:
 
     name = "mjx"
 
-    def __init__(self, scene: Scene, tol: float = TOL, min_batch: int = 64, cache_dir: str | None = DEFAULT_CACHE):
+    def __init__(self, scene: Scene, tol: float = TOL, min_batch: int = 64, broadphase: int = 7,
+                 cache_dir: str | None = DEFAULT_CACHE):
         import jax
         import jax.numpy as jnp
         from mujoco import mjx
@@ -185,31 +187,47 @@ class MJXChecker:
         if cache_dir and not jax.config.jax_compilation_cache_dir:
             jax.config.update("jax_compilation_cache_dir", os.path.expanduser(cache_dir))
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-        model = free_carry(mujoco.MjModel.from_xml_string(scene.xml))
-        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-        mx = mjx.put_model(model)
-        data = mjx.make_data(mx)
         g = scene.carry_geom
         robot = np.asarray(scene.robot_geoms)
         obstacles = np.asarray(scene.obstacle_geoms)
+        boxes = [o for o in obstacles if scene.model.geom_type[o] != mujoco.mjtGeom.mjGEOM_PLANE]
+        pairs = np.array([(r, o) for r in robot for o in boxes])  # the box–box pairs MJX's cull ranks
+        self.broadphase = broadphase if 0 < broadphase < len(pairs) else 0
 
-        def one(qpos, half, pos, quat):
-            m = mx.replace(geom_size=mx.geom_size.at[g].set(half), geom_pos=mx.geom_pos.at[g].set(pos),
-                           geom_quat=mx.geom_quat.at[g].set(quat), geom_rbound=mx.geom_rbound.at[g].set(jnp.linalg.norm(half)),
-                           geom_aabb=mx.geom_aabb.at[g].set(jnp.concatenate([jnp.zeros(3), half])))
-            d = mjx.collision(m, mjx.kinematics(m, data.replace(qpos=qpos)))
-            c = d._impl.contact if hasattr(d, "_impl") and hasattr(d._impl, "contact") else d.contact
-            # each contact's (robot geom, obstacle) cell; contacts of other pairs cannot exist by the filter
-            a = jnp.argmax(c.geom[:, :, None] == robot[None, None], axis=-1)
-            is_robot = jnp.any(c.geom[:, :, None] == robot[None, None], axis=-1)
-            side = jnp.where(is_robot[:, 0], 0, 1)
-            ri = jnp.take_along_axis(a, side[:, None], 1)[:, 0]
-            other = jnp.take_along_axis(c.geom, (1 - side)[:, None], 1)[:, 0]
-            oi = jnp.argmax(other[:, None] == obstacles[None], axis=-1)
-            cell = jnp.full((3, len(obstacles)), 0.01).at[ri, oi].min(jnp.minimum(c.dist, 0.01))
-            return cell
+        def compiled(max_pairs: int):
+            spec = mujoco.MjSpec.from_string(scene.xml)
+            if max_pairs:
+                spec.add_numeric(name="max_geom_pairs", data=[max_pairs])
+            model = free_carry(spec.compile())
+            model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+            mx = mjx.put_model(model)
+            data = mjx.make_data(mx)
 
-        self._fn = jax.jit(jax.vmap(one))
+            def one(qpos, half, pos, quat):
+                m = mx.replace(geom_size=mx.geom_size.at[g].set(half), geom_pos=mx.geom_pos.at[g].set(pos),
+                               geom_quat=mx.geom_quat.at[g].set(quat), geom_rbound=mx.geom_rbound.at[g].set(jnp.linalg.norm(half)),
+                               geom_aabb=mx.geom_aabb.at[g].set(jnp.concatenate([jnp.zeros(3), half])))
+                d = mjx.kinematics(m, data.replace(qpos=qpos))
+                # pairs whose bounding spheres meet: more than `max_pairs` of them and the cull may drop one
+                near = jnp.linalg.norm(d.geom_xpos[pairs[:, 0]] - d.geom_xpos[pairs[:, 1]], axis=-1) \
+                    - m.geom_rbound[pairs[:, 0]] - m.geom_rbound[pairs[:, 1]] < 0
+                d = mjx.collision(m, d)
+                c = d._impl.contact
+                # each contact's (robot geom, obstacle) cell; contacts of other pairs cannot exist by the filter
+                is_robot = jnp.any(c.geom[:, :, None] == robot[None, None], axis=-1)
+                side = jnp.where(is_robot[:, 0], 0, 1)
+                mine = jnp.take_along_axis(c.geom, side[:, None], 1)[:, 0]
+                other = jnp.take_along_axis(c.geom, (1 - side)[:, None], 1)[:, 0]
+                ri = jnp.argmax(mine[:, None] == robot[None], axis=-1)
+                oi = jnp.argmax(other[:, None] == obstacles[None], axis=-1)
+                cell = jnp.full((3, len(obstacles)), 0.01).at[ri, oi].min(jnp.minimum(c.dist, 0.01))
+                return cell, jnp.sum(near) > max_pairs if max_pairs else False
+
+            return jax.jit(jax.vmap(one))
+
+        self._fn = compiled(self.broadphase)
+        self._full = compiled(0) if self.broadphase else self._fn
+        self.num_fallbacks = 0
         physics = mjx.put_model(physics_model(scene))
         rest = mjx.make_data(physics)
 
@@ -222,13 +240,26 @@ class MJXChecker:
         self._sizes: set = set()
 
     def distances(self, c: Configs) -> np.ndarray:
+        """As `NativeChecker.distances`. With `broadphase` k, MJX's own bounding-sphere cull keeps the k
+        nearest robot–obstacle pairs; configurations where more than k pairs are that near are checked
+        again without the cull, so the answer is always the full collision's."""
         b = c.robot.shape[0]
-        size = bucket(b, self.min_batch)
         half, pos, quat = self.layout.carry(c)
-        args = [pad(a.astype(np.float32), size) for a in (self.layout.qpos(c), half, pos, quat)]
+        rows = [a.astype(np.float32) for a in (self.layout.qpos(c), half, pos, quat)]
+        out, crowded = self._call(self._fn, rows, "culled")
+        again = np.flatnonzero(crowded)
+        if self.broadphase and len(again):
+            self.num_fallbacks += len(again)
+            out[again] = self._call(self._full, [a[again] for a in rows], "full")[0]
+        return out[:b]
+
+    def _call(self, fn, rows: list[np.ndarray], name: str) -> tuple[np.ndarray, np.ndarray]:
+        b = len(rows[0])
+        size = bucket(b, self.min_batch)
         t0 = time.perf_counter()
-        out = np.asarray(self._fn(*args))[:b]
-        self._count(size, t0)
+        cell, crowded = fn(*(pad(a, size) for a in rows))
+        out = np.array(cell)[:b], np.asarray(crowded)[:b]
+        self._count((name, size), t0)
         return out
 
     def _count(self, key, t0: float) -> None:

@@ -19,7 +19,7 @@ import numpy as np
 from envs import checks, motion, operators
 from envs.operators import Operator, World
 from envs.scene import Scene, build
-from envs.spec import Spec
+from envs.spec import Spec, corners, overlap
 from gtamp_jax.problem import Transition
 from gtamp_jax.spaces import Box
 
@@ -29,9 +29,10 @@ __all__ = ["GTAMP", "Rewards", "default_skeleton"]
 @dataclasses.dataclass(frozen=True)
 class Rewards:
     placed: float = 1.0  # per object newly inside its key region
-    length: float = 0.1  # per unit of motion cost
+    length: float = 0.02  # per unit of motion cost (a place is worth 50 m of driving)
     infeasible: float = -2.0  # an infeasible κ's reward (the branch ends)
     goal: float = 0.0  # extra on reaching the goal
+    cleared: float = 0.0  # per object newly clear of the problem's `volume` (minus per object moved into it)
 
 
 def default_skeleton(spec: Spec) -> list[Operator]:
@@ -51,13 +52,15 @@ class GTAMP:
     motions by straight-line cost without checking them (the roll-out shortcut of §3.2); the verdict of
     every configuration is still the engine's. `roadmap`: keyword arguments of `envs.motion.Roadmap`.
     `settle`: physics steps after each place (0: none); the place is infeasible when the object then
-    moves more than `settle_tol` metres.
+    moves more than `settle_tol` metres. `volume`: rectangles `[M, 4, 2]` (corners) that objects should
+    be cleared from, scored by `Rewards.cleared` (a fetching domain's swept volume).
     """
 
     def __init__(self, spec: Spec, engine: str = "mujoco", skeleton: Sequence[Operator] | None = None,
                  rewards: Rewards = Rewards(), discount: float = 1.0, pick_kappa: Sequence[float] | None = None,
                  estimate_motion: bool = False, roadmap: dict | None = None, settle: int = 0, settle_tol: float = 0.01,
-                 scene: Scene | None = None, **engine_options):
+                 volume: np.ndarray | None = None, scene: Scene | None = None, **engine_options):
+        self.volume = None if volume is None else np.asarray(volume, np.float64).reshape(-1, 4, 2)
         if settle < 0 or settle_tol <= 0:
             raise ValueError(f"settle must be >= 0 steps and settle_tol > 0 m, got {settle} and {settle_tol}")
         self.settle, self.settle_tol = int(settle), float(settle_tol)
@@ -143,10 +146,22 @@ class GTAMP:
                 field[rows] = value
             feasible[rows], reward[rows] = ok, r
         goal = feasible & nxt.placed[:, self.task_objects].all(-1)
+        if self.volume is not None and self.rewards.cleared:
+            reward += self.rewards.cleared * (self.clear_of_volume(nxt.objects, nxt.held).sum(-1)
+                                              - self.clear_of_volume(work.objects, work.held).sum(-1))
         reward = np.where(feasible, reward + self.rewards.goal * goal, self.rewards.infeasible)
         keep = lambda new, old: np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
         nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state)))
         return Transition(nxt, reward.astype(np.float32), feasible, goal)
+
+    def clear_of_volume(self, objects: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """`[B, N]` bool: object n stands clear of every rectangle of `volume` (a held object counts as
+        not clear: it is still to be put down)."""
+        half = np.array([o.size[:2] for o in self.spec.objects]) / 2
+        quads = corners(objects[..., :2], objects[..., 2], np.broadcast_to(half, objects.shape[:-1] + (2,)))
+        hit = overlap(quads[:, :, None], self.volume[None, None]).any(-1)
+        mine = np.arange(objects.shape[1])[None] == np.asarray(held)[:, None]
+        return ~hit & ~mine
 
     def _key(self, obj: np.ndarray, region: str) -> np.ndarray:
         return np.array([self.key.get(int(o)) == region for o in obj])

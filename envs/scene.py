@@ -1,7 +1,7 @@
 """The MuJoCo scene of a G-TAMP spec, built with `mujoco.MjSpec`: the one source of geometry for native
 MuJoCo and MJX.
 
-Floor, boundary walls around the workspace, the spec's walls, one free body per object and the robot:
+Floor, the workspace's sides as inward-facing planes, the spec's walls, one free body per object and the robot:
 a base on x/y slides and a yaw hinge with a box footprint, a telescoping gripper (a box of length `reach`
 on a yaw hinge, an extension slide and a height slide at the middle of the base's front edge, retracted
 inside the base), and a `carry` box fixed to the base that stands in for the held object (its size and
@@ -23,7 +23,6 @@ from envs.spec import Spec
 __all__ = ["PARK_Z", "Scene", "build", "free_carry", "yaw_quat"]
 
 PARK_Z = -20.0  # where parked bodies and the empty carry box wait, far from everything
-_THICK = 0.1  # boundary wall thickness
 
 
 def yaw_quat(yaw: np.ndarray) -> np.ndarray:
@@ -62,15 +61,14 @@ class Scene:
         return np.concatenate([self.wall_geoms, self.object_geoms])
 
 
-def _walls(spec: Spec) -> list[tuple[str, tuple[float, float], tuple[float, float, float], float]]:
+def _bounds(spec: Spec) -> list[tuple[str, tuple[float, float, float], tuple[float, float, float, float], float]]:
+    """The workspace's four sides as planes facing inwards: (name, point, quaternion, half length)."""
     (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
-    h, t = spec.wall_height, _THICK
-    w, d = x1 - x0 + 2 * t, y1 - y0
-    boundary = [("bound_south", ((x0 + x1) / 2, y0 - t / 2), (w, t, h), 0.0),
-                ("bound_north", ((x0 + x1) / 2, y1 + t / 2), (w, t, h), 0.0),
-                ("bound_west", (x0 - t / 2, (y0 + y1) / 2), (t, d, h), 0.0),
-                ("bound_east", (x1 + t / 2, (y0 + y1) / 2), (t, d, h), 0.0)]
-    return boundary + [(wall.name, wall.center, wall.size, wall.yaw) for wall in spec.walls]
+    c, h = np.cos(np.pi / 4), spec.wall_height / 2
+    return [("bound_south", ((x0 + x1) / 2, y0, h), (c, -c, 0, 0), (x1 - x0) / 2),
+            ("bound_north", ((x0 + x1) / 2, y1, h), (c, c, 0, 0), (x1 - x0) / 2),
+            ("bound_west", (x0, (y0 + y1) / 2, h), (c, 0, c, 0), (y1 - y0) / 2),
+            ("bound_east", (x1, (y0 + y1) / 2, h), (c, 0, -c, 0), (y1 - y0) / 2)]
 
 
 def free_carry(model: mujoco.MjModel) -> mujoco.MjModel:
@@ -89,7 +87,11 @@ def build(spec: Spec) -> Scene:
     (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[(x1 - x0) / 2 + 1, (y1 - y0) / 2 + 1, 0.1],
                    pos=[(x0 + x1) / 2, (y0 + y1) / 2, 0], contype=0, conaffinity=0, rgba=[0.85, 0.85, 0.8, 1])
-    for name, (cx, cy), (sx, sy, sz), yaw in _walls(spec):
+    for name, point, quat, half in _bounds(spec):  # planes: cheap to collide, and all beyond them is outside
+        world.add_geom(name=f"wall:{name}", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[half, spec.wall_height / 2, 0.1],
+                       pos=point, quat=quat, contype=0, conaffinity=1, rgba=[0.4, 0.4, 0.45, 0.3])
+    for wall in spec.walls:
+        (cx, cy), (sx, sy, sz), yaw, name = wall.center, wall.size, wall.yaw, wall.name
         world.add_geom(name=f"wall:{name}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[sx / 2, sy / 2, sz / 2],
                        pos=[cx, cy, sz / 2], quat=yaw_quat(yaw), contype=0, conaffinity=1, rgba=[0.4, 0.4, 0.45, 1])
     for o in spec.objects:
@@ -122,7 +124,7 @@ def build(spec: Spec) -> Scene:
     return Scene(
         spec=spec, model=model, xml=s.to_xml(),
         base_geom=geom("robot:base"), gripper_geom=geom("robot:gripper"), carry_geom=geom("robot:carry"),
-        wall_geoms=np.array([geom(f"wall:{w[0]}") for w in _walls(spec)]),
+        wall_geoms=np.array([geom(f"wall:{w[0]}") for w in _bounds(spec)] + [geom(f"wall:{w.name}") for w in spec.walls]),
         object_geoms=np.array([geom(f"object:{o.name}") for o in spec.objects]),
         robot_qpos=np.array([joint(n) for n in ("robot_x", "robot_y", "robot_yaw", "arm_yaw", "arm_extension", "arm_height")]),
         object_qpos=np.array([joint(f"object:{o.name}") for o in spec.objects]))

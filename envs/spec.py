@@ -112,6 +112,7 @@ def overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     def axes(p):
         e = np.roll(p, -1, axis=-2) - p
         return np.stack([-e[..., 1], e[..., 0]], -1)[..., :2, :]
+    a, b = np.broadcast_arrays(a, b)
     normals = np.concatenate([axes(a), axes(b)], axis=-2)
     normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
     pa = np.einsum("...kd,...md->...km", normals, a)

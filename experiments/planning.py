@@ -17,20 +17,53 @@ from gtamp_jax import sequence_search, voot
 
 @dataclasses.dataclass(frozen=True)
 class ProblemConfig:
-    domain: Literal["synthetic"]
+    """`domain = "synthetic"`: `objective`, `dim`, `horizon`. `domain = "gtamp"`: the problem file `spec`
+    (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
+    each place and `estimate_motion` (straight-line motion costs, no motion checks)."""
+
+    domain: Literal["synthetic", "gtamp"]
     objective: str = "griewank"
     dim: int = 10
     horizon: int = 20
     discount: float = 1.0
+    spec: str = ""
+    engine: str = "mujoco"
+    settle: int = 0
+    estimate_motion: bool = False
 
     def validate(self, prefix: str) -> None:
+        if self.domain == "gtamp":
+            from envs import spec
+
+            if not self.spec:
+                raise ConfigError(f"{prefix}.spec: give the problem file, e.g. spec = \"configs/problems/two_rooms.toml\"")
+            if self.engine not in ("mujoco", "mjx"):
+                raise ConfigError(f"{prefix}.engine: must be 'mujoco' or 'mjx', got {self.engine!r}")
+            if self.settle < 0:
+                raise ConfigError(f"{prefix}.settle: must be >= 0 physics steps, got {self.settle}")
+            try:
+                spec.load(self.spec)
+            except (ValueError, FileNotFoundError) as err:
+                raise ConfigError(f"{prefix}.spec: {err}") from None
+            return
         try:
             self.make()
         except ValueError as err:
             raise ConfigError(f"{prefix}: {err}") from None
 
     def make(self):
+        if self.domain == "gtamp":
+            from envs import gtamp, spec
+
+            return gtamp.GTAMP(spec.load(self.spec), engine=self.engine, discount=self.discount, settle=self.settle,
+                               estimate_motion=self.estimate_motion)
         return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
+
+    @property
+    def title(self) -> str:
+        if self.domain == "gtamp":
+            return f"{Path(self.spec).stem} ({self.engine})"
+        return f"{self.objective}-{self.dim}, horizon {self.horizon}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,13 +135,13 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
             "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
             "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
             "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
+            "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
             "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
             "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
             "started_at": started, "versions": results.versions(),
         })
     rows = writer.rows
-    p = cfg.problem
-    plots.best_so_far(rows, out / "best_return.png", title=f"{p.objective}-{p.dim}, horizon {p.horizon}",
+    plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title,
                       xlabel="simulations", ylabel="best return so far")
     print(summary_table(rows))
     print(f"results: {out / 'runs.jsonl'}")

@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -137,3 +138,32 @@ def test_a_malformed_planning_config_names_the_key(tmp_path, edit, message):
     cfg.write_text(PLANNING.replace(*edit).format(out=tmp_path))
     proc = gtamp("run", str(cfg), cwd=tmp_path)
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
+
+
+def test_a_gtamp_planning_config_runs_and_records_the_operators(tmp_path):
+    spec = Path(__file__).resolve().parent.parent / "configs" / "problems" / "two_rooms.toml"
+    cfg = tmp_path / "rooms.toml"
+    cfg.write_text(f"""
+kind = "planning"
+name = "rooms"
+budget = 120
+seeds = 1
+output_dir = "{tmp_path / 'results'}"
+
+[problem]
+domain = "gtamp"
+spec = "{spec}"
+
+[[methods]]
+label = "voot"
+options = {{ batch = 8 }}
+""")
+    proc = gtamp("run", str(cfg), "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    row = json.loads((tmp_path / "results/rooms/runs.jsonl").read_text().splitlines()[0])
+    assert row["operators"] == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"][:row["plan_length"]]
+    assert row["plan_length"] >= 1
+    bad = cfg.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengine = "bullet"')
+    cfg.write_text(bad)
+    proc = gtamp("run", str(cfg), cwd=tmp_path)
+    assert proc.returncode == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in proc.stderr

@@ -8,8 +8,8 @@ from experiments.config import from_dict, read
 from experiments.planning import PlanningConfig
 
 ROOT = Path(__file__).parent.parent / "configs"
-CONFIGS = sorted(ROOT.glob("*/*.toml"))
 SCHEMAS = {"blackbox": BlackboxConfig, "planning": PlanningConfig}
+CONFIGS = sorted(p for kind in SCHEMAS for p in (ROOT / kind).glob("*.toml"))  # problems/: tests/envs/test_spec.py
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[f"{p.parent.name}/{p.stem}" for p in CONFIGS])

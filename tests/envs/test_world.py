@@ -103,11 +103,11 @@ def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, nati
     roadmap_cost = native.roadmap.plan(np.array([rooms.robot.start]), base[None].astype(np.float64),
                                        checks.Configs(np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]),
                                                       np.array([-1]), np.zeros((1, 3)), np.array([-1]))).length[0]
-    assert float(picked.reward) == pytest.approx(-0.1 * roadmap_cost, abs=1e-5)
+    assert float(picked.reward) == pytest.approx(-native.rewards.length * roadmap_cost, abs=1e-5)
     placed = step(picked.state, jnp.int32(1), k(PLACE_B1))
     assert bool(placed.feasible) and bool(placed.state.placed[0]) and int(placed.state.held) == -1
     np.testing.assert_allclose(np.asarray(placed.state.objects[0]), PLACE_B1, atol=1e-5)
-    assert 0.4 < float(placed.reward) < 1.0  # one object placed, minus the drive through the door
+    assert 0.8 < float(placed.reward) < 1.0  # one object placed, minus the drive through the door
     # blocked: a pick whose base would stand in the south boundary wall; a place outside the shelf;
     # a place onto the crate's spot; a pick with the hand full
     south = step(s0, jnp.int32(0), k([0.0, 0.5, 0.5, 1.0, -np.pi / 2, 0.0]))
@@ -229,3 +229,18 @@ def test_settling_flags_a_pushed_object_on_both_engines(rooms, native, mjx):
     assert placed.feasible[0]
     with pytest.raises(ValueError, match="settle must be >= 0"):
         gtamp.GTAMP(rooms, settle=-1)
+
+
+def test_clearing_objects_from_a_volume_is_rewarded(rooms, native):
+    """The crate stands in a corridor rectangle; picking it and setting it down elsewhere clears it."""
+    corridor = spec.corners(np.array([2.3, 3.1]), np.array(0.0), np.array([0.4, 0.4]))[None]
+    p = gtamp.GTAMP(rooms, skeleton=[operators.Operator("pick", (2,)), operators.Operator("place", (2,), "west")],
+                    rewards=gtamp.Rewards(cleared=1.0, length=0.0), volume=corridor, scene=native.scene)
+    s0 = jax.tree.map(lambda a: np.asarray(a)[None], p.init_state())
+    np.testing.assert_array_equal(p.clear_of_volume(s0.objects, s0.held), [[True, True, False]])
+    picked = p.step_batch(s0, np.array([0]), np.array([[0.0, 0.5, 0.5, 0.3, -np.pi / 2, 0.0]], np.float32))
+    assert picked.feasible[0] and picked.reward[0] == 0.0  # held: not yet clear
+    away = p.step_batch(picked.state, np.array([1]), np.array([[1.0, 1.0, 0.0, 0, 0, 0]], np.float32))
+    back = p.step_batch(picked.state, np.array([1]), np.array([[2.3, 3.0, 0.0, 0, 0, 0]], np.float32))
+    assert away.feasible[0] and away.reward[0] == 1.0
+    assert back.feasible[0] and back.reward[0] == 0.0
