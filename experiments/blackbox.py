@@ -12,6 +12,7 @@ from tqdm import tqdm
 from experiments import plots, results
 from experiments.config import ConfigError
 from gtamp_jax import maximize, objectives, optimizers
+from gtamp_jax.maximize import maximize_seeds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +56,7 @@ class BlackboxConfig:
     seeds: int = 5
     batch_size: int = 1
     output_dir: str = "results"
+    seeds_in_parallel: bool = False  # all seeds of a method in one vmapped call (JAX objectives, jit-able methods)
 
     def validate(self, prefix: str) -> None:
         for key in ("budget", "seeds", "batch_size"):
@@ -74,23 +76,41 @@ def run(cfg: BlackboxConfig, raw: dict, show_progress: bool = True) -> Path:
     out = Path(cfg.output_dir) / cfg.name
     obj = objectives.get(cfg.objective.name, cfg.objective.dim)
     writer = results.Writer(out / "runs.jsonl")
-    jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
-    for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
-        started = time.time()
-        res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch_size=cfg.batch_size, **m.options)
-        writer.append({
-            "config": raw, "seed": seed, "method": m.name, "objective": obj.name, "dim": obj.space.dim,
-            "budget": cfg.budget, "best_y": res.best_y, "best_x": res.best_x.tolist(),
-            "history": res.history.tolist(), "n_evals": res.n_evals, "num_nonfinite": res.num_nonfinite,
-            "wall_s": res.wall_s, "compile_s": res.compile_s, "started_at": started,
-            "versions": results.versions(),
-        })
+    if cfg.seeds_in_parallel:
+        for m in tqdm(cfg.methods, desc=cfg.name, unit="method", disable=not show_progress, leave=False):
+            started = time.time()
+            runs = maximize_seeds(obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method,
+                                  batch_size=cfg.batch_size, **m.options)
+            for seed, res in enumerate(runs):
+                writer.append(row(cfg, m, seed, raw, res, started))
+    else:
+        jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
+        for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
+            writer.append(one_run(cfg, m, seed, raw))
     rows = writer.rows
     plots.best_so_far(rows, out / "best_so_far.png", title=f"{obj.name}-{obj.space.dim}")
     print(summary_table(rows))
     print(f"results: {out / 'runs.jsonl'}")
     print(f"plot: {out / 'best_so_far.png'}")
     return out
+
+
+def one_run(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict) -> dict:
+    """One method × seed of `cfg`: its results row."""
+    obj = objectives.get(cfg.objective.name, cfg.objective.dim)
+    started = time.time()
+    res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch_size=cfg.batch_size, **m.options)
+    return row(cfg, m, seed, raw, res, started)
+
+
+def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started: float) -> dict:
+    return {
+        "config": raw, "seed": seed, "method": m.name, "objective": cfg.objective.name, "dim": cfg.objective.dim,
+        "budget": cfg.budget, "best_y": res.best_y, "best_x": res.best_x.tolist(),
+        "history": res.history.tolist(), "n_evals": res.n_evals, "num_nonfinite": res.num_nonfinite,
+        "wall_s": res.wall_s, "compile_s": res.compile_s, "started_at": started,
+        "versions": results.versions(),
+    }
 
 
 def summary_table(rows: list[dict]) -> str:

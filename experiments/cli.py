@@ -1,6 +1,8 @@
 """`gtamp`: run experiment configs and benchmarks from the shell.
 
     gtamp run CONFIG.toml [key=value ...]   one experiment; prints a summary table
+    gtamp sweep CONFIG.toml [--ray [ADDR]]  its [sweep] table: settings × methods × seeds, resumable
+    gtamp report RESULTS_DIR                tables and plots of any results folder
     gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
 """
 from __future__ import annotations
@@ -25,6 +27,18 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from experiments import sweep
+
+    return sweep.main_sweep(args.config, ray_address=args.ray, quiet=args.quiet, overrides=args.overrides)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from experiments import report
+
+    return report.main_report(args.results)
+
+
 def _bench(args: argparse.Namespace) -> int:
     from experiments import bench_blackbox
 
@@ -39,13 +53,23 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("overrides", nargs="*", help="dotted overrides, e.g. budget=100 objective.dim=3")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(fn=_run)
+    sw = sub.add_parser("sweep", help="run (or finish) a config's [sweep]")
+    sw.add_argument("config", help="TOML config with a [sweep] table, e.g. configs/sweeps/voo_omega.toml")
+    sw.add_argument("overrides", nargs="*", help="dotted overrides applied before the sweep")
+    sw.add_argument("--ray", nargs="?", const="", default=False, metavar="ADDRESS",
+                    help="run as Ray tasks on the cluster at ADDRESS (a local Ray instance without one)")
+    sw.add_argument("--quiet", action="store_true", help="no line per finished run")
+    sw.set_defaults(fn=_sweep)
+    rep = sub.add_parser("report", help="aggregate a results folder into tables and plots")
+    rep.add_argument("results", help="a results folder, e.g. results/voo_omega")
+    rep.set_defaults(fn=_report)
     bench = sub.add_parser("bench", help="run a benchmark and write its results table")
     bench.add_argument("which", choices=["blackbox"])
     bench.add_argument("--seeds", type=int, default=5)
     bench.add_argument("--out", default="benchmarks/blackbox")
     bench.set_defaults(fn=_bench)
     args, extra = parser.parse_known_args(argv)
-    if extra and args.command == "run" and all("=" in item and not item.startswith("-") for item in extra):
+    if extra and args.command in ("run", "sweep") and all("=" in item and not item.startswith("-") for item in extra):
         args.overrides += extra
     elif extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")

@@ -126,20 +126,7 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     writer = results.Writer(out / "runs.jsonl")
     jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
-        started = time.time()
-        res = m.search(problem, cfg.budget, seed=seed)
-        if cfg.save_trees:
-            res.save(out / "trees" / f"{m.label}-seed{seed}.npz")
-        at, hist = curve(res.history)
-        writer.append({
-            "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
-            "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
-            "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
-            "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
-            "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
-            "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
-            "started_at": started, "versions": results.versions(),
-        })
+        writer.append(one_run(cfg, m, seed, raw, problem, out / "trees" if cfg.save_trees else None))
     rows = writer.rows
     plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title,
                       xlabel="simulations", ylabel="best return so far")
@@ -147,6 +134,25 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     print(f"results: {out / 'runs.jsonl'}")
     print(f"plot: {out / 'best_return.png'}")
     return out
+
+
+def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=None, trees: Path | None = None) -> dict:
+    """One method × seed of `cfg` (on `problem`, made from the config when not given): its results row."""
+    problem = problem if problem is not None else cfg.problem.make()
+    started = time.time()
+    res = m.search(problem, cfg.budget, seed=seed)
+    if trees is not None:
+        res.save(trees / f"{m.label}-seed{seed}.npz")
+    at, hist = curve(res.history)
+    return {
+        "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
+        "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
+        "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
+        "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
+        "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
+        "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
+        "started_at": started, "versions": results.versions(),
+    }
 
 
 def summary_table(rows: list[dict]) -> str:

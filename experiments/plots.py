@@ -21,28 +21,38 @@ def bands(histories: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(n > 1, t * std / np.sqrt(np.maximum(n, 1)), 0.0)
 
 
-def best_so_far(rows: list[dict], path: Path, title: str, xlabel: str = "evaluations",
-                ylabel: str = "best value so far") -> None:
-    """One curve with its band per method; rows with `curve_at` are plotted at those x."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
-    for method in dict.fromkeys(r["method"] for r in rows):
-        hist = np.asarray([r["history"] for r in rows if r["method"] == method], dtype=np.float64)
+def draw(ax, rows: list[dict], label_of=lambda r: r["method"]) -> None:
+    """One mean curve with its band per label on `ax`; rows with `curve_at` are plotted at those x."""
+    for label in dict.fromkeys(label_of(r) for r in rows):
+        mine = [r for r in rows if label_of(r) == label]
+        hist = np.asarray([r["history"] for r in mine], dtype=np.float64)
         mean, half = bands(hist)
-        first = next(r for r in rows if r["method"] == method)
-        x = np.asarray(first["curve_at"]) if "curve_at" in first else np.arange(1, hist.shape[1] + 1)
-        ax.plot(x, mean, label=method)
+        x = np.asarray(mine[0]["curve_at"]) if "curve_at" in mine[0] else np.arange(1, hist.shape[1] + 1)
+        ax.plot(x, mean, label=label)
         ax.fill_between(x, mean - half, mean + half, alpha=0.2)
     low, high = ax.get_ylim()
     if high - low > 1e3:
         ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.legend()
+    ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
+
+
+def save(fig, path: Path) -> None:
+    """Write `fig` as PNG through a temporary file and a rename."""
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     fig.savefig(tmp, format="png")
     plt.close(fig)
     tmp.replace(path)
+
+
+def best_so_far(rows: list[dict], path: Path, title: str, xlabel: str = "evaluations",
+                ylabel: str = "best value so far") -> None:
+    """One curve with its band per method."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    draw(ax, rows)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    save(fig, path)

@@ -11,7 +11,7 @@ import numpy as np
 
 from gtamp_jax.problem import Problem
 
-__all__ = ["StateTable", "bucket", "evaluator", "pad", "timed"]
+__all__ = ["Sharded", "StateTable", "bucket", "evaluator", "pad", "timed"]
 
 
 def bucket(n: int, least: int = 1) -> int:
@@ -35,12 +35,38 @@ def timed(fn, *args, **kwargs):
 _EVALUATORS: dict = {}
 
 
-def evaluator(problem: Problem):
-    """`jit(vmap(problem.step))`, kept per problem so that repeated searches compile once."""
+class Sharded:
+    """`jit(vmap(step))` with the batch axis split over every JAX device, for batches the device count
+    divides (others run unsplit); the answers are the unsplit call's."""
+
+    def __init__(self, step):
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        devices = np.array(jax.devices())
+        self.num_devices = len(devices)
+        split = NamedSharding(Mesh(devices, ("batch",)), PartitionSpec("batch"))
+        self.split = jax.jit(jax.vmap(step), in_shardings=split, out_shardings=split)
+        self.whole = jax.jit(jax.vmap(step))
+
+    def __call__(self, *args):
+        n = jax.tree.leaves(args)[0].shape[0]
+        return (self.split if n % self.num_devices == 0 else self.whole)(*args)
+
+    def _cache_size(self) -> int:
+        return self.split._cache_size() + self.whole._cache_size()
+
+
+def evaluator(problem: Problem, shard: bool = False):
+    """`jit(vmap(problem.step))`, kept per problem so that repeated searches compile once; with `shard`
+    and more than one JAX device, the batch is split over the devices (`Sharded`)."""
+    make = (lambda: Sharded(problem.step)) if shard and jax.device_count() > 1 else (lambda: jax.jit(jax.vmap(problem.step)))
     try:
-        return _EVALUATORS.setdefault(problem, jax.jit(jax.vmap(problem.step)))
+        key = (problem, shard and jax.device_count() > 1)
+        if key not in _EVALUATORS:
+            _EVALUATORS[key] = make()
+        return _EVALUATORS[key]
     except TypeError:  # an unhashable problem gets a fresh one
-        return jax.jit(jax.vmap(problem.step))
+        return make()
 
 
 class StateTable:

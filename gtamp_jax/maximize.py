@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -17,7 +17,7 @@ import numpy as np
 from gtamp_jax import optimizers
 from gtamp_jax.spaces import Box
 
-__all__ = ["MaximizeResult", "maximize"]
+__all__ = ["MaximizeResult", "maximize", "maximize_seeds"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +91,31 @@ def maximize(
     return _maximize_host(f, opt, space, budget, batch_size, key)
 
 
+def maximize_seeds(f: Callable, space: Box, budget: int, seeds: Sequence[int], method: str = "voo", batch_size: int = 1,
+                   jax_objective: bool | None = None, **options: Any) -> list[MaximizeResult]:
+    """`maximize` for every seed of `seeds`. With a JAX objective and a jit-able optimizer the seeds run
+    as one vmapped call (the numbers of one call per seed); otherwise one after another. Each result's
+    `wall_s` is the shared call's seconds divided by the seed count."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed")
+    budget = _positive_int(budget, "budget")
+    batch_size = _positive_int(batch_size, "batch_size")
+    opt = optimizers.make(method, space, budget, **options)
+    use_jax = _traces_as_jax(f, batch_size, space.dim) if jax_objective is None else bool(jax_objective)
+    if not (use_jax and opt.jittable):
+        return [maximize(f, space, budget, method, s, batch_size, jax_objective, **options) for s in seeds]
+    t0 = time.perf_counter()
+    compiled, fresh = _compiled_loop(f, opt, space, budget, batch_size, len(seeds))
+    compile_s = time.perf_counter() - t0 if fresh else 0.0
+    keys = jax.vmap(jax.random.key)(jnp.asarray(seeds))
+    t0 = time.perf_counter()
+    xs, ys = jax.block_until_ready(compiled(keys))
+    wall_s = (time.perf_counter() - t0) / len(seeds)
+    xs, ys = np.asarray(xs, np.float64), np.asarray(ys, np.float64)
+    return [_result(xs[i], ys[i], wall_s, compile_s if i == 0 else 0.0) for i in range(len(seeds))]
+
+
 def _maximize_jit(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -> MaximizeResult:
     t0 = time.perf_counter()
     compiled, fresh = _compiled_loop(f, opt, space, budget, batch)
@@ -105,11 +130,26 @@ _LOOPS: dict[tuple, Callable] = {}
 _MAX_LOOPS = 64
 
 
-def _compiled_loop(f, opt, space: Box, budget: int, batch: int) -> tuple[Callable, bool]:
-    """The compiled search loop for this (objective, optimizer, budget, batch), compiled at most once."""
-    cache_key = (f, opt, space, budget, batch)
+def _compiled_loop(f, opt, space: Box, budget: int, batch: int, seeds: int = 0) -> tuple[Callable, bool]:
+    """The compiled search loop for this (objective, optimizer, budget, batch), compiled at most once;
+    with `seeds` > 0, vmapped over that many keys."""
+    cache_key = (f, opt, space, budget, batch, seeds)
     if cache_key in _LOOPS:
         return _LOOPS[cache_key], False
+    run = _loop(f, opt, space, budget, batch)
+    if seeds:
+        keys = jax.vmap(jax.random.key)(jnp.arange(seeds))
+        compiled = jax.jit(jax.vmap(run)).lower(keys).compile()
+    else:
+        compiled = jax.jit(run).lower(jax.random.key(0)).compile()
+    if len(_LOOPS) >= _MAX_LOOPS:
+        _LOOPS.pop(next(iter(_LOOPS)))
+    _LOOPS[cache_key] = compiled
+    return compiled, True
+
+
+def _loop(f, opt, space: Box, budget: int, batch: int) -> Callable:
+    """The whole ask → evaluate → tell loop as one traceable function of the key."""
     num_full, rest = divmod(budget, batch)
 
     def run(key):
@@ -131,11 +171,7 @@ def _compiled_loop(f, opt, space: Box, budget: int, batch: int) -> tuple[Callabl
             carry = iteration(num_full, rest, carry)
         return carry[1], carry[2]
 
-    compiled = jax.jit(run).lower(jax.random.key(0)).compile()
-    if len(_LOOPS) >= _MAX_LOOPS:
-        _LOOPS.pop(next(iter(_LOOPS)))
-    _LOOPS[cache_key] = compiled
-    return compiled, True
+    return run
 
 
 def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -> MaximizeResult:

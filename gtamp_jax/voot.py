@@ -46,7 +46,8 @@ class VOOTConfig:
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
-    that many feasible κ (the reference's root switching).
+    that many feasible κ (the reference's root switching). `shard`: split each batched evaluation over
+    the available JAX devices (no effect on one device; the same answers).
     """
 
     batch: int = 1
@@ -66,6 +67,7 @@ class VOOTConfig:
     max_depth: int = 0
     rollout: int = 0
     n_switch: int = 0
+    shard: bool = False
 
     def validate(self) -> None:
         for name in ("batch", "max_width"):
@@ -139,7 +141,7 @@ class _Search:
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
         self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam)
-        self.evaluate = evaluator(problem)
+        self.evaluate = evaluator(problem, shard=cfg.shard)
         self.tree = Tree(problem.kappa_dim)
         self.tree.add_root()
         self.states = StateTable(problem.init_state())

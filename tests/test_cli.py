@@ -167,3 +167,14 @@ options = {{ batch = 8 }}
     cfg.write_text(bad)
     proc = gtamp("run", str(cfg), cwd=tmp_path)
     assert proc.returncode == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in proc.stderr
+
+
+def test_seeds_in_parallel_match_one_run_per_seed(tmp_path):
+    base = ["run", "configs/blackbox/griewank10.toml", "budget=80", "seeds=3", "--quiet"]
+    root = Path(__file__).resolve().parent.parent
+    a = gtamp(*base, f"output_dir={tmp_path / 'a'}", cwd=root)
+    b = gtamp(*base, f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true", cwd=root)
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "griewank10/runs.jsonl").read_text().splitlines())}
+    ra, rb = load(tmp_path / "a"), load(tmp_path / "b")
+    assert ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)

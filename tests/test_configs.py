@@ -18,3 +18,14 @@ def test_shipped_configs_validate(path):
     assert raw["kind"] == path.parent.name
     cfg = from_dict(SCHEMAS[raw["kind"]], raw)
     assert cfg.methods and cfg.budget >= 1
+
+
+SWEEPS = sorted((ROOT / "sweeps").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+def test_shipped_sweeps_expand_to_valid_runs(path):
+    from experiments import sweep
+
+    jobs, table = sweep.jobs(read(path))
+    assert jobs and len({j.key for j in jobs}) == len(jobs) and table["params"]

@@ -2,6 +2,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import gtamp_jax as g
 from gtamp_jax import Box, maximize
 
 SPACE = Box([-2.0] * 2, [2.0] * 2)
@@ -58,3 +59,17 @@ def test_wrong_objective_shape_is_reported():
         maximize(lambda x: np.zeros((len(x), 2)), SPACE, 8, batch_size=4)
     with pytest.raises(ValueError, match="does not trace as a JAX function"):
         maximize(lambda x: np.zeros(len(x)) + float(np.sum(x)), SPACE, 8, jax_objective=True)
+
+
+def test_seeds_in_parallel_give_the_per_seed_numbers():
+    obj = g.objectives.get("griewank", 3)
+    together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch_size=4)
+    for seed, res in zip([0, 1, 5], together):
+        alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch_size=4)
+        np.testing.assert_allclose(res.history, alone.history, rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(res.best_x, alone.best_x, rtol=1e-5, atol=1e-5)
+    on_host = lambda x: np.array([-float(np.sum(np.asarray(v) ** 2)) for v in x])  # does not trace
+    host = g.maximize_seeds(on_host, obj.space, 30, [0, 1], method="voo")
+    assert [r.best_y for r in host] == [g.maximize(on_host, obj.space, 30, method="voo", seed=s).best_y for s in (0, 1)]
+    with pytest.raises(ValueError, match="seeds must hold at least one seed"):
+        g.maximize_seeds(obj.fn, obj.space, 10, [])

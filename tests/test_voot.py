@@ -226,3 +226,30 @@ def test_a_problem_with_wrong_shapes_fails_naming_the_field(fault, match):
         voot.search(Broken(fault=fault), 10)
     with pytest.raises(ValueError, match="discount must be"):
         voot.search(dataclasses.replace(Walls(), discount=-0.1), 10)
+
+
+SHARDED = """
+import jax, json
+from envs.synthetic import Synthetic
+from gtamp_jax import voot, evaluate
+assert jax.device_count() == 2
+p = Synthetic("griewank", 3, horizon=3)
+a = voot.search(p, 60, seed=1, batch=4, shard=True)
+b = voot.search(p, 60, seed=1, batch=4)
+fn = evaluate.evaluator(p, shard=True)
+print(json.dumps([type(fn).__name__, a.best_return, b.best_return, a.history.tolist() == b.history.tolist(), a.num_evaluations == b.num_evaluations]))
+"""
+
+
+@pytest.mark.timeout(600)
+def test_sharding_the_evaluator_over_two_devices_keeps_the_answers():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    proc = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    kind, a, b, same_history, same_count = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert kind == "Sharded" and a == pytest.approx(b, abs=1e-4) and same_history and same_count
