@@ -244,3 +244,21 @@ def test_clearing_objects_from_a_volume_is_rewarded(rooms, native):
     back = p.step_batch(picked.state, np.array([1]), np.array([[2.3, 3.0, 0.0, 0, 0, 0]], np.float32))
     assert away.feasible[0] and away.reward[0] == 1.0
     assert back.feasible[0] and back.reward[0] == 0.0
+
+
+def test_a_motion_between_connected_regions_passes_through_their_connecting_region():
+    s = spec.parse({
+        "workspace": {"lo": [0, 0], "hi": [6, 4]},
+        "regions": {"a": {"lo": [0, 0], "hi": [2, 4]}, "b": {"lo": [4, 0], "hi": [6, 4]}},
+        "connecting": [{"between": ["a", "b"], "lo": [2.6, 3.0], "hi": [3.4, 3.8]}],
+        "robot": {"start": [1.0, 1.0, 0.0]},
+        "objects": [{"name": "box", "size": [0.3, 0.3, 0.3], "pose": [5.0, 3.0, 0.0]}],
+        "task": [{"region": "b", "objects": ["box"]}],
+    })
+    p = gtamp.GTAMP(s)
+    tmpl = checks.Configs(np.zeros((2, 6)), np.array([[[5.0, 3.0, 0.0]]] * 2), np.full(2, -1), np.zeros((2, 3)), np.full(2, -1))
+    m = p.roadmap.plan(np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]]), np.array([[5.0, 1.0, 0.0], [1.5, 3.0, 0.0]]), tmpl)
+    assert m.feasible.all()
+    inside = s.connecting[0].region.contains(m.paths[0][:, None, :2])
+    assert inside.any() and m.length[0] > 5.6  # up to y >= 3 and back down: at least 2 · √8 m, not 4 m
+    assert m.length[1] == pytest.approx(motion.estimate(np.array([[1.0, 1.0, 0.0]]), np.array([[1.5, 3.0, 0.0]]))[0])
