@@ -10,7 +10,7 @@ roadmap. Rewards: `placed` per object newly in its key region, minus `length` pe
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from typing import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -74,7 +74,8 @@ class GTAMP:
         for t, op in enumerate(self.skeleton):
             if op.kind not in ("pick", "place", "kplace"):
                 raise ValueError(f"skeleton[{t}].kind: {op.kind!r} is not one of 'pick', 'place', 'kplace'")
-            if any(not 0 <= o < len(spec.objects) for o in op.objects) or not op.objects:
+            chosen = type(self).resolve is not GTAMP.resolve  # a domain that picks the object by state (-1)
+            if not op.objects or any(not (0 <= o < len(spec.objects) or (o == -1 and chosen)) for o in op.objects):
                 raise ValueError(f"skeleton[{t}].objects: {op.objects} must name objects 0..{len(spec.objects) - 1}")
             if op.kind != "pick" and op.region not in spec.regions:
                 raise ValueError(f"skeleton[{t}].region: unknown region {op.region!r}; regions are {sorted(spec.regions)}")
@@ -98,7 +99,8 @@ class GTAMP:
         n = len(self.spec.objects)
         return World(robot=jnp.asarray(self.spec.robot.start, jnp.float32), arm=jnp.zeros(3, jnp.float32),
                      objects=jnp.asarray([o.pose for o in self.spec.objects], jnp.float32),
-                     held=jnp.asarray(-1, jnp.int32), carry=jnp.zeros(3, jnp.float32), placed=jnp.zeros(n, bool))
+                     held=jnp.asarray(-1, jnp.int32), carry=jnp.zeros(3, jnp.float32), placed=jnp.zeros(n, bool),
+                     cleared=jnp.asarray(False))
 
     def step(self, state: World, depth: jax.Array, kappa: jax.Array) -> Transition:
         out_shape = Transition(jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.asarray(a).dtype), state),
@@ -126,26 +128,11 @@ class GTAMP:
             rows = np.flatnonzero(depth == t)
             op = self.skeleton[int(t)]
             s = World(*(a[rows] for a in work))
-            k = np.asarray(kappa[rows], np.float64)
-            if op.kind == "kplace":
-                ok, r = np.ones(len(rows), bool), np.zeros(len(rows))
-                for j, o in enumerate(op.objects):
-                    obj = np.full(len(rows), o)
-                    s, ok_p, r_p = self._apply(s, lambda s: operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (len(rows), 1))), ok)
-                    s, ok_q, r_q = self._apply(s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region),
-                                                                           k[:, 3 * j:3 * j + 3]), ok_p)
-                    ok, r = ok_q, r + r_p + r_q
-            else:
-                obj = np.full(len(rows), op.objects[0])
-                if op.kind == "pick":
-                    s, ok, r = self._apply(s, lambda s: operators.pick(self.spec, s, obj, k[:, :6]), np.ones(len(rows), bool))
-                else:
-                    s, ok, r = self._apply(s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3]),
-                                           np.ones(len(rows), bool))
-            for field, value in zip(nxt, s):
+            after, ok, r = self.operate(op, s, np.asarray(kappa[rows], np.float64))
+            for field, value in zip(nxt, after):
                 field[rows] = value
             feasible[rows], reward[rows] = ok, r
-        goal = feasible & nxt.placed[:, self.task_objects].all(-1)
+        goal = feasible & self.is_goal(nxt)
         if self.volume is not None and self.rewards.cleared:
             reward += self.rewards.cleared * (self.clear_of_volume(nxt.objects, nxt.held).sum(-1)
                                               - self.clear_of_volume(work.objects, work.held).sum(-1))
@@ -153,6 +140,52 @@ class GTAMP:
         keep = lambda new, old: np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
         nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state)))
         return Transition(nxt, reward.astype(np.float32), feasible, goal)
+
+    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
+        """One skeleton operator on a group of rows: (next states, feasible, reward)."""
+        n = len(k)
+        ok, steps, before = np.ones(n, bool), [], s
+        if op.kind == "kplace":
+            for j, o in enumerate(op.objects):
+                obj = np.full(n, o)
+                s = self.arrive(s, obj)
+                pk = np.tile(self.pick_kappa, (n, 1))
+                s, ok, placed, length = self._apply(s, lambda s: operators.pick(self.spec, s, obj, pk), ok)
+                steps.append(("pick", obj, placed, length))
+                s, ok, placed, length = self._apply(
+                    s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, 3 * j:3 * j + 3]), ok)
+                steps.append(("place", obj, placed, length))
+        else:
+            obj = self.resolve(op, s)
+            if op.kind == "pick":
+                s = self.arrive(s, obj)
+                s, ok, placed, length = self._apply(s, lambda s: operators.pick(self.spec, s, obj, k[:, :6]), ok & (obj >= 0))
+            else:
+                s, ok, placed, length = self._apply(
+                    s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3]), ok & (obj >= 0))
+            steps.append((op.kind, obj, placed, length))
+        return self.after(op, before, s, ok), ok, self.score(steps, before, s)
+
+    def arrive(self, s: World, obj: np.ndarray) -> World:
+        """The state in which object `obj[b]` is to be picked (a conveyor domain moves it into place)."""
+        return s
+
+    def resolve(self, op: Operator, s: World) -> np.ndarray:
+        """The object `[B]` that `op` acts on in each state (a fixed one here; domains may choose by state)."""
+        return np.full(len(s.held), op.objects[0])
+
+    def score(self, steps: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], before: World, after: World) -> np.ndarray:
+        """The reward of an operator from its steps `(kind, object, newly placed, motion length)` and the
+        states before and after it."""
+        return sum(self.rewards.placed * placed - self.rewards.length * length for _, _, placed, length in steps)
+
+    def after(self, op: Operator, before: World, after: World, ok: np.ndarray) -> World:
+        """The state an operator leaves (domains may keep notes in it, as fetching's `cleared`)."""
+        return after
+
+    def is_goal(self, s: World) -> np.ndarray:
+        """Every task object in its key region."""
+        return s.placed[:, self.task_objects].all(-1)
 
     def clear_of_volume(self, objects: np.ndarray, held: np.ndarray) -> np.ndarray:
         """`[B, N]` bool: object n stands clear of every rectangle of `volume` (a held object counts as
@@ -166,7 +199,7 @@ class GTAMP:
     def _key(self, obj: np.ndarray, region: str) -> np.ndarray:
         return np.array([self.key.get(int(o)) == region for o in obj])
 
-    def _apply(self, s: World, operator, alive: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
+    def _apply(self, s: World, operator, alive: np.ndarray) -> tuple[World, np.ndarray, np.ndarray, np.ndarray]:
         """Run one operator on the rows still `alive`: geometry, the end configuration, then the motion."""
         d = operator(s)
         ok = alive & d.ok
@@ -188,9 +221,8 @@ class GTAMP:
                 self.num_motion_checks += m.checks
                 ok[rows] = m.feasible
                 length[rows] = np.where(m.feasible, m.length, 0.0)
-        reward = self.rewards.placed * d.placed - self.rewards.length * length
         after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
-        return after, ok, reward
+        return after, ok, np.where(ok, d.placed, 0), length
 
     def describe(self) -> list[str]:
         """The skeleton in words, one line per depth."""

@@ -5,8 +5,8 @@ checker), the base motion it needs (handed to the roadmap) and the state it leav
 objects stand on the floor and keep their height; the base moves in (x, y, yaw).
 
 - `pick(object)`, κ = (approach α, depth, height, distance, angle φ, facing ψ): the base stands at angle φ
-  around the object, `distance` of the way out from touching range to the gripper's reach plus the
-  object's radius, turned ψ off facing it; the gripper leaves the base's front edge at yaw α and must
+  around the object, its front edge `distance` × reach beyond the object's bounding circle, turned ψ
+  off facing it; the gripper leaves the base's front edge at yaw α and must
   meet the object within reach, going `depth` of the object's smaller half-extent into it, at `height` of
   the object's height. The hand must be empty. The object then rides rigidly with the base.
 - `place(object, region)`, κ = (x, y, yaw) of the object inside the region; the base pose follows from
@@ -39,6 +39,7 @@ class World(NamedTuple):
     held: np.ndarray  # [] int32, -1 when the hand is empty
     carry: np.ndarray  # [3] the held object's pose in the base frame
     placed: np.ndarray  # [N] bool: in its key region by a place of the plan
+    cleared: np.ndarray  # [] bool: the last place took its object out of the problem's volume (fetching)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,7 +115,7 @@ def pick(spec: Spec, state: World, obj: np.ndarray, kappa: np.ndarray) -> Decide
     alpha, depth, height, dist, phi, psi = kappa.T
     pose = state.objects[rows, obj]  # [B, 3]
     radius = 0.5 * np.hypot(size[:, 0], size[:, 1])
-    rho = dist * (reach + radius)
+    rho = radius + dist * reach
     base = np.stack([pose[:, 0] + (length / 2 + rho) * np.cos(phi), pose[:, 1] + (length / 2 + rho) * np.sin(phi),
                      _wrap(phi + np.pi + psi)], -1)
     pivot = base[:, :2] + (length / 2) * np.stack([np.cos(base[:, 2]), np.sin(base[:, 2])], -1)

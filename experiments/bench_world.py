@@ -268,7 +268,8 @@ def summarise(r: dict, command: str) -> str:
     lines = [f"Command: `{command}`. Machine: {r['machine']}, jax {r['versions']['jax']}, mujoco {r['versions']['mujoco']}. "
              f"Scene: `{r['problem']}`, {r['geoms']} geoms; roadmap {r['roadmap']['nodes']} nodes, {r['roadmap']['edges']} edges "
              f"({r['roadmap']['static checks']} static checks to build). Steady-state checks per second after a first call, "
-             "whose seconds (compile, for MJX) are in brackets. A motion edge is "
+             "whose seconds (compile, for MJX, with JAX's persistent cache warm from earlier runs; cold and warm are "
+             "compared below) are in brackets. A motion edge is "
              f"{r['checks'][-1]['per']} poses; its rate counts poses.", "",
              "| configurations | engine | batch 1 | batch 64 | batch 1024 | × raw 2-thread limit (B=1024) |", "|---|---|---|---|---|---|"]
     by = {(c["kind"], c["engine"], c["batch"]): c for c in r["checks"]}

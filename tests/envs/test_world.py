@@ -96,10 +96,10 @@ def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, nati
     k = lambda v: jnp.asarray(np.pad(v, (0, native.kappa_dim - len(v))), jnp.float32)
     picked = step(s0, jnp.int32(0), k(PICK_B1))
     assert bool(picked.feasible) and int(picked.state.held) == 0
-    # the base stands west of b1 at distance 0.25 + 0.3 * (reach + radius); the motion from the start
+    # the base stands west of b1, its front edge 0.3 × reach beyond b1's bounding circle; the motion from the start
     base = np.asarray(picked.state.robot)
     radius = 0.5 * np.hypot(0.3, 0.3)
-    np.testing.assert_allclose(base, [2.0 - 0.25 - 0.3 * (0.45 + radius), 0.8, 0.0], atol=1e-5)
+    np.testing.assert_allclose(base, [2.0 - 0.25 - radius - 0.3 * 0.45, 0.8, 0.0], atol=1e-5)
     roadmap_cost = native.roadmap.plan(np.array([rooms.robot.start]), base[None].astype(np.float64),
                                        checks.Configs(np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]),
                                                       np.array([-1]), np.zeros((1, 3)), np.array([-1]))).length[0]
@@ -121,7 +121,7 @@ def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, nati
 
 def test_a_pick_out_of_reach_or_missing_the_object_is_infeasible(rooms):
     s = operators.World(np.array([[1.0, 2.0, 0.0]] * 3), np.zeros((3, 3)), np.array([[o.pose for o in rooms.objects]] * 3),
-                        np.full(3, -1), np.zeros((3, 3)), np.zeros((3, 3), bool))
+                        np.full(3, -1), np.zeros((3, 3)), np.zeros((3, 3), bool), np.zeros(3, bool))
     far = [0.0, 1.0, 0.5, 1.0, np.pi, 0.0]  # base at the far end, fingers deep: beyond reach
     miss = [np.pi / 6, 0.5, 0.5, 1.0, np.pi, np.pi / 6]  # turned away: the ray passes the box
     ok = operators.pick(rooms, s, np.zeros(3, int), np.array([PICK_B1, far, miss])).ok

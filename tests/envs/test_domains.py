@@ -1,0 +1,116 @@
+"""Packing and fetching: hand-made plans score as computed by hand; tiny instances are solved."""
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from envs import checks, operators, spec
+from envs.fetching import FETCH_PICK, Fetching
+from envs.packing import ARRIVAL, PICK, Packing
+from gtamp_jax import voot
+
+ROOT = Path(__file__).resolve().parents[2]
+PI = np.pi
+
+
+def batch(state):
+    return jax.tree.map(lambda a: np.asarray(a)[None], state)
+
+
+def motion_cost(problem, start, goal, template):
+    m = problem.roadmap.plan(start, goal, template)
+    assert m.feasible[0]
+    return m.length[0]
+
+
+@pytest.fixture(scope="module")
+def two_boxes():
+    return Packing(num_big=0, num_small=2, per_node=2)
+
+
+def test_a_hand_made_two_box_packing_scores_as_computed(two_boxes):
+    p = two_boxes
+    s0 = batch(p.init_state())
+    kappa = np.array([[6.3, 3.0, PI, 6.3, 2.4, PI]], np.float32)
+    out = p.step_batch(s0, np.array([0]), kappa)
+    assert out.feasible[0] and out.goal[0] and p.num_placed(out.state)[0] == 2
+    # by hand: arrive, pick with the fixed grasp, carry, place; twice
+    s = operators.World(*(np.asarray(a, np.float64) if np.asarray(a).dtype.kind == "f" else np.asarray(a) for a in s0))
+    expected = 0.0
+    for j, target in enumerate(kappa[0].reshape(2, 3).astype(np.float64)):
+        s = p.arrive(s, np.array([j]))
+        assert np.allclose(s.objects[0, j], ARRIVAL)
+        picked = operators.pick(p.spec, s, np.array([j]), np.array([PICK]))
+        lp = motion_cost(p, s.robot, picked.goal_base, picked.motion)
+        placed = operators.place(p.spec, picked.after, np.array([j]), "room", np.array([True]), target[None])
+        lq = motion_cost(p, picked.after.robot, placed.goal_base, placed.motion)
+        expected += np.exp(-0.1 * (lp + lq))
+        s = placed.after
+    assert out.reward[0] == pytest.approx(expected, rel=1e-5)
+    np.testing.assert_allclose(out.state.objects[0], [[6.3, 3.0, -PI], [6.3, 2.4, -PI]], atol=1e-5)
+
+
+@pytest.mark.parametrize("second, why", [
+    ([6.35, 3.05, PI], "onto the first box"),
+    ([6.5, 3.3, PI], "half outside the room"),
+    ([6.3, 1.5, 0.0], "turned the other way, the base would stand in the room's east wall"),
+])
+def test_a_bad_second_placement_is_infeasible(two_boxes, second, why):
+    out = two_boxes.step_batch(batch(two_boxes.init_state()), np.array([0]),
+                               np.array([[6.3, 3.0, PI, *second]], np.float32))
+    assert not out.feasible[0] and out.reward[0] == -2.0, why
+
+
+def test_a_tiny_packing_is_solved_by_voot():
+    p = Packing(num_big=1, num_small=2, per_node=3)
+    res = voot.search(p, 150, seed=0, batch=8)
+    assert res.status == "goal" and len(res.best_plan) == 1
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    return Fetching(str(ROOT / "configs" / "problems" / "fetch_corridor.toml"))
+
+
+def test_fetching_reward_terms_on_a_hand_made_sequence(corridor):
+    p = corridor
+    s = batch(p.init_state())
+    assert p.obstacles_remaining(jax.tree.map(np.asarray, s))[0] == 7
+    assert p.describe()[:2] == ["pick(next)", "place(next, floor)"] and p.describe()[-1] == "pick(target)"
+    np.testing.assert_array_equal(p.resolve(p.skeleton[0], s), [1])  # o1 is first along the path
+    pick = np.array([list(FETCH_PICK)], np.float32)
+    a = p.step_batch(s, np.array([0]), pick)
+    assert a.feasible[0] and a.reward[0] == 0.0 and int(a.state.held[0]) == 1
+    away = np.array([[1.0, 0.6, 0.0, 0, 0, 0]], np.float32)  # in the dock, clear of the volume
+    b = p.step_batch(a.state, np.array([1]), away)
+    held = operators.World(*(np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else np.asarray(x) for x in a.state))
+    placed = operators.place(p.spec, held, np.array([1]), "floor", np.array([False]), away[:, :3].astype(np.float64))
+    length = motion_cost(p, held.robot, placed.goal_base, placed.motion)
+    assert b.feasible[0] and bool(b.state.cleared[0])
+    assert b.reward[0] == pytest.approx(min(1.0 / length, 2.0), rel=1e-5)
+    assert p.obstacles_remaining(b.state)[0] == 6
+    c = p.step_batch(b.state, np.array([2]), pick)  # a pick after a clearing place
+    assert c.feasible[0] and c.reward[0] == 1.0 and int(c.state.held[0]) == 2
+    back = np.array([[1.2, 2.0, 0.0, 0, 0, 0]], np.float32)  # o2 set down on the path again
+    d = p.step_batch(c.state, np.array([3]), back)
+    assert d.feasible[0] and not bool(d.state.cleared[0]) and -2.0 <= d.reward[0] < 0
+    e = p.step_batch(d.state, np.array([4]), pick)
+    assert e.reward[0] == 0.0 and not e.goal[0]
+
+
+def test_a_tiny_fetch_is_solved_by_voot():
+    raw = {
+        "workspace": {"lo": [0, 0], "hi": [5, 3]},
+        "regions": {"floor": {"lo": [0, 0], "hi": [5, 3]}, "dock": {"lo": [0, 0], "hi": [1.2, 3]}},
+        "robot": {"start": [0.7, 1.5, 0.0]},
+        "objects": [{"name": "target", "size": [0.3, 0.3, 0.3], "pose": [4.3, 1.5, 0.0]},
+                    {"name": "o1", "size": [0.3, 0.3, 0.3], "pose": [2.5, 1.5, 0.0]}],
+        "task": [{"region": "dock", "objects": ["target"]}],
+    }
+    p = Fetching(spec.parse(raw))
+    assert p.horizon == 3
+    res = voot.search(p, 200, seed=0, batch=8)
+    assert res.status == "goal"
+    with pytest.raises(ValueError, match="target: unknown object 'ghost'"):
+        Fetching(spec.parse(raw), target="ghost")
