@@ -158,12 +158,12 @@ def test_a_held_object_collides_along_the_path():
 def test_k_place_places_k_objects_with_fixed_picks(rooms):
     data = copy.deepcopy(tomllib.load(open(TWO_ROOMS, "rb")))
     p = gtamp.GTAMP(spec.parse(data), engine="mujoco",
-                    skeleton=[operators.Operator("kplace", (0, 1), "shelf")], pick_kappa=[0.0, 0.5, 0.5, 0.3, np.pi / 2, 0.0])
+                    skeleton=[operators.Operator("kplace", (0, 1), "shelf")], pick_kappa=[0.0, 0.5, 0.5, 0.0, -np.pi / 2, 0.0])
     assert p.kappa_dim == 6 and p.space(0).dim == 6
     s0 = p.init_state()
-    out = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.4, 0.5, 0.0], jnp.float32))
+    out = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.4, 0.5, np.pi], jnp.float32))
     assert bool(out.feasible) and bool(out.goal) and np.asarray(out.state.placed)[:2].all()
-    bad = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.05, 1.05, 0.0], jnp.float32))
+    bad = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.05, 1.05, np.pi], jnp.float32))
     assert not bool(bad.feasible)  # the second box onto the first
 
 
