@@ -86,6 +86,7 @@ class GTAMP:
         self.key = {spec.index(o): g.region for g in spec.task for o in g.objects}
         self.task_objects = np.array(sorted(self.key), np.int64)
         self.num_motion_checks = 0
+        self.trace: list | None = None  # when a list, each feasible motion's path is appended (renders)
 
     def space(self, depth: int) -> Box:
         op = self.skeleton[depth]
@@ -221,8 +222,24 @@ class GTAMP:
                 self.num_motion_checks += m.checks
                 ok[rows] = m.feasible
                 length[rows] = np.where(m.feasible, m.length, 0.0)
+                if self.trace is not None:
+                    self.trace.extend(m.paths[i] for i in range(len(rows)) if m.feasible[i])
         after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
         return after, ok, np.where(ok, d.placed, 0), length
+
+    def replay(self, plan: Sequence[np.ndarray]) -> list[Transition]:
+        """The transitions of `plan` (κ per depth) from the start, one per step, up to its first infeasible κ."""
+        s = jax.tree.map(lambda a: np.asarray(a)[None], self.init_state())
+        out = []
+        for t, k in enumerate(plan):
+            kappa = np.zeros((1, self.kappa_dim), np.float32)
+            kappa[0, :len(k)] = np.asarray(k)[:self.kappa_dim]
+            step = self.step_batch(World(*s), np.array([t]), kappa)
+            out.append(step)
+            if not step.feasible[0]:
+                break
+            s = step.state
+        return out
 
     def describe(self) -> list[str]:
         """The skeleton in words, one line per depth."""

@@ -3,6 +3,7 @@
     gtamp run CONFIG.toml [key=value ...]   one experiment; prints a summary table
     gtamp sweep CONFIG.toml [--ray [ADDR]]  its [sweep] table: settings × methods × seeds, resumable
     gtamp report RESULTS_DIR                tables and plots of any results folder
+    gtamp render RESULTS.jsonl [--row N]    a G-TAMP plan drawn top-down (and a MuJoCo frame)
     gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
 """
 from __future__ import annotations
@@ -39,6 +40,12 @@ def _report(args: argparse.Namespace) -> int:
     return report.main_report(args.results)
 
 
+def _render(args: argparse.Namespace) -> int:
+    from experiments import render
+
+    return render.main_render(args.result, row=args.row, out=args.out)
+
+
 def _bench(args: argparse.Namespace) -> int:
     from experiments import bench_blackbox
 
@@ -63,6 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     rep = sub.add_parser("report", help="aggregate a results folder into tables and plots")
     rep.add_argument("results", help="a results folder, e.g. results/voo_omega")
     rep.set_defaults(fn=_report)
+    ren = sub.add_parser("render", help="draw a G-TAMP plan from a planning results file")
+    ren.add_argument("result", help="a planning runs.jsonl, e.g. results/two_rooms/runs.jsonl")
+    ren.add_argument("--row", type=int, default=0, help="which run of the file (0: the first)")
+    ren.add_argument("--out", default=None, help="PNG path (default: beside the results)")
+    ren.set_defaults(fn=_render)
     bench = sub.add_parser("bench", help="run a benchmark and write its results table")
     bench.add_argument("which", choices=["blackbox"])
     bench.add_argument("--seeds", type=int, default=5)

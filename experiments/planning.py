@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 from typing import Any, Literal
 
+import jax
 import numpy as np
 from tqdm import tqdm
 
@@ -19,9 +20,11 @@ from gtamp_jax import sequence_search, voot
 class ProblemConfig:
     """`domain = "synthetic"`: `objective`, `dim`, `horizon`. `domain = "gtamp"`: the problem file `spec`
     (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
-    each place and `estimate_motion` (straight-line motion costs, no motion checks)."""
+    each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
+    "packing"`: `num_big`, `num_small` boxes, `per_node` to a node. `domain = "fetching"`: `spec` and
+    the `target` object. The G-TAMP domains take `engine`, `settle` and `estimate_motion` too."""
 
-    domain: Literal["synthetic", "gtamp"]
+    domain: Literal["synthetic", "gtamp", "packing", "fetching"]
     objective: str = "griewank"
     dim: int = 10
     horizon: int = 20
@@ -30,21 +33,35 @@ class ProblemConfig:
     engine: str = "mujoco"
     settle: int = 0
     estimate_motion: bool = False
+    num_big: int = 2
+    num_small: int = 18
+    per_node: int = 3
+    target: str = "target"
 
     def validate(self, prefix: str) -> None:
-        if self.domain == "gtamp":
-            from envs import spec
-
-            if not self.spec:
-                raise ConfigError(f"{prefix}.spec: give the problem file, e.g. spec = \"configs/problems/two_rooms.toml\"")
+        if self.domain in ("gtamp", "packing", "fetching"):
             if self.engine not in ("mujoco", "mjx"):
                 raise ConfigError(f"{prefix}.engine: must be 'mujoco' or 'mjx', got {self.engine!r}")
             if self.settle < 0:
                 raise ConfigError(f"{prefix}.settle: must be >= 0 physics steps, got {self.settle}")
+        if self.domain == "packing":
+            for key in ("num_big", "num_small", "per_node"):
+                if getattr(self, key) < (1 if key == "per_node" else 0):
+                    raise ConfigError(f"{prefix}.{key}: must be >= {1 if key == 'per_node' else 0}, got {getattr(self, key)}")
+            if self.num_big + self.num_small < 1:
+                raise ConfigError(f"{prefix}: num_big + num_small must be >= 1")
+            return
+        if self.domain in ("gtamp", "fetching"):
+            from envs import spec
+
+            if not self.spec:
+                raise ConfigError(f"{prefix}.spec: give the problem file, e.g. spec = \"configs/problems/two_rooms.toml\"")
             try:
-                spec.load(self.spec)
+                loaded = spec.load(self.spec)
             except (ValueError, FileNotFoundError) as err:
                 raise ConfigError(f"{prefix}.spec: {err}") from None
+            if self.domain == "fetching" and self.target not in [o.name for o in loaded.objects]:
+                raise ConfigError(f"{prefix}.target: no object {self.target!r} in {self.spec}")
             return
         try:
             self.make()
@@ -52,17 +69,29 @@ class ProblemConfig:
             raise ConfigError(f"{prefix}: {err}") from None
 
     def make(self):
+        world = dict(engine=self.engine, discount=self.discount, settle=self.settle, estimate_motion=self.estimate_motion)
         if self.domain == "gtamp":
             from envs import gtamp, spec
 
-            return gtamp.GTAMP(spec.load(self.spec), engine=self.engine, discount=self.discount, settle=self.settle,
-                               estimate_motion=self.estimate_motion)
+            return gtamp.GTAMP(spec.load(self.spec), **world)
+        if self.domain == "packing":
+            from envs.packing import Packing
+
+            return Packing(self.num_big, self.num_small, self.per_node, **world)
+        if self.domain == "fetching":
+            from envs.fetching import Fetching
+
+            return Fetching(self.spec, target=self.target, **world)
         return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
 
     @property
     def title(self) -> str:
         if self.domain == "gtamp":
             return f"{Path(self.spec).stem} ({self.engine})"
+        if self.domain == "packing":
+            return f"packing {self.num_big} + {self.num_small} boxes ({self.engine})"
+        if self.domain == "fetching":
+            return f"fetching, {Path(self.spec).stem} ({self.engine})"
         return f"{self.objective}-{self.dim}, horizon {self.horizon}"
 
 
@@ -149,10 +178,24 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
         "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
         "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
         "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
+        **_domain_counts(problem, res.best_plan),
         "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
         "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
         "started_at": started, "versions": results.versions(),
     }
+
+
+def _domain_counts(problem, plan) -> dict:
+    """Objects placed (packing) or obstacles remaining (fetching) at the end of the best plan."""
+    counts = {}
+    if hasattr(problem, "num_placed") or hasattr(problem, "obstacles_remaining"):
+        steps = problem.replay(plan)
+        end = steps[-1].state if steps else jax.tree.map(lambda a: np.asarray(a)[None], problem.init_state())
+        if hasattr(problem, "num_placed"):
+            counts["objects_placed"] = int(problem.num_placed(end)[0])
+        if hasattr(problem, "obstacles_remaining"):
+            counts["obstacles_remaining"] = int(problem.obstacles_remaining(end)[0])
+    return counts
 
 
 def summary_table(rows: list[dict]) -> str:

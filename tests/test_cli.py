@@ -178,3 +178,32 @@ def test_seeds_in_parallel_match_one_run_per_seed(tmp_path):
     load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "griewank10/runs.jsonl").read_text().splitlines())}
     ra, rb = load(tmp_path / "a"), load(tmp_path / "b")
     assert ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
+
+
+def test_render_draws_a_saved_gtamp_plan(tmp_path):
+    spec = Path(__file__).resolve().parent.parent / "configs" / "problems" / "two_rooms.toml"
+    cfg = tmp_path / "rooms.toml"
+    cfg.write_text(f"""
+kind = "planning"
+name = "rooms"
+budget = 60
+seeds = 1
+output_dir = "{tmp_path / 'results'}"
+save_trees = true
+
+[problem]
+domain = "gtamp"
+spec = "{spec}"
+
+[[methods]]
+label = "voot"
+options = {{ batch = 8 }}
+""")
+    assert gtamp("run", str(cfg), "--quiet", cwd=tmp_path).returncode == 0
+    proc = gtamp("render", str(tmp_path / "results/rooms/runs.jsonl"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    png = tmp_path / "results/rooms/plan-voot-seed0.png"
+    assert png.stat().st_size > 5000 and "top-down:" in proc.stdout
+    assert "frame:" in proc.stdout or "no MuJoCo frame: no GL backend here" in proc.stdout
+    bad = gtamp("render", str(tmp_path / "nothing.jsonl"), cwd=tmp_path)
+    assert bad.returncode == 2 and "no such results file" in bad.stderr

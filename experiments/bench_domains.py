@@ -1,0 +1,110 @@
+"""Robot-domain benchmark: VOOT against PW-UCT, RandDOOT and a uniform-sampling tree on packing and fetching.
+
+    python -m experiments.bench_domains [--seeds 10] [--packing-budget 3000] [--fetching-budget 2000]
+        [--engine mujoco] [--jobs 2] [--resume]
+
+Every method × domain × seed is one run in its own worker process; each finished run is appended to
+`OUT/runs.jsonl` at once (`--resume` re-runs only what is missing). Writes one PNG of best return vs
+simulations per domain (95% bands) and the `domains` section of `benchmarks/RESULTS.md`: best return,
+success rate, objects placed (packing) or obstacles remaining (fetching), and wall seconds per run.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+from concurrent.futures import as_completed
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from experiments import bench, plots, results
+from experiments.bench_blackbox import write_section
+from experiments.planning import ProblemConfig, _domain_counts, curve
+
+DOMAINS = {"packing": ProblemConfig(domain="packing"),
+           "fetching": ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml")}
+METHODS = {"voot": {"proposer": "voo"},
+           "pw-uct": {"proposer": "uniform", "widening": "seed", "delta": 0.5, "c": 0.1},
+           "randdoot": {"proposer": "randdoo"},
+           "uniform": {"proposer": "uniform"}}
+BATCH = 8
+
+
+def one_run(domain: str, engine: str, label: str, seed: int, budget: int) -> dict:
+    import dataclasses
+
+    from gtamp_jax import voot
+
+    problem = dataclasses.replace(DOMAINS[domain], engine=engine).make()
+    res = voot.search(problem, budget, seed=seed, batch=BATCH, **METHODS[label])
+    at, hist = curve(res.history)
+    return {"domain": domain, "engine": engine, "method": label, "seed": seed, "budget": budget,
+            "best_return": res.best_return, "status": res.status, "plan_length": len(res.best_plan),
+            **_domain_counts(problem, res.best_plan), "curve_at": at, "history": hist,
+            "num_evaluations": res.num_evaluations, "num_infeasible": res.num_infeasible,
+            "wall_s": res.wall_s, "compile_s": res.compile_s}
+
+
+def _cell(values) -> str:
+    mean, half = results.mean_ci(values)
+    return f"{results.fmt(mean)} ± {results.fmt(half)}"
+
+
+def summarise(rows: list[dict], command: str) -> str:
+    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+           f"VOOT's driver with batch {BATCH} for every method; mean ± 95% CI over seeds. `voot`: VOO proposer "
+           "(ω = 0.3), reference re-evaluation widening; `pw-uct`: uniform proposals, |A| ≤ 0.5·N(s), UCB c = 0.1; "
+           "`randdoot`: a randomised DOO tree per node; `uniform`: uniform proposals with VOOT's widening.", "",
+           "| domain | method | runs | best return | success | placed / remaining | wall s per run |",
+           "|---|---|---|---|---|---|---|"]
+    for domain in DOMAINS:
+        for method in METHODS:
+            mine = [r for r in rows if r["domain"] == domain and r["method"] == method]
+            if not mine:
+                continue
+            count = "objects_placed" if domain == "packing" else "obstacles_remaining"
+            success = np.mean([r["status"] == "goal" for r in mine])
+            out.append(f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | {_cell([r['best_return'] for r in mine])} "
+                       f"| {success:.0%} | {_cell([r[count] for r in mine])} | {np.mean([r['wall_s'] for r in mine]):.1f} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--packing-budget", type=int, default=3000)
+    parser.add_argument("--fetching-budget", type=int, default=2000)
+    parser.add_argument("--engine", default="mujoco", choices=["mujoco", "mjx"])
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", default="benchmarks/domains")
+    parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument("--resume", action="store_true")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    budgets = {"packing": args.packing_budget, "fetching": args.fetching_budget}
+    writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["domain"], r["method"], r["seed"]), args.resume)
+    jobs = [(d, args.engine, m, s, budgets[d]) for d in DOMAINS for m in METHODS for s in range(args.seeds)
+            if (d, m, s) not in done]
+    with bench.pool(args.jobs) as workers:
+        futures = [workers.submit(one_run, *job) for job in jobs]
+        for future in as_completed(futures):
+            row = future.result()
+            writer.append(row)
+            print(f"{row['domain']} {row['method']} seed {row['seed']}: {row['best_return']:.2f} ({row['status']}) "
+                  f"in {row['wall_s']:.1f} s", flush=True)
+    rows = sorted(writer.rows, key=lambda r: (list(DOMAINS).index(r["domain"]), list(METHODS).index(r["method"]), r["seed"]))
+    for domain in DOMAINS:
+        mine = [r for r in rows if r["domain"] == domain]
+        if mine:
+            plots.best_so_far(mine, out / f"{domain}.png", title=domain, xlabel="simulations", ylabel="best return so far")
+    command = (f"python -m experiments.bench_domains --seeds {args.seeds} --packing-budget {args.packing_budget} "
+               f"--fetching-budget {args.fetching_budget} --engine {args.engine} --jobs {args.jobs}")
+    write_section(Path(args.results), "domains", summarise(rows, command))
+    print(f"wrote {args.results} and {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
