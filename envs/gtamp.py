@@ -85,6 +85,7 @@ class GTAMP:
         self.pick_kappa = np.array(pick_kappa if pick_kappa is not None else [0.0, 0.5, 0.5, 0.3, np.pi, 0.0])
         self.key = {spec.index(o): g.region for g in spec.task for o in g.objects}
         self.task_objects = np.array(sorted(self.key), np.int64)
+        self.key_region = np.array([self.key.get(i, "") for i in range(len(spec.objects))], dtype=object)
         self.num_motion_checks = 0
         self.trace: list | None = None  # when a list, each feasible motion's path is appended (renders)
 
@@ -198,7 +199,8 @@ class GTAMP:
         return ~hit & ~mine
 
     def _key(self, obj: np.ndarray, region: str) -> np.ndarray:
-        return np.array([self.key.get(int(o)) == region for o in obj])
+        """Whether `region` is the key region of each object of `obj [B]`."""
+        return self.key_region[obj] == region
 
     def _apply(self, s: World, operator, alive: np.ndarray) -> tuple[World, np.ndarray, np.ndarray, np.ndarray]:
         """Run one operator on the rows still `alive`: geometry, the end configuration, then the motion."""

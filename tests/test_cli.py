@@ -140,15 +140,13 @@ def test_a_malformed_planning_config_names_the_key(tmp_path, edit, message):
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
 
 
-def test_a_gtamp_planning_config_runs_and_records_the_operators(tmp_path):
-    spec = Path(__file__).resolve().parent.parent / "configs" / "problems" / "two_rooms.toml"
-    cfg = tmp_path / "rooms.toml"
-    cfg.write_text(f"""
+ROOMS = """
 kind = "planning"
 name = "rooms"
-budget = 120
+budget = {budget}
 seeds = 1
-output_dir = "{tmp_path / 'results'}"
+output_dir = "{out}"
+save_trees = {save}
 
 [problem]
 domain = "gtamp"
@@ -157,7 +155,19 @@ spec = "{spec}"
 [[methods]]
 label = "voot"
 options = {{ batch = 8 }}
-""")
+"""
+
+
+def rooms_config(tmp_path, budget: int, save_trees: bool = False) -> Path:
+    """A one-method, one-seed planning config on the two-rooms problem."""
+    spec = Path(__file__).resolve().parent.parent / "configs" / "problems" / "two_rooms.toml"
+    cfg = tmp_path / "rooms.toml"
+    cfg.write_text(ROOMS.format(budget=budget, out=tmp_path / "results", save=str(save_trees).lower(), spec=spec))
+    return cfg
+
+
+def test_a_gtamp_planning_config_runs_and_records_the_operators(tmp_path):
+    cfg = rooms_config(tmp_path, 120)
     proc = gtamp("run", str(cfg), "--quiet", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     row = json.loads((tmp_path / "results/rooms/runs.jsonl").read_text().splitlines()[0])
@@ -181,24 +191,7 @@ def test_seeds_in_parallel_match_one_run_per_seed(tmp_path):
 
 
 def test_render_draws_a_saved_gtamp_plan(tmp_path):
-    spec = Path(__file__).resolve().parent.parent / "configs" / "problems" / "two_rooms.toml"
-    cfg = tmp_path / "rooms.toml"
-    cfg.write_text(f"""
-kind = "planning"
-name = "rooms"
-budget = 60
-seeds = 1
-output_dir = "{tmp_path / 'results'}"
-save_trees = true
-
-[problem]
-domain = "gtamp"
-spec = "{spec}"
-
-[[methods]]
-label = "voot"
-options = {{ batch = 8 }}
-""")
+    cfg = rooms_config(tmp_path, 60, save_trees=True)
     assert gtamp("run", str(cfg), "--quiet", cwd=tmp_path).returncode == 0
     proc = gtamp("render", str(tmp_path / "results/rooms/runs.jsonl"), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
