@@ -91,6 +91,10 @@ class Roadmap:
         self.src, self.dst = src[clear], dst[clear]
         self.cost = estimate(self.nodes[self.src], self.nodes[self.dst], turn)
         self.edge_poses = _segment(self.nodes[self.src], self.nodes[self.dst], self.points)  # [E, M, 3]
+        ids = np.arange(1, len(self.src) + 1)  # stored + 1: a sparse matrix's absent entries read 0
+        n = len(self.nodes)
+        self.edge_ids = csr_matrix((np.concatenate([ids, ids]), (np.concatenate([self.src, self.dst]),
+                                                                   np.concatenate([self.dst, self.src]))), shape=(n, n))
         self.static_checks = self.num_checks
 
     @property
@@ -223,11 +227,7 @@ class Roadmap:
         """Edge ids along consecutive `nodes` (either direction)."""
         if len(nodes) < 2:
             return np.zeros(0, np.int64)
-        if not hasattr(self, "_lookup"):
-            self._lookup = {}
-            for e, (u, v) in enumerate(zip(self.src, self.dst)):
-                self._lookup[(u, v)] = self._lookup[(v, u)] = e
-        return np.array([self._lookup[(u, v)] for u, v in zip(nodes[:-1], nodes[1:])], np.int64)
+        return np.asarray(self.edge_ids[nodes[:-1], nodes[1:]]).ravel().astype(np.int64) - 1
 
 
 def _chain(pred: np.ndarray, end: int) -> list[int]:
