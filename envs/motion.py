@@ -4,7 +4,8 @@ The roadmap is a grid of base poses (x, y on a `step` lattice × `n_yaw` heading
 against static geometry: nodes where the bare base touches no wall and edges (8 neighbours at a heading,
 turns in place) whose interpolated poses are all clear. A query re-checks the edges of its current
 shortest path against the movable objects and what the robot carries, all queries' edges in one batch
-per round, drops the blocked ones and searches again (lazy PRM) until a path holds or none is left.
+per round, drops the blocked ones and searches again (lazy PRM) until a path holds or none is left —
+without a cap on the rounds, so that a query's verdict is the same alone or in any batch.
 Shortest paths come from `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions
 that the spec connects, the path passes through their connecting region. Cost = metres driven +
 `turn` metres per radian turned.
@@ -57,8 +58,8 @@ class Roadmap:
     """The grid roadmap of `scene`, checked with `check` (a `envs.checks` checker)."""
 
     def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
-                 connect: int = 6, turn: float = TURN, max_rounds: int = 50):
-        self.scene, self.check, self.turn, self.connect, self.max_rounds = scene, check, turn, connect, max_rounds
+                 connect: int = 6, turn: float = TURN):
+        self.scene, self.check, self.turn, self.connect = scene, check, turn, connect
         self.resolution = resolution
         spec = scene.spec
         (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
@@ -175,9 +176,7 @@ class Roadmap:
         blocked = np.zeros(self.num_edges, bool)
         verified = np.zeros(self.num_edges, bool)
         todo = [i for i in range(g) if joined[1 + i].any()]
-        for _ in range(self.max_rounds):
-            if not todo:
-                return
+        while todo:  # every round blocks a new edge of each unresolved path: no cap, so no verdict depends on the batch
             open_ = ~blocked
             s_n, s_c = near[0][joined[0]], cost[0][joined[0]]
             g_src, g_dst, g_w = [], [], []

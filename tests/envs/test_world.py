@@ -262,3 +262,21 @@ def test_a_motion_between_connected_regions_passes_through_their_connecting_regi
     inside = s.connecting[0].region.contains(m.paths[0][:, None, :2])
     assert inside.any() and m.length[0] > 5.6  # up to y >= 3 and back down: at least 2 · √8 m, not 4 m
     assert m.length[1] == pytest.approx(motion.estimate(np.array([[1.0, 1.0, 0.0]]), np.array([[1.5, 3.0, 0.0]]))[0])
+
+
+def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
+    """The lazy search runs until a path holds or none is left, so a query's answer cannot depend on the
+    edges that other queries of its batch happened to check."""
+    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
+    rng = np.random.default_rng(0)
+    goals = np.stack([rng.uniform(2.0, 7.6, 12), rng.uniform(1.4, 2.6, 12), rng.uniform(-np.pi, np.pi, 12)], -1)
+    start = np.repeat(np.array([[0.8, 2.0, 0.0]]), len(goals), 0)
+    objects = np.array([[o.pose for o in problem.spec.objects]])
+    tmpl = checks.Configs(np.zeros((len(goals), 6)), np.repeat(objects, len(goals), 0), np.full(len(goals), 0),
+                          np.repeat([[0.55, 0.0, 0.0]], len(goals), 0), np.full(len(goals), -1))  # carrying the target
+    together = problem.roadmap.plan(start, goals, tmpl)
+    for i in range(len(goals)):
+        alone = problem.roadmap.plan(start[i:i + 1], goals[i:i + 1], checks.Configs(*(a[i:i + 1] for a in tmpl)))
+        assert alone.feasible[0] == together.feasible[i]
+        if alone.feasible[0]:
+            assert alone.length[0] == pytest.approx(together.length[i], rel=1e-6)
