@@ -9,6 +9,9 @@ pick that follows a clearing place 1. Goal: the volume clear and the target in h
 """
 from __future__ import annotations
 
+import dataclasses
+from typing import Sequence
+
 import numpy as np
 
 from envs import checks, operators, spec as specs
@@ -16,7 +19,45 @@ from envs.gtamp import GTAMP
 from envs.operators import Operator, World
 from envs.spec import Spec, corners
 
-__all__ = ["FETCH_PICK", "Fetching", "NEXT"]
+
+def _resample(path: np.ndarray, step: float) -> np.ndarray:
+    """`path [m, 3]` with poses at most `step` metres apart."""
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        k = max(1, int(np.ceil(np.linalg.norm(b[:2] - a[:2]) / step)))
+        out += [a + (b - a) * t for t in np.arange(1, k + 1) / k]
+    return np.array(out)
+
+
+def moved(spec: Spec, target: str, seed: int, shift: float = 0.2, turn: float = 0.5) -> Spec:
+    """`spec` with every object but `target` moved by up to `shift` metres and `turn` radians (seeded),
+    redrawn until the start layout is valid (inside the workspace, overlapping nothing)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(1000):
+        objects = tuple(o if o.name == target else dataclasses.replace(
+            o, pose=tuple(float(v) for v in np.asarray(o.pose) + rng.uniform(-1, 1, 3) * [shift, shift, turn]))
+            for o in spec.objects)
+        try:
+            specs._check_layout(dataclasses.replace(spec, objects=objects))
+        except ValueError:
+            continue
+        return dataclasses.replace(spec, objects=objects)
+    raise ValueError(f"instance {seed}: no valid layout of {spec.name} found by moving its obstacles")
+
+
+def sweep(spec: Spec, path: np.ndarray, carried: tuple[int, np.ndarray] | None = None) -> np.ndarray:
+    """The rectangles `[M, 4, 2]` the robot's footprint — and the carried object (index, pose in the
+    base frame) — cover along `path [m, 3]`."""
+    half = np.array(spec.robot.footprint) / 2
+    quads = corners(path[:, :2], path[:, 2], np.broadcast_to(half, (len(path), 2)))
+    if carried is None:
+        return quads
+    obj, local = carried
+    pose = operators.to_world(path, np.broadcast_to(np.asarray(local, np.float64), path.shape))
+    held = corners(pose[:, :2], pose[:, 2], np.broadcast_to(np.array(spec.objects[obj].size[:2]) / 2, (len(path), 2)))
+    return np.concatenate([quads, held])
+
+__all__ = ["FETCH_PICK", "Fetching", "NEXT", "moved", "sweep"]
 
 NEXT = -1  # an operator's object chosen by the state: the next obstacle in the volume, else the target
 FETCH_PICK = (0.0, 0.5, 0.5, 0.2, np.pi, 0.0)  # how the fetch path ends: the base west of the target, facing it
@@ -25,41 +66,68 @@ FETCH_PICK = (0.0, 0.5, 0.5, 0.2, np.pi, 0.0)  # how the fetch path ends: the ba
 class Fetching(GTAMP):
     """`Fetching(spec, target="target", region="floor", max_obstacles=None, engine="mujoco")`: pick and
     place up to `max_obstacles` obstacles (default: all movable objects but the target), then pick the
-    target."""
+    target.
+
+    For a subproblem of a larger task: `movable` (indices; default every object but the target) are the
+    objects that may be moved — the others never block and stay where they are when the path is
+    computed; `path` (poses `[m, 3]`) replaces the fetch path as the motion to clear, with `carried`
+    (object index, its pose in the base frame) swept along it; `keep_clear` (rectangles `[M, 4, 2]`) adds
+    areas no obstacle may be left in; `fetch=False` ends at a clear volume with the hand empty, no pick of
+    the target; `approach` are the angles around the target tried for the fetch path's end (the shortest
+    path wins). `instance` > 0 moves the obstacles (`moved`), so that instances differ.
+    """
 
     def __init__(self, spec: Spec | str, target: str = "target", region: str = "floor", max_obstacles: int | None = None,
-                 engine: str = "mujoco", sweep_step: float = 0.1, **options):
+                 engine: str = "mujoco", sweep_step: float = 0.1, movable: Sequence[int] | None = None,
+                 path: np.ndarray | None = None, carried: tuple[int, np.ndarray] | None = None,
+                 keep_clear: np.ndarray | None = None, fetch: bool = True, approach: Sequence[float] = (np.pi,),
+                 instance: int = 0, **options):
         spec = specs.load(spec) if isinstance(spec, str) else spec
+        if instance:
+            spec = moved(spec, target, instance)
         if target not in [o.name for o in spec.objects]:
             raise ValueError(f"target: unknown object {target!r}; objects are {[o.name for o in spec.objects]}")
         if region not in spec.regions:
             raise ValueError(f"region: unknown region {region!r}; regions are {sorted(spec.regions)}")
-        self.target = spec.index(target)
-        n = len(spec.objects) - 1 if max_obstacles is None else int(max_obstacles)
+        self.target, self.fetch = spec.index(target), bool(fetch)
+        self.movable = np.zeros(len(spec.objects), bool)
+        self.movable[list(movable) if movable is not None else range(len(spec.objects))] = True
+        self.movable[self.target] = False
+        n = int(self.movable.sum()) if max_obstacles is None else int(max_obstacles)
         skeleton = [Operator(kind, (NEXT,), region if kind == "place" else None) for _ in range(n) for kind in ("pick", "place")]
-        skeleton.append(Operator("pick", (self.target,)))
+        if self.fetch or not skeleton:
+            skeleton.append(Operator("pick", (self.target,)))
         super().__init__(spec, engine=engine, skeleton=skeleton, **options)
-        self.path = self._fetch_path(sweep_step)
-        half = np.array(spec.robot.footprint) / 2
-        self.volume = corners(self.path[:, :2], self.path[:, 2], np.broadcast_to(half, (len(self.path), 2)))
+        self.path = self._fetch_path(approach) if path is None else np.asarray(path, np.float64)
+        self.path = _resample(self.path, sweep_step)
+        self.volume = sweep(spec, self.path, carried)
+        if keep_clear is not None:
+            self.volume = np.concatenate([self.volume, np.asarray(keep_clear, np.float64).reshape(-1, 4, 2)])
 
-    def _fetch_path(self, step: float) -> np.ndarray:
-        """The roadmap path to the target's pick pose with every movable object out of the way, resampled
-        every `step` metres."""
+    def _fetch_path(self, approach: Sequence[float]) -> np.ndarray:
+        """The shortest roadmap path to a pick pose of the target (base facing it from one of the
+        `approach` angles) with every movable object out of the way."""
         s0 = World(*(np.asarray(a)[None].astype(np.float64 if np.asarray(a).dtype.kind == "f" else np.asarray(a).dtype)
                      for a in self.init_state()))
-        goal = operators.pick(self.spec, s0, np.array([self.target]), np.array([FETCH_PICK])).goal_base
+        k = np.tile(np.asarray(FETCH_PICK), (len(approach), 1))
+        k[:, 4] = approach
+        goal = operators.pick(self.spec, World(*(np.repeat(a, len(approach), 0) for a in s0)),
+                              np.full(len(approach), self.target), k).goal_base
+        m = self.roadmap.plan(np.repeat(s0.robot, len(approach), 0), goal, self.without_movables(s0.objects, len(approach)))
+        if not m.feasible.any():
+            raise ValueError(f"{self.spec.name}: no path to {self.spec.objects[self.target].name!r} even with every "
+                             "movable object removed")
+        return m.paths[int(np.argmin(np.where(m.feasible, m.length, np.inf)))]
+
+    def without_movables(self, objects: np.ndarray, b: int) -> checks.Configs:
+        """A bare-robot configuration template `[b]` with the movable objects (and the target) parked
+        far outside the workspace."""
         n = len(self.spec.objects)
         far = np.stack([np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1)
-        bare = checks.Configs(np.zeros((1, 6)), far[None], np.array([-1]), np.zeros((1, 3)), np.array([-1]))
-        m = self.roadmap.plan(s0.robot, goal, bare)
-        if not m.feasible[0]:
-            raise ValueError(f"{self.spec.name}: no path to the target even with every movable object removed")
-        out = [m.paths[0][0]]
-        for a, b in zip(m.paths[0][:-1], m.paths[0][1:]):
-            k = max(1, int(np.ceil(np.linalg.norm(b[:2] - a[:2]) / step)))
-            out += [a + (b - a) * t for t in np.arange(1, k + 1) / k]
-        return np.array(out)
+        away = self.movable.copy()
+        away[self.target] = True
+        objs = np.where(away[:, None], far, np.asarray(objects, np.float64).reshape(n, 3))
+        return checks.Configs(np.zeros((b, 6)), np.repeat(objs[None], b, 0), np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
 
     def blocking(self, objects: np.ndarray) -> np.ndarray:
         """`[B, N]` the first path index whose footprint each object overlaps (a large number if none;
@@ -68,7 +136,7 @@ class Fetching(GTAMP):
         quads = corners(objects[..., :2], objects[..., 2], np.broadcast_to(half, objects.shape[:-1] + (2,)))
         hit = specs.overlap(quads[:, :, None], self.volume[None, None])  # [B, N, M]
         first = np.where(hit.any(-1), hit.argmax(-1), np.iinfo(np.int32).max)
-        first[:, self.target] = np.iinfo(np.int32).max
+        first[:, ~self.movable] = np.iinfo(np.int32).max
         return first
 
     def resolve(self, op: Operator, s: World) -> np.ndarray:
@@ -83,7 +151,7 @@ class Fetching(GTAMP):
     def obstacles_remaining(self, s: World) -> np.ndarray:
         """Obstacles in the volume `[B]`, one in hand included."""
         inside = self.blocking(s.objects) < np.iinfo(np.int32).max
-        held = (s.held >= 0) & (s.held != self.target)
+        held = (s.held >= 0) & self.movable[np.maximum(s.held, 0)]
         rows = np.arange(len(s.held))
         inside[rows[held], s.held[held]] = True
         return inside.sum(-1)
@@ -103,7 +171,8 @@ class Fetching(GTAMP):
         return after._replace(cleared=clear)
 
     def is_goal(self, s: World) -> np.ndarray:
-        return (s.held == self.target) & (self.obstacles_remaining(s) == 0)
+        done = (s.held == self.target) if self.fetch else (s.held < 0)
+        return done & (self.obstacles_remaining(s) == 0)
 
     def describe(self) -> list[str]:
         name = lambda i: "next" if i == NEXT else self.spec.objects[i].name

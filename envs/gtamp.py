@@ -53,27 +53,36 @@ class GTAMP:
     every configuration is still the engine's. `roadmap`: keyword arguments of `envs.motion.Roadmap`.
     `settle`: physics steps after each place (0: none); the place is infeasible when the object then
     moves more than `settle_tol` metres. `volume`: rectangles `[M, 4, 2]` (corners) that objects should
-    be cleared from, scored by `Rewards.cleared` (a fetching domain's swept volume).
+    be cleared from, scored by `Rewards.cleared` (a fetching domain's swept volume). `init`: the start
+    state (one `World`, default the spec's start poses) — a subproblem starts where the last one ended.
+    `share`: another problem on the same spec whose scene, checker and roadmap this one reuses.
     """
 
     def __init__(self, spec: Spec, engine: str = "mujoco", skeleton: Sequence[Operator] | None = None,
                  rewards: Rewards = Rewards(), discount: float = 1.0, pick_kappa: Sequence[float] | None = None,
                  estimate_motion: bool = False, roadmap: dict | None = None, settle: int = 0, settle_tol: float = 0.01,
-                 volume: np.ndarray | None = None, scene: Scene | None = None, **engine_options):
+                 volume: np.ndarray | None = None, scene: Scene | None = None, init: World | None = None,
+                 share: "GTAMP | None" = None, **engine_options):
         self.volume = None if volume is None else np.asarray(volume, np.float64).reshape(-1, 4, 2)
         if settle < 0 or settle_tol <= 0:
             raise ValueError(f"settle must be >= 0 steps and settle_tol > 0 m, got {settle} and {settle_tol}")
         self.settle, self.settle_tol = int(settle), float(settle_tol)
         self.spec, self.rewards, self.discount = spec, rewards, float(discount)
-        self.scene = scene or build(spec)
-        self.check = checks.checker(self.scene, engine, **engine_options)
-        self.roadmap = motion.Roadmap(self.scene, self.check, **(roadmap or {}))
+        if share is not None:
+            if share.spec != spec:
+                raise ValueError("share: the shared problem must be on the same spec")
+            self.scene, self.check, self.roadmap = share.scene, share.check, share.roadmap
+        else:
+            self.scene = scene or build(spec)
+            self.check = checks.checker(self.scene, engine, **engine_options)
+            self.roadmap = motion.Roadmap(self.scene, self.check, **(roadmap or {}))
+        self.init = None if init is None else World(*(np.asarray(a) for a in init))
         self.skeleton = list(default_skeleton(spec) if skeleton is None else skeleton)
         if not self.skeleton:
             raise ValueError("skeleton: needs at least one operator")
         for t, op in enumerate(self.skeleton):
-            if op.kind not in ("pick", "place", "kplace"):
-                raise ValueError(f"skeleton[{t}].kind: {op.kind!r} is not one of 'pick', 'place', 'kplace'")
+            if op.kind not in ("pick", "place", "kplace", "fit"):
+                raise ValueError(f"skeleton[{t}].kind: {op.kind!r} is not one of 'pick', 'place', 'kplace', 'fit'")
             chosen = type(self).resolve is not GTAMP.resolve  # a domain that picks the object by state (-1)
             if not op.objects or any(not (0 <= o < len(spec.objects) or (o == -1 and chosen)) for o in op.objects):
                 raise ValueError(f"skeleton[{t}].objects: {op.objects} must name objects 0..{len(spec.objects) - 1}")
@@ -94,10 +103,12 @@ class GTAMP:
         if op.kind == "pick":
             return Box(*operators.PICK_BOX)
         lo, hi = operators.place_box(self.spec, op.region)
-        k = 1 if op.kind == "place" else len(op.objects)
+        k = len(op.objects) if op.kind == "kplace" else 1
         return Box(np.tile(lo, k), np.tile(hi, k))
 
     def init_state(self) -> World:
+        if self.init is not None:
+            return World(*(jnp.asarray(a) for a in self.init))
         n = len(self.spec.objects)
         return World(robot=jnp.asarray(self.spec.robot.start, jnp.float32), arm=jnp.zeros(3, jnp.float32),
                      objects=jnp.asarray([o.pose for o in self.spec.objects], jnp.float32),
@@ -147,6 +158,10 @@ class GTAMP:
         """One skeleton operator on a group of rows: (next states, feasible, reward)."""
         n = len(k)
         ok, steps, before = np.ones(n, bool), [], s
+        if op.kind == "fit":
+            obj = self.resolve(op, s)
+            after, fits = operators.fit(self.spec, s, obj, op.region, k[:, :3])
+            return after, fits, np.zeros(n)
         if op.kind == "kplace":
             for j, o in enumerate(op.objects):
                 obj = np.full(n, o)
@@ -242,6 +257,28 @@ class GTAMP:
                 break
             s = step.state
         return out
+
+    def features(self, s: World) -> np.ndarray:
+        """`[B, 4 + 8N]` for learning: the base (x, y over the workspace size, cos and sin of its yaw),
+        then per object its position in the base frame (over the workspace size, clipped to ±2), cos and
+        sin of its yaw relative to the base, placed and held flags, and the offset from it to the centre
+        of its key region (zeros for objects without one)."""
+        s = World(*(np.asarray(a) for a in s))
+        b, n = s.objects.shape[0], s.objects.shape[1]
+        ws = self.spec.workspace
+        size = max(ws.hi[0] - ws.lo[0], ws.hi[1] - ws.lo[1])
+        robot = s.robot.astype(np.float64)
+        base = np.stack([(robot[:, 0] - ws.lo[0]) / size, (robot[:, 1] - ws.lo[1]) / size,
+                         np.cos(robot[:, 2]), np.sin(robot[:, 2])], -1)
+        local = operators.to_base(robot[:, None], s.objects.astype(np.float64))
+        centre = np.array([[(self.spec.regions[r].lo[i] + self.spec.regions[r].hi[i]) / 2 if r else 0.0 for i in (0, 1)]
+                           for r in self.key_region])
+        has = np.array([bool(r) for r in self.key_region])
+        to_key = np.where(has[None, :, None], centre[None] - s.objects[..., :2], 0.0) / size
+        held = np.arange(n)[None] == np.asarray(s.held).reshape(b, 1)
+        per = np.concatenate([np.clip(local[..., :2] / size, -2, 2), np.cos(local[..., 2:]), np.sin(local[..., 2:]),
+                              np.asarray(s.placed, np.float64)[..., None], held[..., None], np.clip(to_key, -2, 2)], -1)
+        return np.concatenate([base, per.reshape(b, -1)], -1).astype(np.float32)
 
     def describe(self) -> list[str]:
         """The skeleton in words, one line per depth."""

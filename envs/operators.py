@@ -12,6 +12,10 @@ objects stand on the floor and keep their height; the base moves in (x, y, yaw).
 - `place(object, region)`, κ = (x, y, yaw) of the object inside the region; the base pose follows from
   the grasp. The object's footprint must lie inside the region.
 - `k-place(objects, region)`: k (pick at a fixed κ, place) pairs in one action, κ of 3k numbers.
+- `fit(object, region)`, κ = (x, y, yaw): not a robot action — the object is set down at κ if its
+  footprint lies in the region and overlaps no wall and no other object (exact rectangle tests; objects
+  stand upright on the floor). `room` uses it to ask whether a placement still leaves room for the
+  objects that follow it.
 """
 from __future__ import annotations
 
@@ -21,9 +25,9 @@ from typing import NamedTuple
 import numpy as np
 
 from envs.checks import Configs
-from envs.spec import Spec, corners
+from envs.spec import Spec, corners, overlap
 
-__all__ = ["Operator", "PICK_BOX", "World", "pick", "place", "place_box", "to_base", "to_world"]
+__all__ = ["Operator", "PICK_BOX", "World", "pick", "fit", "holding_at", "room", "place", "place_box", "to_base", "to_world"]
 
 PICK_LO = np.array([-np.pi / 6, 0.0, 0.2, 0.0, -np.pi, -np.pi / 6])
 PICK_HI = np.array([np.pi / 6, 1.0, 0.8, 1.0, np.pi, np.pi / 6])
@@ -44,7 +48,7 @@ class World(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class Operator:
-    """One skeleton step: `kind` "pick", "place" or "kplace" of `objects` (indices), into `region`."""
+    """One skeleton step: `kind` "pick", "place", "kplace" or "fit" of `objects` (indices), into `region`."""
 
     kind: str
     objects: tuple[int, ...]
@@ -52,7 +56,7 @@ class Operator:
 
     @property
     def dim(self) -> int:
-        return {"pick": 6, "place": 3}.get(self.kind, 3 * len(self.objects))
+        return {"pick": 6, "place": 3, "fit": 3}.get(self.kind, 3 * len(self.objects))
 
 
 def to_world(base: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -72,6 +76,13 @@ def to_base(base: np.ndarray, world: np.ndarray) -> np.ndarray:
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def holding_at(target: np.ndarray, carry: np.ndarray) -> np.ndarray:
+    """The base poses `[..., 3]` that hold an object carried at `carry` (base frame) at world pose `target`."""
+    c, s = np.cos(carry[..., 2]), np.sin(carry[..., 2])
+    inverse = np.stack([-carry[..., 0] * c - carry[..., 1] * s, carry[..., 0] * s - carry[..., 1] * c, -carry[..., 2]], -1)
+    return to_world(target, inverse)
 
 
 def place_box(spec: Spec, region: str) -> tuple[np.ndarray, np.ndarray]:
@@ -137,10 +148,7 @@ def place(spec: Spec, state: World, obj: np.ndarray, region: str, key: np.ndarra
     rows = np.arange(b)
     size = np.array([o.size for o in spec.objects], np.float64)[obj]
     target = np.concatenate([kappa[:, :2], _wrap(kappa[:, 2:3])], -1)
-    inverse = np.stack([-state.carry[:, 0] * np.cos(state.carry[:, 2]) - state.carry[:, 1] * np.sin(state.carry[:, 2]),
-                        state.carry[:, 0] * np.sin(state.carry[:, 2]) - state.carry[:, 1] * np.cos(state.carry[:, 2]),
-                        -state.carry[:, 2]], -1)
-    base = to_world(target, inverse)
+    base = holding_at(target, state.carry)
     inside = spec.regions[region].contains(corners(target[:, :2], target[:, 2], size[:, :2] / 2))
     ok = inside & (state.held == obj)
     carrying = Configs(np.concatenate([base, state.arm], -1), state.objects, obj, state.carry, np.full(b, -1))
@@ -153,3 +161,52 @@ def place(spec: Spec, state: World, obj: np.ndarray, region: str, key: np.ndarra
     after = state._replace(robot=base, arm=np.zeros_like(state.arm), objects=objects, held=np.full_like(state.held, -1),
                            carry=np.zeros_like(state.carry), placed=placed)
     return Decided(ok, carrying, base, motion, after, newly.astype(np.int64), obj)
+
+
+def fit(spec: Spec, state: World, obj: np.ndarray, region: str, kappa: np.ndarray,
+        margin: float = 0.0) -> tuple[World, np.ndarray]:
+    """Set object `obj [B]` down at κ `kappa [B, 3]` in `region` where it fits, grown by `margin` on every
+    side, beside the walls and the other objects (the held one excepted): the next states and whether it
+    fits `[B]`."""
+    b = len(obj)
+    rows = np.arange(b)
+    half = np.array([o.size[:2] for o in spec.objects], np.float64) / 2
+    target = np.concatenate([kappa[:, :2], _wrap(kappa[:, 2:3])], -1)
+    quad = corners(target[:, :2], target[:, 2], half[obj] + margin)  # [B, 4, 2]
+    ok = spec.regions[region].contains(quad) & (state.held != obj)
+    others = corners(state.objects[..., :2], state.objects[..., 2], np.broadcast_to(half, state.objects.shape[:-1] + (2,)))
+    hit = overlap(quad[:, None], others)  # [B, N]
+    n = np.arange(state.objects.shape[1])[None]
+    ok &= ~(hit & (n != obj[:, None]) & (n != np.asarray(state.held)[:, None])).any(-1)
+    if spec.walls:
+        walls = corners(np.array([w.center for w in spec.walls]), np.array([w.yaw for w in spec.walls]),
+                        np.array([w.size[:2] for w in spec.walls]) / 2)
+        ok &= ~overlap(quad[:, None], walls[None]).any(-1)
+    objects = state.objects.copy()
+    objects[rows, obj] = np.where(ok[:, None], target, objects[rows, obj])
+    return state._replace(objects=objects), ok
+
+
+def room(spec: Spec, state: World, objects: tuple[int, ...], region: str, step: float = 0.025,
+         margin: float = 0.1) -> np.ndarray:
+    """Whether `objects` can still all be set down in `region` after `state` `[B]`, each with `margin`
+    metres of clearance for the robot to place it: each in turn at the lowest-then-leftmost pose that
+    fits (a grid of `step` metres, at 0 and 90 degrees) — the bottom-left rule of packing, a sufficient
+    test: True means room is left."""
+    r = spec.regions[region]
+    xs = np.arange(r.lo[0], r.hi[0] + 1e-9, step)
+    ys = np.arange(r.lo[1], r.hi[1] + 1e-9, step)
+    gy, gx, gk = np.meshgrid(ys, xs, np.array([0.0, np.pi / 2]), indexing="ij")  # bottom (y) first, then left (x)
+    grid = np.stack([gx.ravel(), gy.ravel(), gk.ravel()], -1)  # [C, 3]
+    b, c = len(state.held), len(grid)
+    ok = np.ones(b, bool)
+    for o in objects:
+        flat = World(*(np.repeat(np.asarray(a), c, 0) for a in state))
+        _, fits = fit(spec, flat, np.full(b * c, o), region, np.tile(grid, (b, 1)), margin)
+        fits = fits.reshape(b, c)
+        ok &= fits.any(-1)
+        first = np.argmax(fits, -1)
+        objects_now = state.objects.copy()
+        objects_now[np.arange(b), o] = np.where(fits.any(-1)[:, None], grid[first], objects_now[np.arange(b), o])
+        state = state._replace(objects=objects_now)
+    return ok

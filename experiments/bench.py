@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable
 
@@ -36,6 +36,17 @@ def resumable(path: Path, key: Callable[[dict], tuple], resume: bool) -> tuple[r
 
 def pool(jobs: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
+def run_all(fn: Callable[..., dict], jobs: list[tuple], workers: int, writer: results.Writer,
+            say: Callable[[dict], str]) -> None:
+    """`fn(*job)` for every job in `workers` processes, each row appended to `writer` (and `say`-ed) as it finishes."""
+    with pool(workers) as ex:
+        futures = [ex.submit(fn, *job) for job in jobs]
+        for future in as_completed(futures):
+            row = future.result()
+            writer.append(row)
+            print(say(row), flush=True)
 
 
 def table(rows: list[dict], domains: list[tuple[str, int]], methods: list[str], cell: Callable[[list[dict]], str]) -> list[str]:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-from concurrent.futures import as_completed
 from pathlib import Path
 
 import jax
@@ -87,13 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["domain"], r["method"], r["seed"]), args.resume)
     jobs = [(d, args.engine, m, s, budgets[d]) for d in DOMAINS for m in METHODS for s in range(args.seeds)
             if (d, m, s) not in done]
-    with bench.pool(args.jobs) as workers:
-        futures = [workers.submit(one_run, *job) for job in jobs]
-        for future in as_completed(futures):
-            row = future.result()
-            writer.append(row)
-            print(f"{row['domain']} {row['method']} seed {row['seed']}: {row['best_return']:.2f} ({row['status']}) "
-                  f"in {row['wall_s']:.1f} s", flush=True)
+    bench.run_all(one_run, jobs, args.jobs, writer, lambda row: f"{row['domain']} {row['method']} seed {row['seed']}: "
+                  f"{row['best_return']:.2f} ({row['status']}) in {row['wall_s']:.1f} s")
     rows = sorted(writer.rows, key=lambda r: (list(DOMAINS).index(r["domain"]), list(METHODS).index(r["method"]), r["seed"]))
     for domain in DOMAINS:
         mine = [r for r in rows if r["domain"] == domain]

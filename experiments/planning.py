@@ -18,13 +18,19 @@ from gtamp_jax import sequence_search, voot
 
 @dataclasses.dataclass(frozen=True)
 class ProblemConfig:
-    """`domain = "synthetic"`: `objective`, `dim`, `horizon`. `domain = "gtamp"`: the problem file `spec`
+    """`domain = "synthetic"`: `objective`, `dim`, `horizon`. `domain = "tracking"`: the same, the
+    optimum moving with the state (`envs.tracking`). `instance` (tracking, packing, fetching; 0 the
+    reference's): a seeded variant — the start state, the box sizes, the obstacles' poses. `domain = "gtamp"`: the problem file `spec`
     (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
     each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
     "packing"`: `num_big`, `num_small` boxes, `per_node` to a node. `domain = "fetching"`: `spec` and
-    the `target` object. The G-TAMP domains take `engine`, `settle` and `estimate_motion` too."""
+    the `target` object. `domain = "spec"`: any problem file solved subproblem by subproblem
+    (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
+    region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
+    fresh searches of a subproblem that ends without its goal. The G-TAMP domains take
+    `engine`, `settle` and `estimate_motion` too."""
 
-    domain: Literal["synthetic", "gtamp", "packing", "fetching"]
+    domain: Literal["synthetic", "tracking", "gtamp", "packing", "fetching", "spec"]
     objective: str = "griewank"
     dim: int = 10
     horizon: int = 20
@@ -37,9 +43,16 @@ class ProblemConfig:
     num_small: int = 18
     per_node: int = 3
     target: str = "target"
+    park: str = ""
+    lookahead: bool = True
+    retries: int = 2
+    instance: int = 0
 
     def validate(self, prefix: str) -> None:
-        if self.domain in ("gtamp", "packing", "fetching"):
+        if self.instance and self.domain not in ("tracking", "packing", "fetching"):
+            raise ConfigError(f"{prefix}.instance: the {self.domain} domain has no instances; only tracking, packing "
+                              "and fetching do")
+        if self.domain in ("gtamp", "packing", "fetching", "spec"):
             if self.engine not in ("mujoco", "mjx"):
                 raise ConfigError(f"{prefix}.engine: must be 'mujoco' or 'mjx', got {self.engine!r}")
             if self.settle < 0:
@@ -51,7 +64,7 @@ class ProblemConfig:
             if self.num_big + self.num_small < 1:
                 raise ConfigError(f"{prefix}: num_big + num_small must be >= 1")
             return
-        if self.domain in ("gtamp", "fetching"):
+        if self.domain in ("gtamp", "fetching", "spec"):
             from envs import spec
 
             if not self.spec:
@@ -62,6 +75,10 @@ class ProblemConfig:
                 raise ConfigError(f"{prefix}.spec: {err}") from None
             if self.domain == "fetching" and self.target not in [o.name for o in loaded.objects]:
                 raise ConfigError(f"{prefix}.target: no object {self.target!r} in {self.spec}")
+            if self.domain == "spec" and (isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0):
+                raise ConfigError(f"{prefix}.retries: must be an integer >= 0, got {self.retries!r}")
+            if self.domain == "spec" and self.park and self.park not in loaded.regions:
+                raise ConfigError(f"{prefix}.park: no region {self.park!r} in {self.spec}; regions are {sorted(loaded.regions)}")
             return
         try:
             self.make()
@@ -74,24 +91,38 @@ class ProblemConfig:
             from envs import gtamp, spec
 
             return gtamp.GTAMP(spec.load(self.spec), **world)
+        if self.domain == "spec":
+            from envs import chain, spec
+
+            world.pop("discount")
+            return chain.Solver(spec.load(self.spec), park=self.park or None, lookahead=self.lookahead,
+                                retries=self.retries, **world)
         if self.domain == "packing":
             from envs.packing import Packing
 
-            return Packing(self.num_big, self.num_small, self.per_node, **world)
+            return Packing(self.num_big, self.num_small, self.per_node, instance=self.instance, **world)
         if self.domain == "fetching":
             from envs.fetching import Fetching
 
-            return Fetching(self.spec, target=self.target, **world)
+            return Fetching(self.spec, target=self.target, instance=self.instance, **world)
+        if self.domain == "tracking":
+            from envs.tracking import Tracking
+
+            return Tracking(self.objective, self.dim, horizon=self.horizon, discount=self.discount, instance=self.instance)
         return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
 
     @property
     def title(self) -> str:
         if self.domain == "gtamp":
             return f"{Path(self.spec).stem} ({self.engine})"
+        if self.domain == "spec":
+            return f"{Path(self.spec).stem}, by subproblems{'' if self.lookahead else ', greedy placement'} ({self.engine})"
         if self.domain == "packing":
             return f"packing {self.num_big} + {self.num_small} boxes ({self.engine})"
         if self.domain == "fetching":
             return f"fetching, {Path(self.spec).stem} ({self.engine})"
+        if self.domain == "tracking":
+            return f"tracking {self.objective}-{self.dim}, horizon {self.horizon}"
         return f"{self.objective}-{self.dim}, horizon {self.horizon}"
 
 
@@ -157,9 +188,10 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
         writer.append(one_run(cfg, m, seed, raw, problem, out / "trees" if cfg.save_trees else None))
     rows = writer.rows
-    plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title,
-                      xlabel="simulations", ylabel="best return so far")
-    print(summary_table(rows))
+    spec = cfg.problem.domain == "spec"
+    plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title, xlabel="simulations" + (" over all subproblems" if spec else ""),
+                      ylabel="task objects packed" if spec else "best return so far")
+    print(spec_table(rows) if spec else summary_table(rows))
     print(f"results: {out / 'runs.jsonl'}")
     print(f"plot: {out / 'best_return.png'}")
     return out
@@ -169,6 +201,8 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
     """One method × seed of `cfg` (on `problem`, made from the config when not given): its results row."""
     problem = problem if problem is not None else cfg.problem.make()
     started = time.time()
+    if cfg.problem.domain == "spec":
+        return _spec_row(cfg, m, seed, raw, problem, started)
     res = m.search(problem, cfg.budget, seed=seed)
     if trees is not None:
         res.save(trees / f"{m.label}-seed{seed}.npz")
@@ -181,6 +215,26 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
         **_domain_counts(problem, res.best_plan),
         "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
         "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
+        "started_at": started, "versions": results.versions(),
+    }
+
+
+def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver, started: float) -> dict:
+    """A spec solved by subproblems: the chained plan, its operations and each subproblem's statistics.
+    `history` counts task objects packed against the simulations spent over all subproblems."""
+    out = solver.solve(m.search, cfg.budget, seed)
+    at, hist = curve(out.history) if len(out.history) else ([], [])
+    return {
+        "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
+        "budget": cfg.budget, "best_return": out.best_return, "status": out.status, "failure": out.failure,
+        "plan_length": out.num_operations, "num_operations": out.num_operations,
+        "best_plan": [k.tolist() for k in out.plan], "operators": out.operations,
+        "skeleton": [[op.kind, list(op.objects), op.region] for op in out.skeleton],
+        "subproblems": out.subproblems, "assumptions": out.assumptions,
+        "objects_packed": int(out.history[-1]) if len(out.history) else 0,
+        "curve_at": at, "history": hist, "num_simulations": int(len(out.history)),
+        "num_evaluations": int(sum(r["evaluations"] for r in out.subproblems)),
+        "num_infeasible": 0, "wall_s": out.wall_s, "compile_s": out.compile_s, "total_s": out.total_s,
         "started_at": started, "versions": results.versions(),
     }
 
@@ -210,4 +264,19 @@ def summary_table(rows: list[dict]) -> str:
         comp = np.sum([r["compile_s"] for r in mine])
         lines.append(f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {length:.1f} "
                      f"| {rate:.0f} | {comp:.2f} |")
+    return "\n".join(lines)
+
+
+def spec_table(rows: list[dict]) -> str:
+    """Markdown table of specs solved by subproblems: success, operations, return and time, per method."""
+    lines = ["| method | runs | solved | operations (solved runs) | return (mean ± 95% CI) | search s / run | compile s / run | total s / run |",
+             "|---|---|---|---|---|---|---|---|"]
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        solved = [r for r in mine if r["status"] == "solved"]
+        mean, half = results.mean_ci([r["best_return"] for r in solved]) if solved else (float("nan"), float("nan"))
+        ops = f"{np.mean([r['num_operations'] for r in solved]):.1f}" if solved else "–"
+        lines.append(f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {results.fmt(mean)} ± {results.fmt(half)} "
+                     f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
+                     f"| {np.mean([r['total_s'] for r in mine]):.1f} |")
     return "\n".join(lines)

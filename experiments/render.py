@@ -104,6 +104,12 @@ def main_render(result: str, row: int = 0, out: str | None = None) -> int:
     if cfg.problem.domain == "synthetic":
         raise ConfigError("render: the row's problem is synthetic; only G-TAMP problems have a scene to draw")
     problem = cfg.problem.make()
+    if cfg.problem.domain == "spec":
+        from envs.operators import Operator
+
+        if not r.get("skeleton"):
+            raise ConfigError(f"render: {result} row {row} holds no operation to draw ({r.get('failure')})")
+        problem = problem.plan_problem([Operator(k, tuple(o), g) for k, o, g in r["skeleton"]])
     problem.trace = []
     steps = problem.replay([np.asarray(k) for k in r["best_plan"]])
     infeasible = None

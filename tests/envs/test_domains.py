@@ -5,7 +5,7 @@ import jax
 import numpy as np
 import pytest
 
-from envs import checks, operators, spec
+from envs import operators, spec
 from envs.fetching import FETCH_PICK, Fetching
 from envs.packing import ARRIVAL, PICK, Packing
 from gtamp_jax import voot

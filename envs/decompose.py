@@ -1,0 +1,175 @@
+"""A G-TAMP task cut into subproblems, each a problem of the shared protocol (seed §8).
+
+Packing one object B into its key region R has four unknowns: the reaching motion to B, clearing the
+movable obstacles off that motion, the placing motion into R such that the objects of R still to come
+fit, and clearing the obstacles off the placing motion. `decompose` lists, per task object in the task's
+order (an unordered region's objects largest footprint first), the subproblems that find them —
+three searches per object:
+
+- `clear-reach(B)`: pick-and-place the obstacles out of the swept volume of the shortest motion to a pick
+  pose of B (the motion planned with every movable object removed) — one NAMO search per motion;
+- `clear-place(B, R)`: the same for the motion carrying B from that pick pose into R; it runs before the
+  fetch, while the hand is free;
+- `pack(B, R)`: pick B (6-D κ) and place it in R (3-D κ) with their real motions; a placement that
+  leaves no room for the objects of R still to come (`operators.room`) is infeasible — a dead end the
+  search backs up from, found now and not when the later object arrives. Reach and place are one search
+  because the grasp couples them (see `Pack`).
+
+`subproblem` builds the problem for the world as the previous subproblems left it (or `None` when a
+volume holds no obstacle). Obstacles go to the `park` region and are kept out of the key regions still
+to be packed; objects already packed are never moved.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import numpy as np
+
+from envs import operators
+from envs.fetching import FETCH_PICK, Fetching
+from envs.gtamp import GTAMP
+from envs.operators import Operator, World
+from envs.spec import Spec, corners
+
+__all__ = ["APPROACH", "Pack", "Subproblem", "Unsolvable", "decompose", "subproblem"]
+
+APPROACH = tuple(np.arange(8) * np.pi / 4 - np.pi)  # pick angles (around the object) tried for reach motions
+PLACE_CANDIDATES = 1024  # placements (drawn from a 2.5 cm grid) of the carried object tried for a placing motion's end
+
+
+class Unsolvable(ValueError):
+    """A subproblem that cannot be set up in the current world (no motion even without movables)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Subproblem:
+    kind: Literal["clear-reach", "clear-place", "pack"]
+    obj: str
+    region: str
+    ahead: tuple[str, ...] = ()  # objects of `region` still to come after `obj` (the pack's look-ahead)
+
+    @property
+    def name(self) -> str:
+        return f"{self.kind}({self.obj}{'' if self.kind == 'clear-reach' else ', ' + self.region})"
+
+
+def decompose(spec: Spec) -> list[Subproblem]:
+    """The subproblems of `spec`'s task, in the order they are solved."""
+    out = []
+    for goal in spec.task:
+        names = list(goal.objects)
+        if not goal.ordered:
+            area = {o.name: o.size[0] * o.size[1] for o in spec.objects}
+            names.sort(key=lambda n: -area[n])
+        for i, name in enumerate(names):
+            out += [Subproblem("clear-reach", name, goal.region), Subproblem("clear-place", name, goal.region),
+                    Subproblem("pack", name, goal.region, tuple(names[i + 1:]))]
+    return out
+
+
+class Pack(GTAMP):
+    """Pick `obj` and place it into `region` such that each of `ahead` still fits there afterwards
+    (`operators.room`); the goal is `obj` in the region and the hand empty.
+
+    The reaching and placing motions are one search because the grasp couples them: the pick's κ fixes
+    where the base must stand for every placement, so a grasp chosen for the shortest reach alone can
+    make the region unreachable. The look-ahead is part of the place's verdict: a placement that leaves
+    no room is infeasible, a dead end that the search backs up from at once."""
+
+    def __init__(self, spec: Spec, obj: int, region: str, ahead: tuple[int, ...] = (), **options):
+        self.obj, self.region, self.ahead = obj, region, tuple(ahead)
+        self.num_no_room = 0  # placements feasible on their own but leaving no room for `ahead`
+        super().__init__(spec, skeleton=[Operator("pick", (obj,)), Operator("place", (obj,), region)], **options)
+
+    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
+        after, ok, reward = super().operate(op, s, k)
+        if op.kind == "place" and self.ahead and ok.any():
+            rows = np.flatnonzero(ok)
+            ok[rows] = operators.room(self.spec, World(*(a[rows] for a in after)), self.ahead, self.region)
+            self.num_no_room += int((~ok[rows]).sum())
+        return after, ok, reward
+
+    def is_goal(self, s: World) -> np.ndarray:
+        half = np.array(self.spec.objects[self.obj].size[:2]) / 2
+        pose = s.objects[:, self.obj]
+        return (s.held < 0) & self.spec.regions[self.region].contains(corners(pose[:, :2], pose[:, 2], half))
+
+
+def _open_regions(spec: Spec, done: set[str]) -> np.ndarray:
+    """Corners `[M, 4, 2]` of the key regions whose objects are not all packed (obstacles stay out)."""
+    keep = [spec.regions[g.region] for g in spec.task if not set(g.objects) <= done]
+    if not keep:
+        return np.zeros((0, 4, 2))
+    lo, hi = np.array([r.lo for r in keep]), np.array([r.hi for r in keep])
+    return corners((lo + hi) / 2, np.zeros(len(keep)), (hi - lo) / 2)
+
+
+def _movable(spec: Spec, world: World, obj: int) -> list[int]:
+    """Objects a clearing search may move: neither packed, nor held, nor the object being fetched."""
+    return [i for i in range(len(spec.objects)) if not world.placed[i] and i != obj and i != int(world.held)]
+
+
+def _placing_path(base: GTAMP, world: World, obj: int, region: str, clear: Fetching,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The shortest motion carrying `obj` from a pick pose (grasped from one of the `APPROACH` angles)
+    to a placement in `region` that fits, planned with every movable object removed."""
+    spec = base.spec
+    r = spec.regions[region]
+    grid = np.stack(np.meshgrid(np.arange(r.lo[0], r.hi[0], 0.025), np.arange(r.lo[1], r.hi[1], 0.025),
+                                np.arange(4) * np.pi / 2 - np.pi / 2, indexing="ij"), -1).reshape(-1, 3)
+    template = clear.without_movables(world.objects, len(grid))
+    state = World(*(np.repeat(np.asarray(a)[None], len(grid), 0) for a in world))._replace(
+        objects=template.objects, held=np.full(len(grid), -1))
+    _, fits = operators.fit(spec, state, np.full(len(grid), obj), region, grid)
+    if not fits.any():
+        raise Unsolvable(f"clear-place({spec.objects[obj].name}, {region}): no placement fits in {region} "
+                         f"beside the walls and packed objects ({len(grid)} poses tried)")
+    a = len(APPROACH)
+    grasp = np.tile(np.asarray(FETCH_PICK), (a, 1))
+    grasp[:, 4] = APPROACH
+    s0 = World(*(np.repeat(np.asarray(v)[None], a, 0) for v in world))
+    starts = operators.pick(spec, s0, np.full(a, obj), grasp).goal_base  # [A, 3]
+    local = operators.to_base(starts, np.broadcast_to(np.asarray(world.objects[obj], np.float64), starts.shape))
+    kappa = rng.permutation(grid[fits])[:max(1, PLACE_CANDIDATES // a)]
+    start = np.repeat(starts, len(kappa), 0)
+    carry = np.repeat(local, len(kappa), 0)
+    goals = operators.holding_at(np.tile(kappa, (a, 1)), carry)
+    m = len(goals)
+    carrying = template._replace(robot=np.zeros((m, 6)), objects=template.objects[:1].repeat(m, 0), held=np.full(m, obj),
+                                 carry=carry, touch=np.full(m, -1))
+    motion = base.roadmap.plan(start, goals, carrying)
+    if not motion.feasible.any():
+        raise Unsolvable(f"clear-place({spec.objects[obj].name}, {region}): no motion carries it into {region} "
+                         f"even with every movable object removed ({len(kappa)} placements × {a} grasps tried)")
+    best = int(np.argmin(np.where(motion.feasible, motion.length, np.inf)))
+    return motion.paths[best], carry[best]
+
+
+def subproblem(sub: Subproblem, world: World, base: GTAMP, park: str, done: set[str], lookahead: bool = True,
+               seed: int = 0, **options) -> GTAMP | None:
+    """The protocol problem of `sub` starting from `world` (one unbatched `World`), sharing `base`'s
+    scene, checker and roadmap; `None` when a clearing subproblem finds its volume already clear.
+    `done`: task objects packed so far. `lookahead=False` drops the place's fit steps (the greedy
+    placement). `options`: `GTAMP` keyword arguments (rewards, settle, estimate_motion)."""
+    spec = base.spec
+    obj = spec.index(sub.obj)
+    common = dict(init=world, share=base, **options)
+    if sub.kind == "pack":
+        ahead = tuple(spec.index(o) for o in sub.ahead) if lookahead else ()
+        return Pack(spec, obj, sub.region, ahead, **common)
+    keep = _open_regions(spec, done)
+    movable = _movable(spec, world, obj)
+    try:
+        reach = Fetching(spec, target=sub.obj, region=park, movable=movable, keep_clear=keep, fetch=False,
+                         approach=APPROACH, **common)
+    except ValueError as err:
+        raise Unsolvable(f"{sub.name}: {err}") from None
+    clear = reach
+    if sub.kind == "clear-place":
+        path, local = _placing_path(base, world, obj, sub.region, reach, np.random.default_rng(seed))
+        clear = Fetching(spec, target=sub.obj, region=park, movable=movable, keep_clear=keep, fetch=False,
+                         path=path, carried=(obj, local), **common)
+    s0 = World(*(np.asarray(a)[None] for a in world))
+    return clear if clear.obstacles_remaining(s0)[0] > 0 else None
+

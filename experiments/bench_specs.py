@@ -1,0 +1,92 @@
+"""Specs solved by subproblems: VOOT against uniform proposals on the same decomposition, and look-ahead
+placement against greedy placement.
+
+    python -m experiments.bench_specs [--seeds 10] [--jobs 2] [--resume]
+
+Runs the planning configs `configs/planning/spec_*.toml` (their budgets: simulations per subproblem),
+every config × method × seed in its own worker process, appending each finished row to `OUT/runs.jsonl`
+(`--resume` re-runs only what is missing). Writes one PNG per config (task objects packed vs simulations)
+and the `specs` section of `benchmarks/RESULTS.md`: success over seeds, operations in the plan, return,
+wall and compile seconds per run, and the subproblem that failed most often.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import platform
+import tomllib
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from experiments import bench, plots, results
+from experiments.bench_blackbox import write_section
+
+CONFIGS = ["spec_two_regions_blocked", "spec_three_regions", "spec_lookahead", "spec_lookahead_greedy"]
+
+
+def one_run(name: str, label: str, seed: int) -> dict:
+    from experiments import planning
+    from experiments.config import from_dict
+
+    raw = tomllib.loads(Path(f"configs/planning/{name}.toml").read_text())
+    cfg = from_dict(planning.PlanningConfig, raw)
+    method = next(m for m in cfg.methods if m.label == label)
+    row = planning.one_run(cfg, method, seed, raw)
+    return row | {"config_name": name}
+
+
+def summarise(rows: list[dict], command: str) -> str:
+    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+           "Each subproblem is searched by VOOT's driver (batch 8) with VOO proposals (`voot`) or uniform ones "
+           "(`uniform`); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
+           "Up to 2 fresh searches of a subproblem that ends without its goal. Operations and return over the "
+           "solved runs (mean ± 95% CI); search seconds exclude compiles, total seconds are end to end.", "",
+           "| config | method | sims / search | solved | operations | return | search s / run | compile s / run | total s / run | most frequent failure |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for name in CONFIGS:
+        for method in dict.fromkeys(r["method"] for r in rows if r["config_name"] == name):
+            mine = [r for r in rows if r["config_name"] == name and r["method"] == method]
+            solved = [r for r in mine if r["status"] == "solved"]
+            fails = collections.Counter(r["failure"].split(":")[0] for r in mine if r["status"] != "solved")
+            ops = f"{np.mean([r['num_operations'] for r in solved]):.1f}" if solved else "–"
+            ret = "–"
+            if solved:
+                mean, half = results.mean_ci([r["best_return"] for r in solved])
+                ret = f"{results.fmt(mean)} ± {results.fmt(half)}"
+            worst = f"{fails.most_common(1)[0][0]} ({fails.most_common(1)[0][1]})" if fails else "–"
+            out.append(f"| {name} | {method} | {mine[0]['budget']} | {len(solved)}/{len(mine)} | {ops} | {ret} "
+                       f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
+                       f"| {np.mean([r['total_s'] for r in mine]):.1f} | {worst} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", default="benchmarks/specs")
+    parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument("--resume", action="store_true")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["config_name"], r["method"], r["seed"]), args.resume)
+    jobs = [(c, m, s) for c in CONFIGS for m in ("voot", "uniform") for s in range(args.seeds) if (c, m, s) not in done]
+    bench.run_all(one_run, jobs, args.jobs, writer, lambda row: f"{row['config_name']} {row['method']} seed {row['seed']}: "
+                  f"{row['status']} {row['num_operations']} ops in {row['wall_s']:.1f} s")
+    rows = sorted(writer.rows, key=lambda r: (CONFIGS.index(r["config_name"]), r["method"], r["seed"]))
+    for name in CONFIGS:
+        mine = [r for r in rows if r["config_name"] == name]
+        if mine:
+            plots.best_so_far(mine, out / f"{name}.png", title=name, xlabel="simulations over all subproblems",
+                              ylabel="task objects packed")
+    command = f"python -m experiments.bench_specs --seeds {args.seeds} --jobs {args.jobs}"
+    write_section(Path(args.results), "specs", summarise(rows, command))
+    print(f"wrote {args.results} and {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
