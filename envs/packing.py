@@ -8,6 +8,8 @@ Success: every box placed. Boxes not yet arrived wait outside the workspace, out
 """
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -41,15 +43,21 @@ def packing_spec(num_big: int = 2, num_small: int = 18, big=(0.6, 0.4, 0.3), sma
 
 class Packing(GTAMP):
     """`Packing(num_big=2, num_small=18, per_node=3, decay=0.1, engine="mujoco")`: boxes in arrival
-    order, `per_node` to a node."""
+    order, `per_node` to a node. `instance` > 0 draws every box's length and width within ±15% of the
+    reference's (seeded), so that instances to learn on and to test on differ."""
 
     def __init__(self, num_big: int = 2, num_small: int = 18, per_node: int = 3, decay: float = 0.1,
-                 engine: str = "mujoco", **options):
+                 engine: str = "mujoco", instance: int = 0, **options):
         if per_node < 1:
             raise ValueError(f"per_node must be >= 1, got {per_node}")
         if decay < 0:
             raise ValueError(f"decay must be >= 0, got {decay}")
         spec = packing_spec(num_big, num_small)
+        if instance:
+            rng = np.random.default_rng(instance)
+            spec = dataclasses.replace(spec, objects=tuple(dataclasses.replace(
+                o, size=tuple(float(v) for v in np.round(np.asarray(o.size) * np.r_[rng.uniform(0.85, 1.15, 2), 1.0], 3)))
+                for o in spec.objects))
         n = len(spec.objects)
         skeleton = [Operator("kplace", tuple(range(i, min(i + per_node, n))), "room") for i in range(0, n, per_node)]
         self.decay = float(decay)

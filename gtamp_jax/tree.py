@@ -45,7 +45,9 @@ class Tree:
         self.edge_goal = np.zeros(e, bool)  # [E]
         self.edge_child = np.full(e, NO_CHILD, np.int64)  # [E]
         self.edge_visits = np.zeros(e, np.int64)  # [E] N(s, κ)
-        self.edge_q = np.zeros(e, np.float64)  # [E] Q(s, κ)
+        self.edge_q = np.zeros(e, np.float64)  # [E] Q(s, κ): the Monte-Carlo value, blended with the prior if one is set
+        self.edge_mc = np.zeros(e, np.float64)  # [E] the Monte-Carlo value alone (mean or max of the returns)
+        self.edge_prior = np.full(e, np.nan)  # [E] a prior Q_α(s, κ) (NaN: none)
 
     # -- growth ---------------------------------------------------------------------------------
     @staticmethod
@@ -69,7 +71,8 @@ class Tree:
             return
         size = max(2 * cap, self.num_edges + n)
         for name, fill in (("edge_node", 0), ("edge_kappa", 0.0), ("edge_reward", 0.0), ("edge_feasible", False),
-                           ("edge_goal", False), ("edge_child", NO_CHILD), ("edge_visits", 0), ("edge_q", 0.0)):
+                           ("edge_goal", False), ("edge_child", NO_CHILD), ("edge_visits", 0), ("edge_q", 0.0),
+                           ("edge_mc", 0.0), ("edge_prior", np.nan)):
             setattr(self, name, self._grown(getattr(self, name), size, fill))
 
     def _reserve_width(self, need: int) -> None:
@@ -176,7 +179,7 @@ class Tree:
     _NODE_FIELDS = ("node_parent_edge", "node_depth", "node_visits", "node_num_edges", "node_reevals",
                     "node_num_feasible", "node_edges")
     _EDGE_FIELDS = ("edge_node", "edge_kappa", "edge_reward", "edge_feasible", "edge_goal", "edge_child",
-                    "edge_visits", "edge_q")
+                    "edge_visits", "edge_q", "edge_mc", "edge_prior")
 
     def save(self, path: str | Path, **extra: np.ndarray) -> None:
         """Write the used part of every field to an `.npz` (through a rename, so never half-written);
@@ -206,26 +209,44 @@ class Tree:
             for name in cls._NODE_FIELDS:
                 getattr(tree, name)[: tree.num_nodes] = data[name]
             for name in cls._EDGE_FIELDS:
-                getattr(tree, name)[: tree.num_edges] = data[name]
+                if name in data.files:
+                    getattr(tree, name)[: tree.num_edges] = data[name]
+                elif name == "edge_mc":  # saved before priors existed: Q was the Monte-Carlo value
+                    tree.edge_mc[: tree.num_edges] = data["edge_q"]
             extra = {k[len("extra_"):]: data[k] for k in data.files if k.startswith("extra_")}
         return tree, extra
 
     # -- updating -------------------------------------------------------------------------------
+    def set_prior(self, edges, values) -> None:
+        """A prior Q_α for `edges`: their Q starts there and is blended with the Monte-Carlo value at backups."""
+        edges = np.asarray(edges, np.int64)
+        self.edge_prior[edges] = values
+        self.edge_q[edges] = values
+
     def backup(self, path: list[int], leaf_value: float, discount: float,
-               rule: Literal["mean", "max"] = "mean") -> float:
+               rule: Literal["mean", "max"] = "mean", blend: float = 1.0,
+               schedule: Literal["constant", "visits"] = "constant") -> float:
         """Back the return `G_t = r_t + γ·G_{t+1}` up `path` (edge ids, root first); returns `G_0`.
 
         "mean" is Algorithm 2's running average; "max" keeps the best return seen through each
-        edge, which is exact for deterministic problems.
+        edge, which is exact for deterministic problems. An edge with a prior Q_α gets
+        `Q = (1 − q)·Q_α + q·Q_MC` (seed §5), `q = blend`, or with `schedule = "visits"`
+        `q_n = n / (n + (1 − blend) / blend)` after n visits: `blend` at the first, → 1 with more.
         """
         value = float(leaf_value)
         for edge in reversed(path):
             value = float(self.edge_reward[edge]) + discount * value
             n = self.edge_visits[edge] + 1
             if rule == "max":
-                self.edge_q[edge] = value if n == 1 else max(self.edge_q[edge], value)
+                self.edge_mc[edge] = value if n == 1 else max(self.edge_mc[edge], value)
             else:
-                self.edge_q[edge] += (value - self.edge_q[edge]) / n
+                self.edge_mc[edge] += (value - self.edge_mc[edge]) / n
+            prior = self.edge_prior[edge]
+            if np.isnan(prior):
+                self.edge_q[edge] = self.edge_mc[edge]
+            else:
+                q = blend if schedule == "constant" or blend >= 1.0 else n / (n + (1.0 - blend) / max(blend, 1e-12))
+                self.edge_q[edge] = (1.0 - q) * prior + q * self.edge_mc[edge]
             self.edge_visits[edge] = n
             self.node_visits[self.edge_node[edge]] += 1
         return value

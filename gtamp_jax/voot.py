@@ -48,6 +48,12 @@ class VOOTConfig:
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
     that many feasible κ (the reference's root switching). `shard`: split each batched evaluation over
     the available JAX devices (no effect on one device; the same answers).
+
+    Guides (seed §4–§5; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
+    guide, each new κ is the node's proposer's with probability `p`, else the guide's — `p > 0` keeps
+    every region reachable. With a prior, each new edge's Q starts at Q_α(s, κ) and backups blend it
+    with the Monte-Carlo value, `Q = (1 − q)·Q_α + q·Q_MC`, `q = q_blend` (`q_schedule = "visits"`:
+    `q_blend` at the first visit, rising to 1 with visits; see `Tree.backup`).
     """
 
     batch: int = 1
@@ -68,6 +74,11 @@ class VOOTConfig:
     rollout: int = 0
     n_switch: int = 0
     shard: bool = False
+    p: float = 1.0
+    q_blend: float = 1.0
+    q_schedule: Literal["constant", "visits"] = "constant"
+    sampler: str = ""
+    q_model: str = ""
 
     def validate(self) -> None:
         for name in ("batch", "max_width"):
@@ -97,6 +108,10 @@ class VOOTConfig:
             raise ValueError(f"VOOT: form must be 'sampling' or 'optimistic', got {self.form!r}")
         if not 0.0 <= self.omega <= 1.0:
             raise ValueError(f"VOOT: omega must be in [0, 1], got {self.omega!r}")
+        if not 0.0 <= self.p <= 1.0 or not 0.0 <= self.q_blend <= 1.0:
+            raise ValueError(f"VOOT: p and q_blend must be in [0, 1], got p={self.p!r}, q_blend={self.q_blend!r}")
+        if self.q_schedule not in ("constant", "visits"):
+            raise ValueError(f"VOOT: q_schedule must be 'constant' or 'visits', got {self.q_schedule!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +138,7 @@ class SearchResult:
     pruned: list[dict] = dataclasses.field(default_factory=list)  # skeletons pruned: when and why
     evaluations_per_skeleton: list[int] = dataclasses.field(default_factory=list)
     evaluations: np.ndarray | None = None  # [simulations] evaluations spent after each simulation's batch
+    first_goal: int | None = None  # simulations spent when a goal was first reached (None: never)
 
     def save(self, path) -> None:
         """The tree, its node states and the plan as one `.npz`, for learning from search."""
@@ -135,8 +151,8 @@ class SearchResult:
 class _Search:
     """One search's tree, node states, proposer and counters; `run` spends the budget."""
 
-    def __init__(self, problem: Problem, seed: int, cfg: VOOTConfig):
-        self.problem, self.cfg = problem, cfg
+    def __init__(self, problem: Problem, seed: int, cfg: VOOTConfig, guide=None, prior=None):
+        self.problem, self.cfg, self.guide, self.prior = problem, cfg, guide, prior
         self.horizon = problem.horizon
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
@@ -212,7 +228,15 @@ class _Search:
         self.key, k_ask = jax.random.split(self.key)
         u, spent = self.proposer.propose(k_ask, t, nodes, depth)
         self.compile_s += spent
-        kappa = self.geometry.from_unit(depth, np.clip(u, 0.0, 1.0))
+        if self.guide is not None and self.cfg.p < 1.0:
+            self.key, k_mix, k_guide = jax.random.split(self.key, 3)
+            guided = np.asarray(jax.random.uniform(k_mix, (m,))) >= self.cfg.p
+            if guided.any():
+                g = self.guide.propose(k_guide, self.states.gather(nodes[guided]), depth[guided])
+                u = u.copy()
+                u[guided] = np.asarray(g)[:, : u.shape[1]]
+        u = np.clip(u, 0.0, 1.0)
+        kappa = self.geometry.from_unit(depth, u)
         out, spent = timed(self.evaluate, self.states.gather(pad(nodes, size)),
                                      pad(depth, size).astype(np.int32), pad(kappa, size))
         self.compile_s += spent
@@ -220,6 +244,9 @@ class _Search:
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
         edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
         self.proposer.added(nodes, edges)
+        if self.prior is not None:
+            unit = np.where(self.geometry.used[depth], u, 0.0).astype(np.float32)
+            t.set_prior(edges, np.asarray(self.prior.value(self.states.gather(nodes), depth, unit), np.float64))
         self.num_infeasible += int(np.sum(~feasible))
         self.reached_goal |= bool(goal.any())
         children = np.full(m, NO_CHILD, np.int64)
@@ -268,7 +295,7 @@ class _Search:
         values[at_leaf] = self._leaf_values(np.asarray([lanes[i][0] for i in at_leaf], np.int64))
         out = []
         for (node, path, _), value in zip(lanes, values):
-            t.backup(path, value, self.problem.discount, self.cfg.backup)
+            t.backup(path, value, self.problem.discount, self.cfg.backup, self.cfg.q_blend, self.cfg.q_schedule)
             out.append((path, value))
         return out
 
@@ -285,7 +312,7 @@ class _Search:
         spent = np.zeros(budget, np.int64)
         best_return, best_path = -np.inf, []
         root, prefix, switches = ROOT_INDEX, [], []
-        done = 0
+        done, first_goal = 0, None
         t0 = time.perf_counter()
         while done < budget:
             k = min(cfg.batch, budget - done)
@@ -296,6 +323,8 @@ class _Search:
                 history[done + i] = best_return
             spent[done : done + k] = t.num_edges
             done += k
+            if self.reached_goal and first_goal is None:
+                first_goal = done
             if cfg.n_switch and done < budget:
                 n = int(t.node_num_edges[root])
                 edges = t.node_edges[root, :n]
@@ -311,15 +340,27 @@ class _Search:
             best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best_return), history=history,
             status=status, num_simulations=budget, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
             num_rollout_steps=self.num_rollout_steps, root_switches=switches, wall_s=wall, compile_s=self.compile_s,
-            tree=t, states=self.states.used(t.num_nodes), evaluations=spent,
+            tree=t, states=self.states.used(t.num_nodes), evaluations=spent, first_goal=first_goal,
         )
 
 
-def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, **overrides) -> SearchResult:
-    """Run `budget` simulations of VOOT on `problem`; `overrides` replace fields of `config`."""
+def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, guide=None, prior=None,
+           **overrides) -> SearchResult:
+    """Run `budget` simulations of VOOT on `problem`; `overrides` replace fields of `config`.
+
+    `guide` / `prior`: a proposal source and a value prior (`gtamp_jax.learning.guides`); the config's
+    `sampler` / `q_model` checkpoint paths load learned ones."""
     cfg = dataclasses.replace(config or VOOTConfig(), **overrides)
     cfg.validate()
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ValueError(f"VOOT: budget must be an integer >= 1, got {budget!r}")
     check(problem)
-    return _Search(problem, seed, cfg).run(budget)
+    if cfg.sampler or cfg.q_model:
+        from gtamp_jax.learning.guides import load_guides
+
+        loaded = load_guides(problem, cfg.sampler, cfg.q_model)
+        guide, prior = guide or loaded[0], prior or loaded[1]
+    if guide is not None and cfg.proposer not in ("voo", "uniform"):
+        raise ValueError(f"VOOT: a guide mixes with the 'voo' or 'uniform' proposer, not {cfg.proposer!r} "
+                         "(a partition proposer owns the cells of its κ)")
+    return _Search(problem, seed, cfg, guide, prior).run(budget)

@@ -20,6 +20,18 @@ def test_shipped_configs_validate(path):
     assert cfg.methods and cfg.budget >= 1
 
 
+LEARNING = sorted((ROOT / "learning").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", LEARNING, ids=[p.stem for p in LEARNING])
+def test_shipped_training_configs_validate_with_disjoint_instances(path):
+    from experiments.learning import TrainRunConfig
+
+    cfg = from_dict(TrainRunConfig, read(path))
+    assert not set(cfg.collect.train_instances) & set(cfg.collect.val_instances)
+    assert max(cfg.collect.train_instances + cfg.collect.val_instances) < 1001  # benchmarks evaluate from 1001
+
+
 SWEEPS = sorted((ROOT / "sweeps").glob("*.toml"))
 
 

@@ -1,0 +1,142 @@
+"""`gtamp train CONFIG.toml`: grow search trees on training and validation instances, turn them into a
+dataset, and fit the learned sampler and Q model (seed §4–§5).
+
+Writes `OUTPUT_DIR/NAME/data.npz` (the dataset with its config), one checkpoint per model
+(`sampler.npz`, `q.npz`) and `train.json` (losses per epoch), and prints a table of the validation
+losses before and after training. Training and validation instances must not overlap.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from tqdm import tqdm
+
+from experiments import results
+from experiments.config import ConfigError
+from experiments.planning import ProblemConfig
+
+INSTANCED = ("tracking", "fetching", "packing")
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    """Trees to learn from: VOOT (`options`) with `budget` simulations on each instance, or an existing
+    dataset file `data`."""
+
+    budget: int = 500
+    train_instances: list[int] = dataclasses.field(default_factory=lambda: list(range(1, 9)))
+    val_instances: list[int] = dataclasses.field(default_factory=lambda: [9, 10])
+    options: dict[str, Any] = dataclasses.field(default_factory=dict)
+    data: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """`gtamp_jax.learning.TrainConfig` fields shared by the models trained."""
+
+    hidden: list[int] = dataclasses.field(default_factory=lambda: [128, 128])
+    components: int = 4
+    lr: float = 1e-3
+    batch: int = 256
+    epochs: int = 300
+    patience: int = 30
+    seed: int = 0
+    top: float = 0.25
+
+    def train_config(self, kind: str):
+        from gtamp_jax.learning import TrainConfig
+
+        return TrainConfig(kind=kind, hidden=tuple(self.hidden), components=self.components, lr=self.lr,
+                           batch=self.batch, epochs=self.epochs, patience=self.patience, seed=self.seed, top=self.top)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainRunConfig:
+    kind: Literal["train"]
+    name: str
+    problem: ProblemConfig
+    collect: CollectConfig = CollectConfig()
+    model: ModelConfig = ModelConfig()
+    models: list[str] = dataclasses.field(default_factory=lambda: ["sampler", "q"])
+    output_dir: str = "results"
+
+    def validate(self, prefix: str) -> None:
+        if not self.name or "/" in self.name:
+            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+        bad = [m for m in self.models if m not in ("sampler", "q")]
+        if bad or not self.models:
+            raise ConfigError(f"models: each must be 'sampler' or 'q', got {self.models!r}")
+        c = self.collect
+        if not c.data:
+            if self.problem.domain not in INSTANCED:
+                raise ConfigError(f"problem.domain: {self.problem.domain!r} has no instances to train and validate on; "
+                                  f"use one of {', '.join(INSTANCED)} or give collect.data")
+            if c.budget < 1:
+                raise ConfigError(f"collect.budget: must be >= 1, got {c.budget}")
+            if not c.train_instances or not c.val_instances:
+                raise ConfigError("collect: give train_instances and val_instances (seeds of problem instances)")
+            if shared := sorted(set(c.train_instances) & set(c.val_instances)):
+                raise ConfigError(f"collect: instances {shared} are in both train_instances and val_instances; "
+                                  "training and validation instances must not overlap")
+        for kind in self.models:
+            try:
+                self.model.train_config(kind).validate()
+            except ValueError as err:
+                raise ConfigError(f"model: {err}") from None
+
+
+def collect(cfg: TrainRunConfig, show_progress: bool = True):
+    """The dataset of `cfg`: read from `collect.data`, or one VOOT tree per instance."""
+    from gtamp_jax import voot
+    from gtamp_jax.learning import dataset
+
+    c = cfg.collect
+    if c.data:
+        try:
+            return dataset.load(c.data)
+        except (FileNotFoundError, ValueError) as err:
+            raise ConfigError(f"collect.data: {err}") from None
+    parts = []
+    instances = list(c.train_instances) + list(c.val_instances)
+    for i in tqdm(instances, desc="collect", unit="tree", disable=not show_progress, leave=False):
+        problem = dataclasses.replace(cfg.problem, instance=i).make()
+        res = voot.search(problem, c.budget, seed=i, **c.options)
+        parts.append(dataset.from_tree(problem, res.tree, res.states, instance=i))
+    meta = {"problem": dataclasses.asdict(cfg.problem), "collect": dataclasses.asdict(c),
+            "train_instances": list(c.train_instances), "val_instances": list(c.val_instances)}
+    return dataset.concat(parts), meta
+
+
+def run(cfg: TrainRunConfig, raw: dict, show_progress: bool = True) -> Path:
+    from gtamp_jax.learning import dataset, fit, save_checkpoint
+    from gtamp_jax.problem import padded
+
+    out = Path(cfg.output_dir) / cfg.name
+    data, meta = collect(cfg, show_progress)
+    if not cfg.collect.data:
+        dataset.save(out / "data.npz", data, meta)
+    train_ids, val_ids = meta["train_instances"], meta["val_instances"]
+    train, val = data.where(np.isin(data.instance, train_ids)), data.where(np.isin(data.instance, val_ids))
+    problem = dataclasses.replace(cfg.problem, instance=val_ids[0]).make()
+    used = padded(problem).used
+    lines = ["| model | rows (train / val) | val loss before | val loss after | best epoch |", "|---|---|---|---|---|"]
+    report = {"config": raw, "versions": results.versions(), "models": {}}
+    for kind in cfg.models:
+        try:
+            ckpt = fit(cfg.model.train_config(kind), train, val, used, problem.horizon, progress=show_progress)
+        except ValueError as err:
+            raise ConfigError(f"model ({kind}): {err}") from None
+        ckpt.meta["data"] = meta
+        save_checkpoint(out / f"{kind}.npz", ckpt)
+        m = ckpt.meta
+        report["models"][kind] = m
+        lines.append(f"| {kind} | {m['rows'][0]} / {m['rows'][1]} | {m['initial_val']:.4g} | {m['best_val']:.4g} | {m['best_epoch']} |")
+    (out / "train.json").write_text(json.dumps(report, default=str))
+    print("\n".join(lines))
+    for kind in cfg.models:
+        print(f"checkpoint: {out / (kind + '.npz')}")
+    return out

@@ -1,0 +1,98 @@
+"""Learned models as search guides: a proposal source and a value prior for VOOT, and a heuristic.
+
+`voot.search(problem, budget, guide=..., prior=...)` takes any object with these methods, so oracles
+with a controlled error (the §5 experiments) and learned checkpoints plug in the same way:
+- `guide.propose(key, states, depth) -> [m, kd]` κ on the unit cube of each depth's operator;
+- `prior.value(states, depth, unit_kappa) -> [m]` an estimate of Q(s, κ).
+`Sampler` and `QPrior` wrap checkpoints (`gtamp_jax.learning.train`) and read the problem's
+`features(states)`; `heuristic` turns a prior into the ĥ of sequence search.
+"""
+from __future__ import annotations
+
+import functools
+from typing import Any, Callable, Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gtamp_jax.learning import models
+from gtamp_jax.learning.train import Checkpoint, load_checkpoint
+from gtamp_jax.problem import padded
+
+__all__ = ["Guide", "Prior", "QPrior", "Sampler", "heuristic", "load_guides"]
+
+
+class Guide(Protocol):
+    def propose(self, key: jax.Array, states: Any, depth: np.ndarray) -> np.ndarray: ...
+
+
+class Prior(Protocol):
+    def value(self, states: Any, depth: np.ndarray, kappa: np.ndarray) -> np.ndarray: ...
+
+
+def _checked(problem, ckpt: Checkpoint | str, kind: str) -> Checkpoint:
+    if not hasattr(problem, "features"):
+        raise ValueError(f"{type(problem).__name__} has no features(states): a learned {kind} cannot read its states")
+    width = np.asarray(problem.features(jax.tree.map(lambda a: np.asarray(a)[None], problem.init_state()))).shape[-1]
+    expect = dict(kind=kind, features=width, horizon=problem.horizon, kappa_dim=problem.kappa_dim)
+    if isinstance(ckpt, (str, bytes)) or hasattr(ckpt, "__fspath__"):
+        return load_checkpoint(ckpt, **expect)
+    for name, want in expect.items():
+        if getattr(ckpt.spec, name) != want:
+            raise ValueError(f"checkpoint: {name} is {getattr(ckpt.spec, name)!r}, the problem needs {want!r}")
+    return ckpt
+
+
+class Sampler:
+    """π_θ from a sampler checkpoint (or its path) for `problem`."""
+
+    def __init__(self, problem, ckpt: Checkpoint | str):
+        self.problem, self.ckpt = problem, _checked(problem, ckpt, "sampler")
+        self.used = padded(problem).used
+        self._sample = jax.jit(functools.partial(models.sampler_sample, self.ckpt.spec))
+
+    def propose(self, key, states, depth):
+        feats = jnp.asarray(self.problem.features(states), jnp.float32)
+        u = np.asarray(self._sample(self.ckpt.params, key, feats, jnp.asarray(depth, jnp.int32)))
+        return np.where(self.used[depth], u, 0.0)
+
+
+class QPrior:
+    """Q_α from a Q checkpoint (or its path) for `problem`."""
+
+    def __init__(self, problem, ckpt: Checkpoint | str):
+        self.problem, self.ckpt = problem, _checked(problem, ckpt, "q")
+        c = self.ckpt
+        self._q = jax.jit(lambda params, f, d, k: c.shift + c.scale * models.q_value(c.spec, params, f, d, k))
+
+    def value(self, states, depth, kappa):
+        feats = jnp.asarray(self.problem.features(states), jnp.float32)
+        return np.asarray(self._q(self.ckpt.params, feats, jnp.asarray(depth, jnp.int32), jnp.asarray(kappa, jnp.float32)),
+                          np.float64)
+
+
+def heuristic(problem, prior: Prior, samples: int = 64, seed: int = 0) -> Callable[[Any, np.ndarray], np.ndarray]:
+    """ĥ(states, depth) for sequence search: the best prior value over `samples` uniform κ of the next
+    operator (0 at the horizon). A learned estimate, so the search's bound is then a heuristic one."""
+    rng = np.random.default_rng(seed)
+    used = padded(problem).used
+
+    def h(states, depth):
+        depth = np.asarray(depth, np.int64).reshape(-1)
+        out = np.zeros(len(depth))
+        live = np.flatnonzero(depth < problem.horizon)
+        if len(live):
+            rows = np.repeat(live, samples)
+            d = depth[rows]
+            u = np.where(used[d], rng.uniform(size=(len(rows), problem.kappa_dim)), 0.0)
+            s = jax.tree.map(lambda a: np.asarray(a)[rows], states)
+            out[live] = np.asarray(prior.value(s, d, u)).reshape(len(live), samples).max(-1)
+        return out
+
+    return h
+
+
+def load_guides(problem, sampler: str = "", q: str = "") -> tuple[Sampler | None, QPrior | None]:
+    """The guides named by checkpoint paths ("" for none)."""
+    return (Sampler(problem, sampler) if sampler else None), (QPrior(problem, q) if q else None)
