@@ -87,7 +87,7 @@ def solve(spec: Spec, search: Search, budget: int, seed: int = 0, park: str | No
     keeps its best plan that reaches the goal.
 
     `park`: the region cleared obstacles go to (default: the first region that is no task's key region, else
-    the first region). `lookahead=False` places greedily, without the fit steps. `options`: `GTAMP`
+    the first region). `lookahead=False` places greedily, without the room test. `options`: `GTAMP`
     keyword arguments shared by every subproblem (rewards, settle, estimate_motion, engine options).
     """
     keys = {g.region for g in spec.task}

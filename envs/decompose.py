@@ -8,8 +8,8 @@ three searches per object:
 
 - `clear-reach(B)`: pick-and-place the obstacles out of the swept volume of the shortest motion to a pick
   pose of B (the motion planned with every movable object removed) — one NAMO search per motion;
-- `clear-place(B, R)`: the same for the motion carrying B from that pick pose into R; it runs before the
-  fetch, while the hand is free;
+- `clear-place(B, R)`: the same for the shortest motion carrying B from a pick pose into a placement in
+  R that fits; it runs before B is picked, while the hand is free;
 - `pack(B, R)`: pick B (6-D κ) and place it in R (3-D κ) with their real motions; a placement that
   leaves no room for the objects of R still to come (`operators.room`) is infeasible — a dead end the
   search backs up from, found now and not when the later object arrives. Reach and place are one search
@@ -150,7 +150,7 @@ def subproblem(sub: Subproblem, world: World, base: GTAMP, park: str, done: set[
                seed: int = 0, **options) -> GTAMP | None:
     """The protocol problem of `sub` starting from `world` (one unbatched `World`), sharing `base`'s
     scene, checker and roadmap; `None` when a clearing subproblem finds its volume already clear.
-    `done`: task objects packed so far. `lookahead=False` drops the place's fit steps (the greedy
+    `done`: task objects packed so far. `lookahead=False` drops the pack's room test (the greedy
     placement). `options`: `GTAMP` keyword arguments (rewards, settle, estimate_motion)."""
     spec = base.spec
     obj = spec.index(sub.obj)

@@ -81,8 +81,8 @@ class GTAMP:
         if not self.skeleton:
             raise ValueError("skeleton: needs at least one operator")
         for t, op in enumerate(self.skeleton):
-            if op.kind not in ("pick", "place", "kplace", "fit"):
-                raise ValueError(f"skeleton[{t}].kind: {op.kind!r} is not one of 'pick', 'place', 'kplace', 'fit'")
+            if op.kind not in ("pick", "place", "kplace"):
+                raise ValueError(f"skeleton[{t}].kind: {op.kind!r} is not one of 'pick', 'place', 'kplace'")
             chosen = type(self).resolve is not GTAMP.resolve  # a domain that picks the object by state (-1)
             if not op.objects or any(not (0 <= o < len(spec.objects) or (o == -1 and chosen)) for o in op.objects):
                 raise ValueError(f"skeleton[{t}].objects: {op.objects} must name objects 0..{len(spec.objects) - 1}")
@@ -158,10 +158,6 @@ class GTAMP:
         """One skeleton operator on a group of rows: (next states, feasible, reward)."""
         n = len(k)
         ok, steps, before = np.ones(n, bool), [], s
-        if op.kind == "fit":
-            obj = self.resolve(op, s)
-            after, fits = operators.fit(self.spec, s, obj, op.region, k[:, :3])
-            return after, fits, np.zeros(n)
         if op.kind == "kplace":
             for j, o in enumerate(op.objects):
                 obj = np.full(n, o)

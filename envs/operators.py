@@ -12,7 +12,7 @@ objects stand on the floor and keep their height; the base moves in (x, y, yaw).
 - `place(object, region)`, κ = (x, y, yaw) of the object inside the region; the base pose follows from
   the grasp. The object's footprint must lie inside the region.
 - `k-place(objects, region)`: k (pick at a fixed κ, place) pairs in one action, κ of 3k numbers.
-- `fit(object, region)`, κ = (x, y, yaw): not a robot action — the object is set down at κ if its
+- `fit(object, κ = (x, y, yaw), region)`: not a robot action — the object is set down at κ if its
   footprint lies in the region and overlaps no wall and no other object (exact rectangle tests; objects
   stand upright on the floor). `room` uses it to ask whether a placement still leaves room for the
   objects that follow it.
@@ -48,7 +48,7 @@ class World(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class Operator:
-    """One skeleton step: `kind` "pick", "place", "kplace" or "fit" of `objects` (indices), into `region`."""
+    """One skeleton step: `kind` "pick", "place" or "kplace" of `objects` (indices), into `region`."""
 
     kind: str
     objects: tuple[int, ...]
@@ -56,7 +56,7 @@ class Operator:
 
     @property
     def dim(self) -> int:
-        return {"pick": 6, "place": 3, "fit": 3}.get(self.kind, 3 * len(self.objects))
+        return {"pick": 6, "place": 3}.get(self.kind, 3 * len(self.objects))
 
 
 def to_world(base: np.ndarray, local: np.ndarray) -> np.ndarray:

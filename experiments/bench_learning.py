@@ -6,12 +6,11 @@
 `heldout`: on instances 1001.. of each domain (never trained or validated on; `gtamp train
 configs/learning/DOMAIN.toml` makes the checkpoints under `--checkpoints/DOMAIN`), VOOT without
 learning, with π_θ only (p ∈ {0.1, 0.3, 0.5}: the probability of VOO's own proposal), with Q_α only
-(q ∈ {0.1, 0.5, 0.9}: the weight of the Monte-Carlo value), and with both (every p × q on tracking; p =
-0.3, q = 0.5 on the robot domains, whose runs cost more): simulations and seconds to the first complete
-plan and return at the budget. `questions`: on the same domain, where the optimal κ of every state and the optimal Q are
-known, (1) a policy with error δ (the optimum plus Gaussian noise of std δ on the unit cube) mixed with
-VOO at probability p, and (2) Q* with error δ (a deterministic perturbation of at most δ × the best
-one-step reward) blended at q: regret (the optimal return minus the best found) vs simulations, and
+(q ∈ {0.1, 0.5, 0.9}: the weight of the Monte-Carlo value), and with both (every p × q): simulations
+and seconds to the first complete plan and return at the budget. `questions`: on the tracking domain,
+where the optimal κ of every state and the optimal Q are known, (1) a policy with error δ (the
+optimum plus Gaussian noise of std δ on the unit cube) mixed with VOO at probability p, and (2) Q*
+with error δ (a deterministic perturbation of at most δ × the best one-step reward) blended at q: regret (the optimal return minus the best found) vs simulations, and
 its empirical rate — the slope of log regret against log simulations over the second half of the
 budget. Writes `OUT/*.jsonl`, PNGs and the `learning` section of `benchmarks/RESULTS.md`.
 """
@@ -31,10 +30,10 @@ from experiments.planning import curve
 
 BATCH = 1  # tracking and the questions: the sequential algorithm
 P_GRID, Q_GRID = (0.1, 0.3, 0.5), (0.1, 0.5, 0.9)
-DOMAINS = {  # problem config, simulations, batch, instances, every p × q for "both"
-    "tracking": (dict(domain="tracking", objective="griewank", dim=3, horizon=5), 300, BATCH, 10, True),
-    "fetching": (dict(domain="fetching", spec="configs/problems/fetch_corridor.toml"), 300, 8, 5, False),
-    "packing": (dict(domain="packing", num_big=1, num_small=5, per_node=3), 300, 8, 5, False),
+DOMAINS = {  # problem config, simulations, batch, instances
+    "tracking": (dict(domain="tracking", objective="griewank", dim=3, horizon=5), 300, BATCH, 10),
+    "fetching": (dict(domain="fetching", spec="configs/problems/fetch_corridor.toml"), 300, 8, 5),
+    "packing": (dict(domain="packing", num_big=1, num_small=5, per_node=3), 300, 8, 5),
 }
 DELTAS_PI, P_QUESTION = (0.0, 0.05, 0.1, 0.2), (0.1, 0.3, 0.5, 0.9)
 DELTAS_Q, Q_QUESTION = (0.0, 0.1, 0.3), (0.1, 0.5, 0.9)
@@ -87,7 +86,7 @@ def heldout_run(domain: str, label: str, instance: int, ckpt_dir: str, p: float,
     from gtamp_jax import voot
     from gtamp_jax.learning import QPrior, Sampler
 
-    problem_cfg, budget, batch, _, _ = DOMAINS[domain]
+    problem_cfg, budget, batch, _ = DOMAINS[domain]
     problem = dataclasses.replace(ProblemConfig(**problem_cfg), instance=instance).make()
     guide = Sampler(problem, f"{ckpt_dir}/{domain}/sampler.npz") if p < 1.0 else None
     prior = QPrior(problem, f"{ckpt_dir}/{domain}/q.npz") if q < 1.0 else None
@@ -101,10 +100,12 @@ def question_run(kind: str, delta: float, weight: float, seed: int, budget: int)
 
     problem = Tracking("griewank", 3, 5, instance=2000 + seed)
     if kind == "policy":
-        res = voot.search(problem, budget, seed=seed, batch=BATCH, guide=NoisyOptimum(problem, delta), p=weight)
+        guide = NoisyOptimum(problem, delta) if weight < 1.0 else None
+        res = voot.search(problem, budget, seed=seed, batch=BATCH, guide=guide, p=weight)
         label = f"δ={delta:g}, p={weight:g}"
     else:
-        res = voot.search(problem, budget, seed=seed, batch=BATCH, prior=NoisyQ(problem, delta), q_blend=weight)
+        prior = NoisyQ(problem, delta) if weight < 1.0 else None
+        res = voot.search(problem, budget, seed=seed, batch=BATCH, prior=prior, q_blend=weight)
         label = f"δ={delta:g}, q={weight:g}"
     return _row(kind, label, seed, res, problem, {"delta": delta, "weight": weight})
 
@@ -148,7 +149,8 @@ def summarise(held: list[dict], asked: list[dict], command: str) -> str:
                 f"| δ | {weight} | runs | regret at budget | empirical rate (slope of log regret) |", "|---|---|---|---|---|"]
         for label in dict.fromkeys(r["method"] for r in asked if r["part"] == kind):
             mine = [r for r in asked if r["part"] == kind and r["method"] == label]
-            out.append(f"| {mine[0]['delta']:g} | {mine[0]['weight']:g} | {len(mine)} | {_cell([r['regret'] for r in mine])} "
+            delta = "– (no guide)" if mine[0]["weight"] == 1.0 else f"{mine[0]['delta']:g}"
+            out.append(f"| {delta} | {mine[0]['weight']:g} | {len(mine)} | {_cell([r['regret'] for r in mine])} "
                        f"| {rate(mine):.2f} |")
     return "\n".join(out)
 
@@ -172,25 +174,25 @@ def main(argv: list[str] | None = None) -> int:
     held, done = bench.resumable(out / "heldout.jsonl", lambda r: (r["domain"], r["method"], r["instance"]), args.resume)
     jobs, orders = [], {}
     for domain in args.domains:
-        *_, instances, full = DOMAINS[domain]
+        instances = DOMAINS[domain][-1]
         methods = [("none", 1.0, 1.0)] + [(f"π p={p:g}", p, 1.0) for p in P_GRID] + [(f"Q q={q:g}", 1.0, q) for q in Q_GRID]
-        methods += [(f"π+Q p={p:g} q={q:g}", p, q) for p in (P_GRID if full else (0.3,)) for q in (Q_GRID if full else (0.5,))]
+        methods += [(f"π+Q p={p:g} q={q:g}", p, q) for p in P_GRID for q in Q_GRID]
         orders[domain] = {m[0]: i for i, m in enumerate(methods)}
         jobs += [(domain, label, 1001 + i, args.checkpoints, p, q) for label, p, q in methods
                  for i in range(instances) if (domain, label, 1001 + i) not in done]
     bench.run_all(heldout_run, jobs, args.jobs, held,
                   lambda r: f"{r['domain']} {r['method']} #{r['instance']}: {r['best_return']:.2f} (first plan {r['first_goal']})")
     asked, done = bench.resumable(out / "questions.jsonl", lambda r: (r["part"], r["method"], r["instance"]), args.resume)
-    jobs = [("policy", d, p, s, args.budget) for d in DELTAS_PI for p in P_QUESTION for s in range(args.seeds)]
-    jobs += [("q", d, q, s, args.budget) for d in DELTAS_Q for q in Q_QUESTION for s in range(args.seeds)]
-    labels = {("policy", d, w): f"δ={d:g}, p={w:g}" for d in DELTAS_PI for w in P_QUESTION}
-    labels |= {("q", d, w): f"δ={d:g}, q={w:g}" for d in DELTAS_Q for w in Q_QUESTION}
+    grid = {"policy": [(0.0, 1.0)] + [(d, p) for d in DELTAS_PI for p in P_QUESTION],  # (0, 1): VOO alone
+            "q": [(0.0, 1.0)] + [(d, q) for d in DELTAS_Q for q in Q_QUESTION]}  # (0, 1): Monte-Carlo values alone
+    jobs = [(kind, d, w, s, args.budget) for kind, pairs in grid.items() for d, w in pairs for s in range(args.seeds)]
+    labels = {(kind, d, w): f"δ={d:g}, {'p' if kind == 'policy' else 'q'}={w:g}" for kind, pairs in grid.items() for d, w in pairs}
     jobs = [j for j in jobs if (j[0], labels[j[:3]], j[3]) not in done]
     bench.run_all(question_run, jobs, args.jobs, asked, lambda r: f"{r['part']} {r['method']} #{r['instance']}: {r['regret']:.1f}")
     domains = list(DOMAINS)
     held_rows = sorted((r for r in held.rows if r["domain"] in orders),
                        key=lambda r: (domains.index(r["domain"]), orders[r["domain"]][r["method"]], r["instance"]))
-    asked_rows = sorted(asked.rows, key=lambda r: (r["part"], r["delta"], r["weight"], r["instance"]))
+    asked_rows = sorted(asked.rows, key=lambda r: (r["part"], r["weight"] < 1.0, r["delta"], r["weight"], r["instance"]))
     for domain in orders:
         shown = [r for r in held_rows if r["domain"] == domain and r["method"] in ("none", "π p=0.3", "Q q=0.5", "π+Q p=0.3 q=0.5")]
         plots.best_so_far(shown, out / f"heldout_{domain}.png", f"learned guides, held-out {domain} instances", "simulations",

@@ -102,7 +102,12 @@ def from_dict(schema: type, data: dict, prefix: str = "") -> Any:
             raise ConfigError(f"{where}: required key is missing")
     obj = schema(**kwargs)
     if hasattr(obj, "validate"):
-        obj.validate(prefix)
+        try:
+            obj.validate(prefix)
+        except ConfigError:
+            raise
+        except ValueError as err:  # a library schema's own check: the same message, as a config error
+            raise ConfigError(str(err)) from None
     return obj
 
 

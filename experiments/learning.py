@@ -18,6 +18,7 @@ from tqdm import tqdm
 from experiments import results
 from experiments.config import ConfigError
 from experiments.planning import ProblemConfig
+from gtamp_jax.learning.train import TrainConfig
 
 INSTANCED = ("tracking", "fetching", "packing")
 
@@ -35,32 +36,12 @@ class CollectConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class ModelConfig:
-    """`gtamp_jax.learning.TrainConfig` fields shared by the models trained."""
-
-    hidden: list[int] = dataclasses.field(default_factory=lambda: [128, 128])
-    components: int = 4
-    lr: float = 1e-3
-    batch: int = 256
-    epochs: int = 300
-    patience: int = 30
-    seed: int = 0
-    top: float = 0.25
-
-    def train_config(self, kind: str):
-        from gtamp_jax.learning import TrainConfig
-
-        return TrainConfig(kind=kind, hidden=tuple(self.hidden), components=self.components, lr=self.lr,
-                           batch=self.batch, epochs=self.epochs, patience=self.patience, seed=self.seed, top=self.top)
-
-
-@dataclasses.dataclass(frozen=True)
 class TrainRunConfig:
     kind: Literal["train"]
     name: str
     problem: ProblemConfig
     collect: CollectConfig = CollectConfig()
-    model: ModelConfig = ModelConfig()
+    model: TrainConfig = TrainConfig()  # shared by the models trained; `models` says which
     models: list[str] = dataclasses.field(default_factory=lambda: ["sampler", "q"])
     output_dir: str = "results"
 
@@ -82,11 +63,8 @@ class TrainRunConfig:
             if shared := sorted(set(c.train_instances) & set(c.val_instances)):
                 raise ConfigError(f"collect: instances {shared} are in both train_instances and val_instances; "
                                   "training and validation instances must not overlap")
-        for kind in self.models:
-            try:
-                self.model.train_config(kind).validate()
-            except ValueError as err:
-                raise ConfigError(f"model: {err}") from None
+        if self.model.kind != "sampler":
+            raise ConfigError("model.kind: say which models to train with models = [\"sampler\", \"q\"] instead")
 
 
 def collect(cfg: TrainRunConfig, show_progress: bool = True):
@@ -127,7 +105,7 @@ def run(cfg: TrainRunConfig, raw: dict, show_progress: bool = True) -> Path:
     report = {"config": raw, "versions": results.versions(), "models": {}}
     for kind in cfg.models:
         try:
-            ckpt = fit(cfg.model.train_config(kind), train, val, used, problem.horizon, progress=show_progress)
+            ckpt = fit(dataclasses.replace(cfg.model, kind=kind), train, val, used, problem.horizon, progress=show_progress)
         except ValueError as err:
             raise ConfigError(f"model ({kind}): {err}") from None
         ckpt.meta["data"] = meta

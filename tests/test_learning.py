@@ -162,6 +162,8 @@ top = 1.0
     bad = subprocess.run([sys.executable, "-m", "experiments.cli", "train", str(cfg), "collect.val_instances=[2]"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "must not overlap" in bad.stderr
+    bad = subprocess.run([sys.executable, "-m", "experiments.cli", "train", str(cfg), "model.lr=-1"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "model: lr must be > 0 and weight_decay >= 0" in bad.stderr
 
 
 def test_a_prior_serves_as_the_heuristic_of_sequence_search():

@@ -2,7 +2,7 @@
 
 The sampler learns from the feasible edges whose Q is in the top `top` fraction of their depth (the κ
 the search found good); Q learns from every edge, infeasible ones included, on targets standardised
-by the training set's mean and spread (kept in the checkpoint). Each epoch is one jitted `lax.scan`
+by the training set's mean and spread (kept in the checkpoint). Adam, or AdamW with `weight_decay`. Each epoch is one jitted `lax.scan`
 over shuffled minibatches; the parameters of the best validation loss are kept, and training stops
 after `patience` epochs without improvement.
 """
@@ -33,25 +33,27 @@ class TrainConfig:
     hidden: tuple[int, ...] = (128, 128)
     components: int = 4
     lr: float = 1e-3
+    weight_decay: float = 0.0  # decoupled weight decay (AdamW) against overfitting few instances
     batch: int = 256
     epochs: int = 300
     patience: int = 30
     seed: int = 0
     top: float = 0.25
 
-    def validate(self) -> None:
+    def validate(self, prefix: str = "train") -> None:
+        """Raises ValueError (a config error at the command line) naming the field under `prefix`."""
         if self.kind not in ("sampler", "q"):
-            raise ValueError(f"train: kind must be 'sampler' or 'q', got {self.kind!r}")
+            raise ValueError(f"{prefix}: kind must be 'sampler' or 'q', got {self.kind!r}")
         for name in ("components", "batch", "epochs", "patience"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"train: {name} must be an integer >= 1, got {v!r}")
+                raise ValueError(f"{prefix}: {name} must be an integer >= 1, got {v!r}")
         if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
-            raise ValueError(f"train: hidden must be a list of layer widths >= 1, got {list(self.hidden)!r}")
-        if not self.lr > 0:
-            raise ValueError(f"train: lr must be > 0, got {self.lr!r}")
+            raise ValueError(f"{prefix}: hidden must be a list of layer widths >= 1, got {list(self.hidden)!r}")
+        if not self.lr > 0 or not self.weight_decay >= 0:
+            raise ValueError(f"{prefix}: lr must be > 0 and weight_decay >= 0, got {self.lr!r}, {self.weight_decay!r}")
         if not 0 < self.top <= 1:
-            raise ValueError(f"train: top must be in (0, 1], got {self.top!r}")
+            raise ValueError(f"{prefix}: top must be in (0, 1], got {self.top!r}")
 
 
 @dataclasses.dataclass
@@ -104,7 +106,7 @@ def fit(cfg: TrainConfig, train: Dataset, val: Dataset, used: np.ndarray, horizo
     key = jax.random.key(cfg.seed)
     key, k_init = jax.random.split(key)
     params = models.init(k_init, spec)
-    opt = optax.adam(cfg.lr)
+    opt = optax.adamw(cfg.lr, weight_decay=cfg.weight_decay) if cfg.weight_decay else optax.adam(cfg.lr)
     state = opt.init(params)
     batch = min(cfg.batch, len(train))
     steps = len(train) // batch
