@@ -55,7 +55,7 @@ def test_training_learns_where_the_optimum_moves_with_the_state():
     problem = Tracking("griewank", 3, 1)
     train, val = _known(problem, 768, 0), _known(problem, 256, 1)
     used = padded(problem).used
-    ckpt = fit(TrainConfig("sampler", (64, 64), 2, 3e-3, 64, 150, 40, 0, 1.0), train, val, used, 1, progress=False)
+    ckpt = fit(TrainConfig("sampler", (64, 64), components=2, lr=3e-3, batch=64, epochs=150, patience=40, top=1.0), train, val, used, 1, progress=False)
     assert ckpt.meta["best_val"] < ckpt.meta["initial_val"] - 2.0
     test = _known(problem, 256, 2)
     last = test.features[:256]
@@ -63,7 +63,7 @@ def test_training_learns_where_the_optimum_moves_with_the_state():
     learned = np.linalg.norm(u - problem.optimum_unit(last), axis=-1)
     blind = np.linalg.norm(np.random.default_rng(3).uniform(size=u.shape) - problem.optimum_unit(last), axis=-1)
     assert np.median(learned) < 0.3 * np.median(blind)
-    q = fit(TrainConfig("q", (64, 64), 1, 3e-3, 64, 150, 40, 0), train, val, used, 1, progress=False)
+    q = fit(TrainConfig("q", (64, 64), lr=3e-3, batch=64, epochs=150, patience=40), train, val, used, 1, progress=False)
     assert q.meta["best_val"] < 0.5 * q.meta["initial_val"]
 
 
@@ -120,7 +120,7 @@ def test_a_prior_sets_every_new_edges_q_in_the_search():
 def test_a_missing_or_mismatched_checkpoint_is_a_clear_error(tmp_path):
     small = Tracking("griewank", 3, 1)
     data = _known(small, 64, 0)
-    ckpt = fit(TrainConfig("sampler", (8,), 1, 1e-2, 32, 2, 2, 0, 1.0), data, data, padded(small).used, 1, progress=False)
+    ckpt = fit(TrainConfig("sampler", (8,), components=1, lr=1e-2, batch=32, epochs=2, patience=2, top=1.0), data, data, padded(small).used, 1, progress=False)
     save_checkpoint(tmp_path / "s.npz", ckpt)
     back = load_checkpoint(tmp_path / "s.npz", kind="sampler", features=3)
     for (w, b), (w2, b2) in zip(ckpt.params, back.params):
