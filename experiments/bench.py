@@ -11,8 +11,11 @@ from typing import Callable
 from experiments import results
 
 
-def arguments(doc: str, out: str, domains: list[tuple[str, int]], argv: list[str] | None) -> argparse.Namespace:
+def arguments(doc: str, out: str, domains: list[tuple[str, int]], argv: list[str] | None,
+              extra: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    if extra is not None:
+        extra(parser)
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--budget", type=int, default=10_000)
     parser.add_argument("--jobs", type=int, default=2, help="worker processes, each with its own JAX runtime")

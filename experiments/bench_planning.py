@@ -1,13 +1,15 @@
 """Planning benchmark: VOOT against PW-UCT, DOOT and RandDOOT on the synthetic domains (horizon 20).
 
     python -m experiments.bench_planning [--seeds 10] [--budget 10000] [--jobs 2] [--resume] [--domains griewank-10 ...]
+    python -m experiments.bench_planning --speed-only   # re-measure only the batch-1 / batch-32 speed rows
 
 Every method × domain × seed is one run in its own worker process (`--jobs` of them); each finished
 run is appended to `OUT/runs.jsonl` at once, so `--resume` after an interruption re-runs only what
 is missing. Writes one PNG of best return vs simulations per domain and the `planning` section of
 `benchmarks/RESULTS.md`: final returns, the original implementation's Griewank-10 returns beside
 ours at its checkpoints, and simulations per second at batch 1 and 32 with the quality at equal
-simulations.
+simulations. `--speed-only` keeps `OUT/runs.jsonl` and re-runs the speed rows alone, one at a time,
+so that nothing else shares the cores while they are timed.
 """
 from __future__ import annotations
 
@@ -24,7 +26,8 @@ from experiments.bench_blackbox import write_section
 from experiments.planning import curve
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
-METHODS = {"voot": {}, "doot": {"proposer": "doo"}, "randdoot": {"proposer": "randdoo"}}
+METHODS = {"voot": {}, "voot ω=0.001": {"omega": 0.001}, "doot": {"proposer": "doo"},
+           "randdoot": {"proposer": "randdoo"}}
 METHODS |= {f"pw-uct w={w} c={c}": {"proposer": "uniform", "widening": "seed", "delta": w, "c": c}
             for w in (0.3, 0.5, 0.8) for c in (0.01, 0.1)}
 CHECKPOINTS = (500, 1000, 2000, 5000, 10000)
@@ -63,7 +66,8 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
         "the best return (higher is better; 20 feasible steps at the optimum give 2000, Shekel 20 + 20·max).",
         "",
         "`voot` is the default configuration (VOO proposer, ω = 0.3, one new κ per simulation, reference "
-        "re-evaluation widening w = 5, decay 0.9, greedy c = 0, max backup). PW-UCT: uniform proposals, "
+        "re-evaluation widening w = 5, decay 0.9, greedy c = 0, max backup); `voot ω=0.001` the same with the "
+        "reference VOO's ω (almost no uniform κ: a node climbs from its best infeasible κ). PW-UCT: uniform proposals, "
         "widening |A| ≤ w·N(s), UCB weight c. DOOT / RandDOOT: a DOO partition tree per node, λ = 0.5, "
         "evaluated at cell centres / uniformly in the cell. Griewank and Rastrigin have their optimum moved "
         "off the box centre (`Synthetic.shift`), else a partition method's first κ is the optimum.",
@@ -83,8 +87,8 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
             cols = [_cell([r["at_checkpoints"][i] for r in mine]) for i in range(len(marks))]
             out.append(f"| {m} | " + " | ".join(cols) + " |")
     if speed:
-        out += ["", f"Speed on Griewank-10 (`voot`, {SPEED_SEEDS} seeds, {speed[0]['budget']} simulations; steady "
-                "state, compile apart; quality at equal simulations beside it):", "",
+        out += ["", f"Speed on Griewank-10 (`{speed[0].get('command', command)}`: `voot`, {SPEED_SEEDS} seeds, {speed[0]['budget']} "
+                "simulations; steady state, compile apart; quality at equal simulations beside it):", "",
                 "| batch K | simulations/s | compile s | best return | evaluations |", "|---|---|---|---|---|"]
         rates = {}
         for k in sorted({r["batch"] for r in speed}):
@@ -99,14 +103,16 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = bench.arguments(__doc__, "benchmarks/planning", DOMAINS, argv)
+    args = bench.arguments(__doc__, "benchmarks/planning", DOMAINS, argv, lambda p: p.add_argument(
+        "--speed-only", action="store_true", help="keep runs.jsonl; re-run only the speed rows, one at a time"))
     out = Path(args.out)
     key = lambda r: (r["objective"], r["dim"], r["method"], r["seed"])  # noqa: E731
-    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
-    speed_writer, speed_done = bench.resumable(out / "speed.jsonl", lambda r: (r["batch"], r["seed"]), args.resume)
+    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume or args.speed_only)
+    speed_writer, speed_done = bench.resumable(out / "speed.jsonl", lambda r: (r["batch"], r["seed"]),
+                                               args.resume and not args.speed_only)
     jobs = [(name, dim, label, options, seed) for name, dim in args.wanted for label, options in METHODS.items()
-            for seed in range(args.seeds) if (name, dim, label, seed) not in done]
-    with bench.pool(args.jobs) as workers:
+            for seed in range(args.seeds) if (name, dim, label, seed) not in done and not args.speed_only]
+    with bench.pool(1 if args.speed_only else args.jobs) as workers:
         futures = {workers.submit(one_run, *job, args.budget): job for job in jobs}
         for k in (1, 32):
             for seed in range(SPEED_SEEDS):
@@ -114,7 +120,11 @@ def main(argv: list[str] | None = None) -> int:
                     futures[workers.submit(one_run, "griewank", 10, "voot", {}, seed, args.budget, k)] = ("speed", k)
         for future in as_completed(futures):
             row = future.result()
-            (speed_writer if futures[future][0] == "speed" else writer).append(row)
+            if futures[future][0] == "speed":
+                speed_writer.append(row | {"command": "python -m experiments.bench_planning"
+                                           + (" --speed-only" if args.speed_only else f" --budget {args.budget}")})
+            else:
+                writer.append(row)
             print(f"{row['objective']}-{row['dim']} {row['method']} K={row['batch']} seed {row['seed']}: "
                   f"{row['best_return']:.1f} in {row['wall_s']:.1f} s", flush=True)
     order = lambda r: (DOMAINS.index((r["objective"], r["dim"])), list(METHODS).index(r["method"]), r["seed"])  # noqa: E731

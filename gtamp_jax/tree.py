@@ -161,18 +161,30 @@ class Tree:
         The j-th simulation through an edge sees it as `Q − virtual_loss·j/(N(s, κ) + j)` with the
         bonus of `N(s, κ) + j` visits; every edge's score falls with j, so the m greedy selections
         made one after another are the m best (edge, j) scores, taken here at once. One selection
-        is `select` exactly.
+        is `select` exactly. Only the m edges of best first score can be chosen (their first scores
+        alone outrank every score of the others), so the table is at most `[m, m]`.
         """
         if m == 1:
             return np.asarray([self.select(node, c)])
         count = int(self.node_num_edges[node])
         edges = self.node_edges[node, :count]
+        if count > m:
+            first = self.edge_q[edges]
+            if c:
+                first = first + c * np.sqrt(np.log(max(int(self.node_visits[node]), 1))
+                                            / np.maximum(self.edge_visits[edges], 1))
+            first = np.where(self.edge_visits[edges] == 0, np.inf, first)
+            edges = np.sort(edges[np.argpartition(-first, m - 1)[:m]])
         visits = self.edge_visits[edges][:, None] + np.arange(m)[None, :]  # [W, m]
         score = self.edge_q[edges][:, None] - virtual_loss * np.arange(m)[None, :] / np.maximum(visits, 1)
         if c:
             score = score + c * np.sqrt(np.log(max(int(self.node_visits[node]), 1)) / np.maximum(visits, 1))
-        score = np.where(visits == 0, np.inf, score)
-        best = np.argsort(-score, axis=None, kind="stable")[:m]
+        flat = -np.where(visits == 0, np.inf, score).ravel()
+        if flat.size > 4 * m:  # only the m best need ordering
+            top = np.argpartition(flat, m - 1)[:m]
+            best = top[np.lexsort((top, flat[top]))]
+        else:
+            best = np.argsort(flat, kind="stable")[:m]
         return edges[best // m]
 
     # -- saving ---------------------------------------------------------------------------------
@@ -249,4 +261,56 @@ class Tree:
                 self.edge_q[edge] = (1.0 - q) * prior + q * self.edge_mc[edge]
             self.edge_visits[edge] = n
             self.node_visits[self.edge_node[edge]] += 1
+        return value
+
+    def backup_many(self, paths: list[list[int]], leaf_values, discount: float,
+                    rule: Literal["mean", "max"] = "mean", blend: float = 1.0,
+                    schedule: Literal["constant", "visits"] = "constant") -> np.ndarray:
+        """`backup` of every path of a batch at once; returns each path's `G_0` `[K]`.
+
+        Both rules are order-free (a running mean of m returns is their sum; a running max is the
+        max), so this equals backing the paths up one after another, up to float rounding for
+        "mean"; one path is `backup` itself. Paths are padded into a `[K, L]` table and
+        discounted column by column, so the cost is NumPy calls per depth, not per edge.
+        """
+        k = len(paths)
+        if k == 1:  # one path: the scalar loop is cheaper than the table's NumPy calls
+            return np.asarray([self.backup(paths[0], float(np.asarray(leaf_values).reshape(1)[0]), discount,
+                                           rule, blend, schedule)])
+        depth = max((len(p) for p in paths), default=0)
+        table = np.full((k, depth), -1, np.int64)
+        for i, path in enumerate(paths):
+            table[i, : len(path)] = path
+        value = np.asarray(leaf_values, np.float64).reshape(k).copy()
+        returns = np.zeros((k, depth))
+        for col in range(depth - 1, -1, -1):
+            edges = table[:, col]
+            on = edges >= 0
+            value = np.where(on, self.edge_reward[np.maximum(edges, 0)] + discount * value, value)
+            returns[:, col] = value
+        on = table >= 0
+        edges, values = table[on], returns[on]
+        if len(edges) == 0:
+            return value
+        order = np.argsort(edges, kind="stable")
+        edges, values = edges[order], values[order]
+        unique, start, count = np.unique(edges, return_index=True, return_counts=True)
+        before = self.edge_visits[unique]
+        n = before + count
+        if rule == "max":
+            top = np.maximum.reduceat(values, start)
+            self.edge_mc[unique] = np.where(before == 0, top, np.maximum(self.edge_mc[unique], top))
+        else:
+            total = np.add.reduceat(values, start)
+            mc = self.edge_mc[unique]
+            self.edge_mc[unique] = mc + (total - count * mc) / n
+        prior = self.edge_prior[unique]
+        if blend >= 1.0 or schedule == "constant":
+            q = np.full(len(unique), blend)
+        else:
+            q = n / (n + (1.0 - blend) / max(blend, 1e-12))
+        self.edge_q[unique] = np.where(np.isnan(prior), self.edge_mc[unique],
+                                       (1.0 - q) * prior + q * self.edge_mc[unique])
+        self.edge_visits[unique] = n
+        np.add.at(self.node_visits, self.edge_node[unique], count)
         return value

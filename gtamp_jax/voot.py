@@ -167,22 +167,33 @@ class _Search:
         self.reached_goal = False
 
     # -- selection --------------------------------------------------------------------------------
-    def _widens(self, node: int, pending: int) -> bool:
+    def _widenings(self, node: int, m: int) -> int:
+        """How many of `m` simulations arriving at `node` together add a new κ there; the rest
+        choose among its κ. Lanes at one node share their path, so only the count matters."""
         t, cfg = self.tree, self.cfg
         n = int(t.node_num_edges[node])
         if n == 0 or t.node_num_feasible[node] == 0:  # selecting a dead end teaches nothing
-            return True
-        if n + pending >= cfg.max_width:
-            return False
+            return m
+        room = max(cfg.max_width - n, 0)
         if cfg.widening == "seed":
-            return n + pending <= cfg.delta * (t.node_visits[node] + pending)
+            visits, pending = int(t.node_visits[node]), 0
+            while pending < min(m, room) and n + pending <= cfg.delta * (visits + pending):
+                pending += 1
+            return pending
         if not t.edge_feasible[t.node_edges[node, n - 1]]:
-            return True
-        if t.node_reevals[node] < cfg.w * cfg.decay ** int(t.node_depth[node]):
-            t.node_reevals[node] += 1
-            return False
-        t.node_reevals[node] = 0
-        return True
+            return min(m, room)
+        limit = cfg.w * cfg.decay ** int(t.node_depth[node])
+        reevals, pending = int(t.node_reevals[node]), 0
+        for _ in range(m):
+            if n + pending >= cfg.max_width:
+                break
+            if reevals < limit:
+                reevals += 1
+            else:
+                reevals = 0
+                pending += 1
+        t.node_reevals[node] = reevals
+        return pending
 
     def _descend(self, root: int, k: int) -> list[list]:
         """Select `k` simulations from `root` down to where each expands, all lanes one depth at a
@@ -198,20 +209,17 @@ class _Search:
                     for i in members:
                         lanes[i][2] = "leaf"
                     continue
-                pending, choosing = 0, []
-                for i in members:
-                    if self._widens(node, pending):
-                        pending += 1
-                    else:
-                        choosing.append(i)
+                choosing = members[self._widenings(node, len(members)):]
                 if not choosing:
                     continue
-                for i, edge in zip(choosing, t.select_many(node, len(choosing), cfg.c, cfg.virtual_loss).tolist()):
-                    lanes[i][1].append(edge)
-                    child = int(t.edge_child[edge])
-                    lanes[i][0] = child
+                chosen = t.select_many(node, len(choosing), cfg.c, cfg.virtual_loss)
+                children = t.edge_child[chosen].tolist()
+                for i, edge, child in zip(choosing, chosen.tolist(), children):
+                    lane = lanes[i]
+                    lane[1].append(edge)
+                    lane[0] = child
                     if child == NO_CHILD:
-                        lanes[i][2] = "end"
+                        lane[2] = "end"
                     else:
                         below.setdefault(child, []).append(i)
             groups = below
@@ -293,11 +301,9 @@ class _Search:
         at_leaf = [i for i, lane in enumerate(lanes) if lane[2] == "leaf" and t.node_depth[lane[0]] < self.horizon]
         values = np.zeros(k)
         values[at_leaf] = self._leaf_values(np.asarray([lanes[i][0] for i in at_leaf], np.int64))
-        out = []
-        for (node, path, _), value in zip(lanes, values):
-            t.backup(path, value, self.problem.discount, self.cfg.backup, self.cfg.q_blend, self.cfg.q_schedule)
-            out.append((path, value))
-        return out
+        paths = [path for _, path, _ in lanes]
+        t.backup_many(paths, values, self.problem.discount, self.cfg.backup, self.cfg.q_blend, self.cfg.q_schedule)
+        return list(zip(paths, values))
 
     # -- the loop -----------------------------------------------------------------------------------
     def plan_return(self, path: list[int]) -> float:

@@ -77,6 +77,35 @@ def test_backup_discounts_and_averages_or_maximises(rule):
     assert tree.node_visits[root] == 2 and tree.edge_visits[e0] == 2
 
 
+@pytest.mark.parametrize("rule,blend,schedule", [("max", 1.0, "constant"), ("mean", 1.0, "constant"),
+                                                 ("mean", 0.3, "visits"), ("max", 0.5, "constant")])
+def test_a_batch_backup_equals_backing_up_one_path_after_another(rule, blend, schedule):
+    rng = np.random.default_rng(0)
+    trees = [Tree(kappa_dim=1) for _ in range(2)]
+    for tree in trees:
+        tree.add_root()
+    nodes = [0]
+    for _ in range(30):  # the same random tree twice, some edges with a prior
+        parent = int(rng.choice(nodes))
+        reward, prior = float(rng.normal()), float(rng.normal())
+        for tree in trees:
+            e = tree.add_edges([parent], [[0.0]], [reward], [True], [False])
+            if prior > 0:
+                tree.set_prior(e, [prior])
+            child = int(tree.add_children(e)[0])
+        nodes.append(child)
+    for _ in range(3):
+        leaves = rng.choice(nodes, 6)  # repeats: several lanes down one path
+        paths = [trees[0].path_to(int(n)) for n in leaves]
+        values = rng.normal(size=6)
+        g = [trees[0].backup(p, v, 0.9, rule, blend, schedule) for p, v in zip(paths, values)]
+        np.testing.assert_allclose(trees[1].backup_many(paths, values, 0.9, rule, blend, schedule), g, rtol=1e-12)
+    for name in ("edge_visits", "node_visits"):
+        np.testing.assert_array_equal(getattr(trees[0], name), getattr(trees[1], name))
+    for name in ("edge_mc", "edge_q"):
+        np.testing.assert_allclose(getattr(trees[0], name), getattr(trees[1], name), rtol=1e-12)
+
+
 def test_bad_use_is_an_error():
     tree = Tree(kappa_dim=1)
     root = tree.add_root()
