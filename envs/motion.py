@@ -4,8 +4,11 @@ The roadmap is a grid of base poses (x, y on a `step` lattice × `n_yaw` heading
 against static geometry: nodes where the bare base touches no wall and edges (8 neighbours at a heading,
 turns in place) whose interpolated poses are all clear. A query re-checks the edges of its current
 shortest path against the movable objects and what the robot carries, all queries' edges in one batch
-per round, drops the blocked ones and searches again (lazy PRM) until a path holds or none is left —
-without a cap on the rounds, so that a query's verdict is the same alone or in any batch.
+per round, drops the blocked ones and searches again (lazy PRM) until a path holds or none is left.
+A search still open after `LAZY_ROUNDS` rounds checks every edge it has not checked yet in one batch
+and searches once more, exactly: so the verdict and cost are the shortest valid path's whatever the
+rounds or the batch (a cap that answered "infeasible" made a verdict depend on the batch), and a goal
+walled off by many blocked edges costs one sweep of the roadmap, not a round per edge.
 Shortest paths come from `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions
 that the spec connects, the path passes through their connecting region. Cost = metres driven +
 `turn` metres per radian turned.
@@ -26,6 +29,7 @@ __all__ = ["Motion", "Roadmap", "estimate"]
 
 TURN = 0.2  # metres of cost per radian turned
 CHUNK = 1024  # configurations per checker call: bounds the batch shapes an engine compiles
+LAZY_ROUNDS = 50  # lazy rounds before a search checks all its remaining edges at once
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -176,7 +180,13 @@ class Roadmap:
         blocked = np.zeros(self.num_edges, bool)
         verified = np.zeros(self.num_edges, bool)
         todo = [i for i in range(g) if joined[1 + i].any()]
-        while todo:  # every round blocks a new edge of each unresolved path: no cap, so no verdict depends on the batch
+        rounds = 0
+        while todo:  # every round blocks a new edge of each unresolved path
+            rounds += 1
+            if rounds == LAZY_ROUNDS + 1:  # check the rest at once: the next search is exact
+                need = np.flatnonzero(~verified)
+                blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q0))
+                verified[:] = True
             open_ = ~blocked
             s_n, s_c = near[0][joined[0]], cost[0][joined[0]]
             g_src, g_dst, g_w = [], [], []

@@ -101,8 +101,7 @@ def test_a_killed_sweep_loses_nothing_and_resumes(tmp_path):
     folder = tmp_path / "results" / "k" / "runs"
     proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "sweep", str(path)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.time() + 300
-    while time.time() < deadline and len(list(folder.glob("*.json"))) < 3:
+    while proc.poll() is None and len(list(folder.glob("*.json"))) < 3:  # however slow the machine
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers, mid-sweep
     proc.wait()

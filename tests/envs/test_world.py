@@ -265,8 +265,8 @@ def test_a_motion_between_connected_regions_passes_through_their_connecting_regi
 
 
 def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
-    """The lazy search runs until a path holds or none is left, so a query's answer cannot depend on the
-    edges that other queries of its batch happened to check."""
+    """The search's answer is the shortest valid path's (lazy rounds, then one exact sweep), so it cannot
+    depend on the edges that other queries of its batch happened to check."""
     problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
     rng = np.random.default_rng(0)
     goals = np.stack([rng.uniform(2.0, 7.6, 12), rng.uniform(1.4, 2.6, 12), rng.uniform(-np.pi, np.pi, 12)], -1)
@@ -280,3 +280,24 @@ def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
         assert alone.feasible[0] == together.feasible[i]
         if alone.feasible[0]:
             assert alone.length[0] == pytest.approx(together.length[i], rel=1e-6)
+
+
+def test_the_sweep_after_the_lazy_rounds_gives_the_lazy_searchs_answers(monkeypatch):
+    """Checking every remaining edge at once (from the first round here) and lazy rounds alone agree on
+    every verdict and cost, blocked goals included."""
+    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
+    rng = np.random.default_rng(1)
+    goals = np.stack([rng.uniform(2.0, 7.6, 16), rng.uniform(1.4, 2.6, 16), rng.uniform(-np.pi, np.pi, 16)], -1)
+    start = np.repeat(np.array([[0.8, 2.0, 0.0]]), len(goals), 0)
+    objects = np.array([[o.pose for o in problem.spec.objects]])
+    tmpl = checks.Configs(np.zeros((len(goals), 6)), np.repeat(objects, len(goals), 0), np.full(len(goals), 0),
+                          np.repeat([[0.55, 0.0, 0.0]], len(goals), 0), np.full(len(goals), -1))
+    answers = {}
+    for rounds in (0, 10**6):
+        monkeypatch.setattr(motion, "LAZY_ROUNDS", rounds)
+        answers[rounds] = problem.roadmap.plan(start, goals, tmpl)
+    swept, lazy = answers[0], answers[10**6]
+    np.testing.assert_array_equal(swept.feasible, lazy.feasible)
+    assert 0 < lazy.feasible.sum() < len(goals)  # both kinds of answer are tested
+    np.testing.assert_allclose(swept.length[swept.feasible], lazy.length[lazy.feasible], rtol=1e-6)
+    assert swept.checks > lazy.checks  # the sweep checked edges no lazy round needed
