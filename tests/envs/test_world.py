@@ -264,16 +264,22 @@ def test_a_motion_between_connected_regions_passes_through_their_connecting_regi
     assert m.length[1] == pytest.approx(motion.estimate(np.array([[1.0, 1.0, 0.0]]), np.array([[1.5, 3.0, 0.0]]))[0])
 
 
+def carrying_queries(seed: int, n: int):
+    """The corridor scene and `n` motions from its start to random goals, carrying the target."""
+    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
+    rng = np.random.default_rng(seed)
+    goals = np.stack([rng.uniform(2.0, 7.6, n), rng.uniform(1.4, 2.6, n), rng.uniform(-np.pi, np.pi, n)], -1)
+    start = np.repeat(np.array([[0.8, 2.0, 0.0]]), n, 0)
+    objects = np.array([[o.pose for o in problem.spec.objects]])
+    tmpl = checks.Configs(np.zeros((n, 6)), np.repeat(objects, n, 0), np.full(n, 0),
+                          np.repeat([[0.55, 0.0, 0.0]], n, 0), np.full(n, -1))
+    return problem, start, goals, tmpl
+
+
 def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
     """The search's answer is the shortest valid path's (lazy rounds, then one exact sweep), so it cannot
     depend on the edges that other queries of its batch happened to check."""
-    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
-    rng = np.random.default_rng(0)
-    goals = np.stack([rng.uniform(2.0, 7.6, 12), rng.uniform(1.4, 2.6, 12), rng.uniform(-np.pi, np.pi, 12)], -1)
-    start = np.repeat(np.array([[0.8, 2.0, 0.0]]), len(goals), 0)
-    objects = np.array([[o.pose for o in problem.spec.objects]])
-    tmpl = checks.Configs(np.zeros((len(goals), 6)), np.repeat(objects, len(goals), 0), np.full(len(goals), 0),
-                          np.repeat([[0.55, 0.0, 0.0]], len(goals), 0), np.full(len(goals), -1))  # carrying the target
+    problem, start, goals, tmpl = carrying_queries(seed=0, n=12)
     together = problem.roadmap.plan(start, goals, tmpl)
     for i in range(len(goals)):
         alone = problem.roadmap.plan(start[i:i + 1], goals[i:i + 1], checks.Configs(*(a[i:i + 1] for a in tmpl)))
@@ -285,13 +291,7 @@ def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
 def test_the_sweep_after_the_lazy_rounds_gives_the_lazy_searchs_answers(monkeypatch):
     """Checking every remaining edge at once (from the first round here) and lazy rounds alone agree on
     every verdict and cost, blocked goals included."""
-    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
-    rng = np.random.default_rng(1)
-    goals = np.stack([rng.uniform(2.0, 7.6, 16), rng.uniform(1.4, 2.6, 16), rng.uniform(-np.pi, np.pi, 16)], -1)
-    start = np.repeat(np.array([[0.8, 2.0, 0.0]]), len(goals), 0)
-    objects = np.array([[o.pose for o in problem.spec.objects]])
-    tmpl = checks.Configs(np.zeros((len(goals), 6)), np.repeat(objects, len(goals), 0), np.full(len(goals), 0),
-                          np.repeat([[0.55, 0.0, 0.0]], len(goals), 0), np.full(len(goals), -1))
+    problem, start, goals, tmpl = carrying_queries(seed=1, n=16)
     answers = {}
     for rounds in (0, 10**6):
         monkeypatch.setattr(motion, "LAZY_ROUNDS", rounds)
