@@ -9,7 +9,8 @@ A search still open after `LAZY_ROUNDS` rounds checks every edge it has not chec
 and searches once more, exactly: so the verdict and cost are the shortest valid path's whatever the
 rounds or the batch (a cap that answered "infeasible" made a verdict depend on the batch), and a goal
 walled off by many blocked edges costs one sweep of the roadmap, not a round per edge.
-Shortest paths come from `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions
+Configurations whose footprints are apart from everything in the plane (`envs.broadphase`, exact) are
+clear without the engine; the engine checks the rest. Shortest paths come from `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions
 that the spec connects, the path passes through their connecting region. Cost = metres driven +
 `turn` metres per radian turned.
 """
@@ -22,6 +23,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from envs.broadphase import reach, separated, swept_apart
 from envs.checks import Configs
 from envs.scene import Scene
 
@@ -29,7 +31,7 @@ __all__ = ["Motion", "Roadmap", "estimate"]
 
 TURN = 0.2  # metres of cost per radian turned
 CHUNK = 1024  # configurations per checker call: bounds the batch shapes an engine compiles
-LAZY_ROUNDS = 50  # lazy rounds before a search checks all its remaining edges at once
+LAZY_ROUNDS = 20  # lazy rounds before a search checks all its remaining edges at once
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -59,11 +61,14 @@ class Motion:
 
 
 class Roadmap:
-    """The grid roadmap of `scene`, checked with `check` (a `envs.checks` checker)."""
+    """The grid roadmap of `scene`, checked with `check` (a `envs.checks` checker); `broadphase`: settle
+    configurations apart in the plane without it. `num_checks` counts configurations checked,
+    `num_engine_checks` those the engine saw."""
 
     def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
-                 connect: int = 6, turn: float = TURN):
+                 connect: int = 6, turn: float = TURN, broadphase: bool = True):
         self.scene, self.check, self.turn, self.connect = scene, check, turn, connect
+        self.broadphase = broadphase
         self.resolution = resolution
         spec = scene.spec
         (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
@@ -73,7 +78,7 @@ class Roadmap:
         gx, gy, gk = np.meshgrid(np.arange(len(xs)), np.arange(len(ys)), np.arange(n_yaw), indexing="ij")
         grid = np.stack([gx.ravel(), gy.ravel(), gk.ravel()], -1)
         poses = np.stack([xs[grid[:, 0]], ys[grid[:, 1]], yaws[grid[:, 2]]], -1)
-        self.num_checks = 0
+        self.num_checks = self.num_engine_checks = 0
         ok = self._clear(poses[:, None])
         index = -np.ones((len(xs), len(ys), n_yaw), np.int64)
         keep = np.flatnonzero(ok)
@@ -112,24 +117,48 @@ class Roadmap:
 
     def _clear(self, poses: np.ndarray, template: Configs | None = None, rows: np.ndarray | None = None) -> np.ndarray:
         """Whether every pose of `poses [K, M, 3]` is collision-free: the bare base with every object parked
-        (static), or with `template` row `rows[k]`'s objects, gripper and carried object."""
+        (static), or with `template` row `rows[k]`'s objects, gripper and carried object. A segment whose
+        swept disk is apart from everything is clear at once; the others go coarse to fine (the middle
+        pose, the quarter points, the rest) and stop at their first collision: the verdict is every
+        pose's, the work less."""
         k, m = poses.shape[:2]
-        flat = poses.reshape(-1, 3)
+        clear = np.ones(k, bool)
+        todo = np.ones(k, bool)
+        if self.broadphase:
+            c = self._configs(poses[:, 0], template, rows)
+            centre = (poses[:, 0, :2] + poses[:, -1, :2]) / 2
+            radius = np.linalg.norm(poses[..., :2] - centre[:, None], axis=-1).max(-1) + reach(self.scene, c)
+            todo = ~swept_apart(self.scene, centre, radius, c)
+        for stage in _stages(m):
+            alive = np.flatnonzero(clear & todo)
+            if not len(alive):
+                break
+            ok = self._poses(self._configs(poses[alive][:, stage].reshape(-1, 3), template,
+                                           None if rows is None else np.repeat(rows[alive], len(stage))))
+            clear[alive] = ok.reshape(len(alive), len(stage)).all(-1)
+        return clear
+
+    def _configs(self, flat: np.ndarray, template: Configs | None, r: np.ndarray | None) -> Configs:
+        """Configurations of base poses `flat [P, 3]`: the bare base among parked objects, or template row `r[p]`."""
         if template is None:
             n = self.scene.num_objects
             robot = np.concatenate([flat, np.zeros((len(flat), 3))], -1)
-            objects = np.zeros((len(flat), n, 3))
-            c = Configs(robot, objects, np.full(len(flat), -1), np.zeros((len(flat), 3)), np.full(len(flat), -1))
-            c = _park_all(c, self.scene)
-        else:
-            r = np.repeat(rows, m)
-            c = Configs(np.concatenate([flat, template.robot[r, 3:]], -1), template.objects[r], template.held[r],
-                        template.carry[r], template.touch[r])
-        self.num_checks += len(flat)
-        ok = np.empty(len(flat), bool)
-        for a in range(0, len(flat), CHUNK):
-            ok[a:a + CHUNK] = self.check(Configs(*(f[a:a + CHUNK] for f in c)))
-        return ok.reshape(k, m).all(-1)
+            c = Configs(robot, np.zeros((len(flat), n, 3)), np.full(len(flat), -1), np.zeros((len(flat), 3)),
+                        np.full(len(flat), -1))
+            return _park_all(c, self.scene)
+        return Configs(np.concatenate([flat, template.robot[r, 3:]], -1), template.objects[r], template.held[r],
+                       template.carry[r], template.touch[r])
+
+    def _poses(self, c: Configs) -> np.ndarray:
+        """Verdicts of configurations `c`: the planar separation test, then the engine on the rest."""
+        self.num_checks += len(c.robot)
+        ok = separated(self.scene, c) if self.broadphase else np.zeros(len(c.robot), bool)
+        rest = np.flatnonzero(~ok)
+        self.num_engine_checks += len(rest)
+        for a in range(0, len(rest), CHUNK):
+            part = rest[a:a + CHUNK]
+            ok[part] = self.check(Configs(*(f[part] for f in c)))
+        return ok
 
     def _via(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
         """Roadmap nodes of the connecting region between the regions of `start` and `goal`, if any."""
@@ -237,6 +266,14 @@ class Roadmap:
         if len(nodes) < 2:
             return np.zeros(0, np.int64)
         return np.asarray(self.edge_ids[nodes[:-1], nodes[1:]]).ravel().astype(np.int64) - 1
+
+
+def _stages(m: int) -> list[list[int]]:
+    """Pose indices of an `m`-pose segment in checking order: the middle, the quarter points, the rest."""
+    first = [m // 2]
+    second = sorted({m // 4, (3 * m) // 4} - set(first))
+    rest = [i for i in range(m) if i not in first and i not in second]
+    return [s for s in (first, second, rest) if s]
 
 
 def _chain(pred: np.ndarray, end: int) -> list[int]:

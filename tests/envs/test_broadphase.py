@@ -1,0 +1,78 @@
+"""The planar separation test that settles configurations before the engine: footprints where MuJoCo
+puts the geoms, never "clear" where the engine finds a collision, and the same motions with it or without."""
+import mujoco
+import numpy as np
+import pytest
+
+from envs import broadphase, checks, gtamp, scene, spec
+
+from test_world import carrying_queries
+
+
+def crowded_spec() -> spec.Spec:
+    """A 4 x 3 floor with a turned wall and five boxes of different sizes, two of them turned."""
+    return spec.parse({
+        "workspace": {"lo": [0, 0], "hi": [4, 3]},
+        "regions": {"east": {"lo": [3, 0], "hi": [4, 3]}},
+        "robot": {"start": [0.5, 0.5, 0.0]},
+        "walls": [{"center": [2.0, 1.5], "size": [0.1, 1.2, 0.5], "yaw": 0.6}],
+        "objects": [{"name": f"b{i}", "size": [0.2 + 0.1 * i, 0.3, 0.2 + 0.1 * i], "pose": [0.8 * i + 0.4, 2.4, 0.4 * i]}
+                    for i in range(5)],
+        "task": [{"region": "east", "objects": ["b0"]}],
+    })
+
+
+def random_configs(s: spec.Spec, b: int, seed: int) -> checks.Configs:
+    rng = np.random.default_rng(seed)
+    n = len(s.objects)
+    (x0, y0), (x1, y1) = s.workspace.lo, s.workspace.hi
+    robot = np.column_stack([rng.uniform(x0, x1, b), rng.uniform(y0, y1, b), rng.uniform(-np.pi, np.pi, b),
+                             rng.uniform(-np.pi, np.pi, b), rng.uniform(0, 0.5, b), rng.uniform(0, 0.4, b)])
+    objects = np.stack([rng.uniform(x0, x1, (b, n)), rng.uniform(y0, y1, (b, n)), rng.uniform(-np.pi, np.pi, (b, n))], -1)
+    carry = np.column_stack([rng.uniform(0.3, 0.7, b), rng.uniform(-0.2, 0.2, b), rng.uniform(-1, 1, b)])
+    return checks.configs(robot, objects, rng.integers(-1, n, b), carry, rng.integers(-1, n, b))
+
+
+def test_the_footprints_are_where_mujoco_puts_the_robot_geoms():
+    sc = scene.build(crowded_spec())
+    c = random_configs(sc.spec, 50, seed=0)
+    centres, yaws, halves, present = broadphase.footprints(sc, c)
+    layout = checks._Layout(sc)
+    half, pos, quat = layout.carry(c)
+    m, qpos = scene.free_carry(mujoco.MjModel.from_xml_string(sc.xml)), layout.qpos(c)
+    d = mujoco.MjData(m)
+    for i in range(len(c.robot)):
+        m.geom_pos[sc.carry_geom], m.geom_quat[sc.carry_geom] = pos[i], quat[i]
+        d.qpos[:] = qpos[i]
+        mujoco.mj_kinematics(m, d)
+        for k, g in enumerate(sc.robot_geoms):
+            if not present[i, k]:
+                continue
+            np.testing.assert_allclose(centres[i, k], d.geom_xpos[g][:2], atol=1e-9)
+            x_axis = d.geom_xmat[g].reshape(3, 3)[:2, 0]
+            np.testing.assert_allclose(x_axis, [np.cos(yaws[i, k]), np.sin(yaws[i, k])], atol=1e-9)
+            np.testing.assert_allclose(halves[i, k], m.geom_size[g][:2] if k < 2 else half[i, :2], atol=1e-12)
+    assert present[:, 2].tolist() == (c.held >= 0).tolist()
+
+
+@pytest.mark.parametrize("make", [crowded_spec, lambda: spec.load("configs/problems/two_rooms.toml")])
+def test_a_configuration_apart_in_the_plane_is_one_the_engine_finds_clear(make):
+    s = make()
+    sc = scene.build(s)
+    c = random_configs(s, 4000, seed=1)
+    apart = broadphase.separated(sc, c)
+    clear = checks.checker(sc, "mujoco")(c)
+    assert not (apart & ~clear).any()
+    assert 0.05 < clear.mean() < 0.95  # both verdicts occur
+    assert apart.sum() > 0.5 * clear.sum()  # and most clear ones need no engine
+
+
+def test_motions_are_the_same_with_the_broad_phase_and_without():
+    problem, start, goals, tmpl = carrying_queries(seed=2, n=12)
+    bare = gtamp.GTAMP(problem.spec, engine="mujoco", roadmap={"broadphase": False})
+    fast, slow = problem.roadmap.plan(start, goals, tmpl), bare.roadmap.plan(start, goals, tmpl)
+    np.testing.assert_array_equal(fast.feasible, slow.feasible)
+    assert 0 < fast.feasible.sum() < len(goals)
+    np.testing.assert_allclose(fast.length[fast.feasible], slow.length[slow.feasible], rtol=1e-9)
+    assert fast.checks < slow.checks  # whole segments settled at once
+    assert problem.roadmap.num_engine_checks < 0.5 * bare.roadmap.num_engine_checks
