@@ -67,6 +67,23 @@ def test_a_configuration_apart_in_the_plane_is_one_the_engine_finds_clear(make):
     assert apart.sum() > 0.5 * clear.sum()  # and most clear ones need no engine
 
 
+def test_a_segment_whose_swept_disk_is_apart_is_clear_at_every_pose():
+    s = crowded_spec()
+    sc = scene.build(s)
+    c = random_configs(s, 2000, seed=2)
+    rng = np.random.default_rng(3)
+    ends = c.robot[:, :3] + np.column_stack([rng.uniform(-0.3, 0.3, (len(c.robot), 2)), rng.uniform(-1, 1, len(c.robot))])
+    t = np.linspace(0, 1, 7)[:, None, None]
+    poses = c.robot[None, :, :3] + t * (ends - c.robot[:, :3])[None]  # [7, B, 3]
+    centre = (poses[0, :, :2] + poses[-1, :, :2]) / 2
+    radius = np.linalg.norm(poses[..., :2] - centre, axis=-1).max(0) + broadphase.reach(sc, c)
+    apart = broadphase.swept_apart(sc, centre, radius, c)
+    check = checks.checker(sc, "mujoco")
+    clear = np.stack([check(c._replace(robot=np.concatenate([p, c.robot[:, 3:]], -1))) for p in poses]).all(0)
+    assert not (apart & ~clear).any()
+    assert apart.sum() >= 30 and (clear & ~apart).any()  # some settled at once, some left to the poses
+
+
 def test_motions_are_the_same_with_the_broad_phase_and_without():
     problem, start, goals, tmpl = carrying_queries(seed=2, n=12)
     bare = gtamp.GTAMP(problem.spec, engine="mujoco", roadmap={"broadphase": False})
