@@ -1,10 +1,11 @@
 """Robot-domain benchmark: VOOT against PW-UCT, RandDOOT and a uniform-sampling tree on packing and fetching.
 
     python -m experiments.bench_domains [--seeds 10] [--packing-budget 3000] [--fetching-budget 2000]
-        [--engine mujoco] [--jobs 2] [--resume]
+        [--engine mujoco] [--jobs 2] [--resume] [--domains packing fetching]
 
 Every method × domain × seed is one run in its own worker process; each finished run is appended to
-`OUT/runs.jsonl` at once (`--resume` re-runs only what is missing). Writes one PNG of best return vs
+`OUT/runs.jsonl` at once (`--resume` re-runs only what is missing; `--domains` runs only those, the
+table still shows every run in the file). Writes one PNG of best return vs
 simulations per domain (95% bands) and the `domains` section of `benchmarks/RESULTS.md`: best return,
 success rate, objects placed (packing) or obstacles remaining (fetching), and wall seconds per run.
 """
@@ -80,11 +81,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="benchmarks/domains")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=list(DOMAINS))
     args = parser.parse_args(argv)
     out = Path(args.out)
     budgets = {"packing": args.packing_budget, "fetching": args.fetching_budget}
     writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["domain"], r["method"], r["seed"]), args.resume)
-    jobs = [(d, args.engine, m, s, budgets[d]) for d in DOMAINS for m in METHODS for s in range(args.seeds)
+    jobs = [(d, args.engine, m, s, budgets[d]) for d in args.domains for m in METHODS for s in range(args.seeds)
             if (d, m, s) not in done]
     bench.run_all(one_run, jobs, args.jobs, writer, lambda row: f"{row['domain']} {row['method']} seed {row['seed']}: "
                   f"{row['best_return']:.2f} ({row['status']}) in {row['wall_s']:.1f} s")
