@@ -9,10 +9,10 @@ A search still open after `LAZY_ROUNDS` rounds checks every edge it has not chec
 and searches once more, exactly: so the verdict and cost are the shortest valid path's whatever the
 rounds or the batch (a cap that answered "infeasible" made a verdict depend on the batch), and a goal
 walled off by many blocked edges costs one sweep of the roadmap, not a round per edge.
-Configurations whose footprints are apart from everything in the plane (`envs.broadphase`, exact) are
-clear without the engine; the engine checks the rest. Shortest paths come from `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions
-that the spec connects, the path passes through their connecting region. Cost = metres driven +
-`turn` metres per radian turned.
+Configurations and whole segments apart from everything in the plane (`envs.broadphase`, exact) are
+clear without the engine; the engine checks the rest. Shortest paths come from
+`scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions that the spec connects,
+the path passes through their connecting region. Cost = metres driven + `turn` metres per radian turned.
 """
 from __future__ import annotations
 
