@@ -155,28 +155,39 @@ class GTAMP:
         return Transition(nxt, reward.astype(np.float32), feasible, goal)
 
     def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
-        """One skeleton operator on a group of rows: (next states, feasible, reward)."""
+        """One skeleton operator on a group of rows: (next states, feasible, reward). A k-place settles
+        every box's geometry and end configuration first and plans the motions of the rows still
+        feasible after that: the same verdicts, without planning motions for κ a later box rules out."""
         n = len(k)
-        ok, steps, before = np.ones(n, bool), [], s
+        ok, decided, before = np.ones(n, bool), [], s
+
+        def decide(kind, obj, s, d, ok):
+            decided.append((kind, obj, s, d))
+            return self._decide(s, d, ok)
+
         if op.kind == "kplace":
             for j, o in enumerate(op.objects):
                 obj = np.full(n, o)
                 s = self.arrive(s, obj)
-                pk = np.tile(self.pick_kappa, (n, 1))
-                s, ok, placed, length = self._apply(s, lambda s: operators.pick(self.spec, s, obj, pk), ok)
-                steps.append(("pick", obj, placed, length))
-                s, ok, placed, length = self._apply(
-                    s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, 3 * j:3 * j + 3]), ok)
-                steps.append(("place", obj, placed, length))
+                s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (n, 1))), ok)
+                place = operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, 3 * j:3 * j + 3])
+                s, ok = decide("place", obj, s, place, ok)
         else:
             obj = self.resolve(op, s)
             if op.kind == "pick":
                 s = self.arrive(s, obj)
-                s, ok, placed, length = self._apply(s, lambda s: operators.pick(self.spec, s, obj, k[:, :6]), ok & (obj >= 0))
+                s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, k[:, :6]), ok & (obj >= 0))
             else:
-                s, ok, placed, length = self._apply(
-                    s, lambda s: operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3]), ok & (obj >= 0))
-            steps.append((op.kind, obj, placed, length))
+                place = operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3])
+                s, ok = decide("place", obj, s, place, ok & (obj >= 0))
+        lengths = []
+        for _, _, start, d in decided:
+            moved, length = self._move(start, d, ok)
+            ok &= moved
+            lengths.append(length)
+        steps = [(kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
+                 for (kind, obj, _, d), length in zip(decided, lengths)]
+        s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before)))
         return self.after(op, before, s, ok), ok, self.score(steps, before, s)
 
     def arrive(self, s: World, obj: np.ndarray) -> World:
@@ -213,9 +224,9 @@ class GTAMP:
         """Whether `region` is the key region of each object of `obj [B]`."""
         return self.key_region[obj] == region
 
-    def _apply(self, s: World, operator, alive: np.ndarray) -> tuple[World, np.ndarray, np.ndarray, np.ndarray]:
-        """Run one operator on the rows still `alive`: geometry, the end configuration, then the motion."""
-        d = operator(s)
+    def _decide(self, s: World, d: operators.Decided, alive: np.ndarray) -> tuple[World, np.ndarray]:
+        """An operator's geometry and end configuration on the rows still `alive` (its motion comes
+        later, `_move`): (the state it leaves, feasible so far)."""
         ok = alive & d.ok
         rows = np.flatnonzero(ok)
         if len(rows):
@@ -225,10 +236,17 @@ class GTAMP:
             rest = checks.Configs(d.config.robot[rows], d.after.objects[rows], np.full(len(rows), -1),
                                   np.zeros((len(rows), 3)), np.full(len(rows), -1))
             ok[rows] = self.check.settle(rest, d.settle[rows], self.settle) <= self.settle_tol
-        rows = np.flatnonzero(ok)
-        length = np.zeros(len(ok))
+        after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
+        return after, ok
+
+    def _move(self, s: World, d: operators.Decided, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The base motion from `s` to the decision's goal pose on the rows `alive`: (feasible, length) `[B]`."""
+        rows = np.flatnonzero(alive)
+        ok = np.zeros(len(alive), bool)
+        length = np.zeros(len(alive))
         if len(rows):
             if self.estimate_motion:
+                ok[rows] = True
                 length[rows] = motion.estimate(s.robot[rows], d.goal_base[rows])
             else:
                 m = self.roadmap.plan(s.robot[rows], d.goal_base[rows], checks.Configs(*(a[rows] for a in d.motion)))
@@ -237,8 +255,7 @@ class GTAMP:
                 length[rows] = np.where(m.feasible, m.length, 0.0)
                 if self.trace is not None:
                     self.trace.extend(m.paths[i] for i in range(len(rows)) if m.feasible[i])
-        after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
-        return after, ok, np.where(ok, d.placed, 0), length
+        return ok, length
 
     def replay(self, plan: Sequence[np.ndarray]) -> list[Transition]:
         """The transitions of `plan` (κ per depth) from the start, one per step, up to its first infeasible κ."""

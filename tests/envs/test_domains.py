@@ -62,6 +62,36 @@ def test_a_bad_second_placement_is_infeasible(two_boxes, second, why):
     assert not out.feasible[0] and out.reward[0] == -2.0, why
 
 
+def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geometry_leaves():
+    three = Packing(num_big=0, num_small=3, per_node=3)
+    ones = Packing(num_big=0, num_small=3, per_node=1)
+    rng = np.random.default_rng(0)
+    lo, hi = (np.asarray(a) for a in (three.space(0).lo, three.space(0).hi))
+    kappa = rng.uniform(lo, hi, (300, 9)).astype(np.float32)
+    kappa[:3] = [[6.3, 3.0, PI, 6.3, 2.4, PI, 6.3, 1.8, PI]] * 3
+    kappa[1, 6:] = [6.5, 3.3, PI]  # the last box half outside the room
+    kappa[2, 3:6] = [6.35, 3.05, PI]  # the second box onto the first
+    out = three.step_batch(jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state())),
+                           np.zeros(len(kappa), np.int64), kappa)
+    s, feasible, total = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(ones.init_state())), np.ones(len(kappa), bool), 0.0
+    for j in range(3):
+        step = ones.step_batch(s, np.full(len(kappa), j), kappa[:, 3 * j:3 * j + 3])
+        feasible &= step.feasible
+        total = total + np.where(step.feasible, step.reward, 0.0)
+        s = step.state
+    np.testing.assert_array_equal(out.feasible, feasible)
+    assert feasible[0] and not feasible[1:3].any() and 0 < feasible.sum() < len(kappa) - 10
+    np.testing.assert_allclose(out.reward[feasible], total[feasible], rtol=1e-5)
+    assert (out.reward[~feasible] == -2.0).all()
+
+    planned = []
+    plan = three.roadmap.plan
+    three.roadmap.plan = lambda start, goal, template: planned.append(len(start)) or plan(start, goal, template)
+    three.step_batch(batch(three.init_state()), np.array([0]), kappa[1:2])
+    three.step_batch(batch(three.init_state()), np.array([0]), kappa[:1])
+    assert planned == [1] * 6  # none for the κ whose last box is out, six motions for the good one
+
+
 def test_a_tiny_packing_is_solved_by_voot():
     p = Packing(num_big=1, num_small=2, per_node=3)
     res = voot.search(p, 150, seed=0, batch=8)
