@@ -50,6 +50,17 @@ def _segment(a: np.ndarray, b: np.ndarray, points: int) -> np.ndarray:
     return a[..., None, :] + t * d[..., None, :]
 
 
+def _segments(a: np.ndarray, b: np.ndarray, resolution: float) -> np.ndarray:
+    """Poses `[K, M, 3]` from `a [K, 3]` to `b [K, 3]`, each segment at most `resolution` apart (metres,
+    radians counted as metres) at its own count, padded with its end pose: a segment's poses, and so
+    its verdict, do not depend on the other segments of its batch."""
+    count = np.maximum(2, np.ceil(estimate(a, b, 1.0) / resolution).astype(np.int64) + 1)
+    m = int(count.max(initial=2))
+    t = np.minimum(np.arange(m)[None] / (count[:, None] - 1), 1.0)[..., None]  # [K, M, 1]
+    d = np.concatenate([b[..., :2] - a[..., :2], _wrap(b[..., 2:] - a[..., 2:])], -1)
+    return a[:, None] + t * d[:, None]
+
+
 @dataclasses.dataclass
 class Motion:
     """Answers of a batch of queries."""
@@ -178,8 +189,7 @@ class Roadmap:
         b = len(start)
         before = self.num_checks
         feasible, length, paths = np.zeros(b, bool), np.full(b, np.inf), [np.zeros((0, 3)) for _ in range(b)]
-        pts = lambda a, z: max(2, math.ceil(np.max(estimate(a, z, 1.0), initial=0) / self.resolution) + 1)
-        direct = self._clear(_segment(start, goal, pts(start, goal)), template, np.arange(b))
+        direct = self._clear(_segments(start, goal, self.resolution), template, np.arange(b))
         vias = [self._via(start[q], goal[q]) for q in range(b)]
         for q in range(b):
             if direct[q] and vias[q] is None:
@@ -201,8 +211,8 @@ class Roadmap:
         ends = np.concatenate([start[q0][None], goal[group]])
         near = np.argsort(estimate(ends[:, None], self.nodes[None], self.turn), axis=1)[:, :self.connect]  # [1 + g, c]
         seg_a, seg_b = np.repeat(ends, self.connect, axis=0), self.nodes[near.ravel()]
-        points = max(2, math.ceil(np.max(estimate(seg_a, seg_b, 1.0), initial=0) / self.resolution) + 1)
-        joined = self._clear(_segment(seg_a, seg_b, points), template, np.full(len(seg_a), q0)).reshape(1 + g, self.connect)
+        joined = self._clear(_segments(seg_a, seg_b, self.resolution), template,
+                             np.full(len(seg_a), q0)).reshape(1 + g, self.connect)
         cost = estimate(seg_a, seg_b, self.turn).reshape(1 + g, self.connect)
         if not joined[0].any():
             return

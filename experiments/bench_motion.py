@@ -1,6 +1,6 @@
 """Motion benchmark: what the planar broad phase buys a packing search, on both engines.
 
-    python -m experiments.bench_motion [--budget 400] [--mjx-budget 100] [--seed 4]
+    python -m experiments.bench_motion [--budget 400] [--mjx-budget 400] [--seed 4]
 
 The same VOOT search on packing (batch 8, default settings) runs with the roadmap's broad phase and
 without it (`Roadmap(broadphase=False)`: every configuration goes to the engine), side by side in one
@@ -62,7 +62,7 @@ def summarise(rows: list[dict], command: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=int, default=400)
-    parser.add_argument("--mjx-budget", type=int, default=100)
+    parser.add_argument("--mjx-budget", type=int, default=400)
     parser.add_argument("--seed", type=int, default=4)
     parser.add_argument("--out", default="benchmarks/motion")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")

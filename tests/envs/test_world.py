@@ -288,6 +288,21 @@ def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
             assert alone.length[0] == pytest.approx(together.length[i], rel=1e-6)
 
 
+def test_a_segments_poses_do_not_depend_on_the_other_segments_of_its_batch():
+    """A short segment checked beside a long one is checked at the same poses as alone, so a query's
+    direct path and its connections to the roadmap get one verdict whatever else is planned with it."""
+    a = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    b = np.array([[1.3, 1.1, 0.5], [5.0, 3.0, -2.0]])
+    alone, both = motion._segments(a[:1], b[:1], 0.05), motion._segments(a, b, 0.05)
+    m = alone.shape[1]
+    assert both.shape[1] > m
+    np.testing.assert_allclose(both[0, :m], alone[0])
+    np.testing.assert_allclose(both[0, m:], np.broadcast_to(b[0], both[0, m:].shape))
+    for poses in both:
+        step = np.diff(poses, axis=0)
+        assert (np.linalg.norm(step[:, :2], axis=-1) + np.abs(step[:, 2]) <= 0.05 + 1e-12).all()
+
+
 def test_the_sweep_after_the_lazy_rounds_gives_the_lazy_searchs_answers(monkeypatch):
     """Checking every remaining edge at once (from the first round here) and lazy rounds alone agree on
     every verdict and cost, blocked goals included."""
