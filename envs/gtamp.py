@@ -5,11 +5,13 @@ order). `step` is pure JAX on the outside — planners `jit(vmap(step))` it like
 the whole batch to the host through one `jax.pure_callback`, where the operators' geometry runs in NumPy,
 the collision verdicts come from the chosen engine ("mujoco" or "mjx") and base motions from the lazy
 roadmap. Rewards: `placed` per object newly in its key region, minus `length` per metre of motion
-(`envs.motion` cost); an infeasible κ scores `infeasible` and ends the branch.
+(`envs.motion` cost); an infeasible κ scores `infeasible` and ends the branch. `screen` runs the same
+geometry and end configurations without the motions, for searches that screen candidates first.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Sequence
 
 import jax
@@ -119,21 +121,50 @@ class GTAMP:
         out_shape = Transition(jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.asarray(a).dtype), state),
                                jax.ShapeDtypeStruct((), jnp.float32), jax.ShapeDtypeStruct((), jnp.bool_),
                                jax.ShapeDtypeStruct((), jnp.bool_))
-        return jax.pure_callback(self._host, out_shape, state, depth, kappa, vmap_method="broadcast_all")
+        return jax.pure_callback(functools.partial(self._host, self.step_batch), out_shape, state, depth, kappa,
+                                 vmap_method="broadcast_all")
 
-    def _host(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> Transition:
+    def parts(self, depth: int) -> int:
+        """How many parts the operator's κ has for `screen`: one per box of a k-place, else one."""
+        op = self.skeleton[depth]
+        return len(op.objects) if op.kind == "kplace" else 1
+
+    def screen(self, state: World, depth: jax.Array, kappa: jax.Array) -> jax.Array:
+        """How many of the operator's κ parts (`parts`), in order, pass their geometry and end
+        configurations before any motion is planned — the reference's feasibility check: `step` can
+        only find κ feasible when all of them pass, at a fraction of its cost, so searches may try
+        several κ before committing one (`VOOTConfig.attempts`). Pure JAX on the outside, like `step`."""
+        return jax.pure_callback(functools.partial(self._host, self.screen_batch), jax.ShapeDtypeStruct((), jnp.int32),
+                                 state, depth, kappa, vmap_method="broadcast_all")
+
+    def _host(self, batch_fn, state: World, depth: np.ndarray, kappa: np.ndarray):
         batched = np.ndim(depth) == 1
         if not batched:
             state, depth, kappa = jax.tree.map(lambda a: np.asarray(a)[None], (state, depth, kappa))
-        out = self.step_batch(World(*map(np.asarray, state)), np.asarray(depth), np.asarray(kappa))
+        out = batch_fn(World(*map(np.asarray, state)), np.asarray(depth), np.asarray(kappa))
         if not batched:
             out = jax.tree.map(lambda a: a[0], out)
         return out
 
+    @staticmethod
+    def _work(state: World) -> World:
+        """A batch of states on the host, floats in double precision for the geometry."""
+        return World(*(np.array(a, dtype=np.float64 if np.issubdtype(np.asarray(a).dtype, np.floating) else None) for a in state))
+
+    def screen_batch(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+        """`screen` for a batch on the host: `[B]` int32."""
+        work = self._work(state)
+        passed = np.zeros(len(depth), np.int32)
+        for t in np.unique(depth):
+            rows = np.flatnonzero(depth == t)
+            s = World(*(a[rows] for a in work))
+            passed[rows] = self._decide_all(self.skeleton[int(t)], s, np.asarray(kappa[rows], np.float64))[3]
+        return passed
+
     def step_batch(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> Transition:
         """`step` for a batch on the host: `state` leaves `[B, ...]`, `depth [B]`, `kappa [B, kappa_dim]`."""
         b = len(depth)
-        work = World(*(np.array(a, dtype=np.float64 if np.issubdtype(np.asarray(a).dtype, np.floating) else None) for a in state))
+        work = self._work(state)
         reward = np.zeros(b)
         feasible = np.ones(b, bool)
         nxt = World(*(a.copy() for a in work))
@@ -158,8 +189,24 @@ class GTAMP:
         """One skeleton operator on a group of rows: (next states, feasible, reward). A k-place settles
         every box's geometry and end configuration first and plans the motions of the rows still
         feasible after that: the same verdicts, without planning motions for κ a later box rules out."""
+        before = s
+        decided, s, ok, _ = self._decide_all(op, s, k)
+        lengths = []
+        for _, _, start, d in decided:
+            moved, length = self._move(start, d, ok)
+            ok &= moved
+            lengths.append(length)
+        steps = [(kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
+                 for (kind, obj, _, d), length in zip(decided, lengths)]
+        s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before)))
+        return self.after(op, before, s, ok), ok, self.score(steps, before, s)
+
+    def _decide_all(self, op: Operator, s: World, k: np.ndarray) -> tuple[list, World, np.ndarray, np.ndarray]:
+        """Every step of `op` decided (geometry, end configurations, settling), no motion yet: the
+        steps `(kind, object, start state, decision)`, the state they leave, the rows feasible so far
+        and how many of the κ's parts passed in order."""
         n = len(k)
-        ok, decided, before = np.ones(n, bool), [], s
+        ok, decided, passed = np.ones(n, bool), [], np.zeros(n, np.int32)
 
         def decide(kind, obj, s, d, ok):
             decided.append((kind, obj, s, d))
@@ -172,6 +219,7 @@ class GTAMP:
                 s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (n, 1))), ok)
                 place = operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, 3 * j:3 * j + 3])
                 s, ok = decide("place", obj, s, place, ok)
+                passed += ok
         else:
             obj = self.resolve(op, s)
             if op.kind == "pick":
@@ -180,15 +228,8 @@ class GTAMP:
             else:
                 place = operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3])
                 s, ok = decide("place", obj, s, place, ok & (obj >= 0))
-        lengths = []
-        for _, _, start, d in decided:
-            moved, length = self._move(start, d, ok)
-            ok &= moved
-            lengths.append(length)
-        steps = [(kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
-                 for (kind, obj, _, d), length in zip(decided, lengths)]
-        s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before)))
-        return self.after(op, before, s, ok), ok, self.score(steps, before, s)
+            passed += ok
+        return decided, s, ok, passed
 
     def arrive(self, s: World, obj: np.ndarray) -> World:
         """The state in which object `obj[b]` is to be picked (a conveyor domain moves it into place)."""

@@ -14,6 +14,7 @@ from envs.synthetic import Synthetic
 from experiments import plots, results
 from experiments.config import ConfigError
 from gtamp_jax import sequence_search, voot
+from gtamp_jax.evaluate import evaluator
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,10 +192,23 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     spec = cfg.problem.domain == "spec"
     plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title, xlabel="simulations" + (" over all subproblems" if spec else ""),
                       ylabel="task objects packed" if spec else "best return so far")
+    counted = count_plots(rows, out, cfg.problem.title)
     print(spec_table(rows) if spec else summary_table(rows))
     print(f"results: {out / 'runs.jsonl'}")
-    print(f"plot: {out / 'best_return.png'}")
+    print("plot: " + ", ".join(str(p) for p in [out / "best_return.png", *counted]))
     return out
+
+
+def count_plots(rows: list[dict], out: Path, title: str, prefix: str = "") -> list[Path]:
+    """Objects placed / obstacles remaining vs simulations (95% bands), for rows that recorded them."""
+    written = []
+    for name in COUNTERS:
+        mine = [{**r, "history": r[f"{name}_curve"]} for r in rows if f"{name}_curve" in r]
+        if mine:
+            path = out / f"{prefix}{name}.png"
+            plots.best_so_far(mine, path, title=title, xlabel="simulations", ylabel=name.replace("_", " ") + " (best plan)")
+            written.append(path)
+    return written
 
 
 def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=None, trees: Path | None = None) -> dict:
@@ -212,7 +226,7 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
         "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
         "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
         "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
-        **_domain_counts(problem, res.best_plan),
+        **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at),
         "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
         "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
         "started_at": started, "versions": results.versions(),
@@ -250,6 +264,32 @@ def _domain_counts(problem, plan) -> dict:
         if hasattr(problem, "obstacles_remaining"):
             counts["obstacles_remaining"] = int(problem.obstacles_remaining(end)[0])
     return counts
+
+
+COUNTERS = {"objects_placed": "num_placed", "obstacles_remaining": "obstacles_remaining"}
+
+
+def count_curve(problem, res, at: list[int]) -> dict:
+    """Objects placed (packing) or obstacles remaining (fetching) at the end of the best plan after
+    each simulation count of `at`, as `{name}_curve`: one batched step over the distinct last edges
+    of the best paths from the states before them (an infeasible last edge leaves that state)."""
+    counters = {name: getattr(problem, fn) for name, fn in COUNTERS.items() if hasattr(problem, fn)}
+    if not counters or getattr(res, "best_ends", None) is None or not len(at):
+        return {}
+    ends = res.best_ends[np.asarray(at) - 1]
+    edges, inverse = np.unique(ends, return_inverse=True)
+    start = jax.tree.map(lambda a: np.asarray(a)[None], problem.init_state())
+    real = edges[edges >= 0]
+    tree = res.tree
+    if len(real):
+        before = jax.tree.map(lambda a: np.asarray(a)[tree.edge_node[real]], res.states)
+        step = evaluator(problem)(before, tree.node_depth[tree.edge_node[real]].astype(np.int32),
+                                  tree.edge_kappa[real].astype(np.float32))
+        after = jax.tree.map(lambda s, a: np.concatenate([s, np.asarray(a)]) if edges[0] < 0 else np.asarray(a),
+                             start, step.state)
+    else:
+        after = start
+    return {f"{name}_curve": np.asarray(count(after))[inverse].astype(int).tolist() for name, count in counters.items()}
 
 
 def summary_table(rows: list[dict]) -> str:

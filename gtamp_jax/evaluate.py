@@ -56,12 +56,15 @@ class Sharded:
         return self.split._cache_size() + self.whole._cache_size()
 
 
-def evaluator(problem: Problem, shard: bool = False):
-    """`jit(vmap(problem.step))`, kept per problem so that repeated searches compile once; with `shard`
-    and more than one JAX device, the batch is split over the devices (`Sharded`)."""
-    make = (lambda: Sharded(problem.step)) if shard and jax.device_count() > 1 else (lambda: jax.jit(jax.vmap(problem.step)))
+def evaluator(problem: Problem, shard: bool = False, method: str = "step"):
+    """`jit(vmap(problem.step))` (or of another method with `step`'s signature, such as `screen`), kept
+    per problem so that repeated searches compile once; with `shard` and more than one JAX device, the
+    batch is split over the devices (`Sharded`)."""
+    fn = getattr(problem, method)
+    split = shard and jax.device_count() > 1
+    make = (lambda: Sharded(fn)) if split else (lambda: jax.jit(jax.vmap(fn)))
     try:
-        key = (problem, shard and jax.device_count() > 1)
+        key = (problem, method, split)
         if key not in _EVALUATORS:
             _EVALUATORS[key] = make()
         return _EVALUATORS[key]

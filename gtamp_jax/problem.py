@@ -35,6 +35,11 @@ class Problem(Protocol):
     it are ignored). `init_state()`: the root state pytree. `step(state, depth, kappa)`: pure JAX,
     traceable with `depth` a traced int32 and `kappa` of shape `[kappa_dim]`, so planners can
     `vmap` it over a batch of leaves.
+
+    Optional, for searches that try several κ before committing one (`VOOTConfig.attempts`):
+    `screen(state, depth, kappa) -> int32[]`, pure like `step`, a cheap necessary condition of
+    feasibility — how many of the operator's `parts(depth)` equal slices of κ (default one) pass, in
+    order; `step` may only find κ feasible when all of them do.
     """
 
     horizon: int

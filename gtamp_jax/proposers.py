@@ -2,8 +2,9 @@
 
 Every proposer sees a node's own κ and their current Q values, on the unit cube of the node's
 operator (`gtamp_jax.problem.Padded`), and proposes one new κ per node for a batch of nodes in one
-jitted, vmapped call. Archives are padded to power-of-two widths and batches to power-of-two sizes,
-so a search compiles a handful of shapes, not one per node.
+jitted, vmapped call (or several candidates per node, `propose_many`, for a search that screens
+them). Archives are padded to power-of-two widths and batches to power-of-two sizes, so a search
+compiles a handful of shapes, not one per node.
 """
 from __future__ import annotations
 
@@ -30,8 +31,19 @@ class Proposer(Protocol):
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         """Unit-cube κ `[len(nodes), kappa_dim]` for `nodes` (a node may repeat), and compile seconds."""
 
+    def propose_many(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray,
+                     n: int) -> tuple[np.ndarray, float]:
+        """`n` candidates `[len(nodes), n, kappa_dim]` per node, of which one will become the node's
+        new κ (`added`); the first is what `propose` would give."""
+
     def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
         """The κ last proposed for `nodes` became `edges`."""
+
+
+def _repeated(proposer, key, tree, nodes, depth, n):
+    """`n` independent proposals per node: the proposer asked for every node `n` times."""
+    u, spent = proposer.propose(key, tree, np.repeat(nodes, n), np.repeat(depth, n))
+    return u.reshape(len(nodes), n, -1), spent
 
 
 @functools.partial(jax.jit, static_argnames=("omega", "form", "lam"))
@@ -71,6 +83,9 @@ class VOOProposer:
                          omega=self.omega, form=self.form, lam=self.lam)
         return np.asarray(u)[:m], spent
 
+    def propose_many(self, key, tree, nodes, depth, n):
+        return _repeated(self, key, tree, nodes, depth, n)
+
     def added(self, nodes, edges):
         pass
 
@@ -86,6 +101,9 @@ class UniformProposer:
     def propose(self, key, tree, nodes, depth):
         u, spent = timed(_uniform, key, (bucket(len(nodes)), tree.kappa_dim))
         return np.asarray(u)[: len(nodes)], spent
+
+    def propose_many(self, key, tree, nodes, depth, n):
+        return _repeated(self, key, tree, nodes, depth, n)
 
     def added(self, nodes, edges):
         pass
@@ -176,6 +194,22 @@ class PartitionProposer:
             seen[node] = rank[j] + 1
         self.asked = [(int(nodes[j]), int(slot[inverse[j], rank[j]])) for j in range(len(nodes))]
         return x[inverse, rank], spent
+
+    def propose_many(self, key, tree, nodes, depth, n):
+        """Randomised DOO: the asked cell's point, then `n − 1` more uniform points in the same cell
+        (DOO's cell centre is one point: it takes `n = 1` only)."""
+        k_ask, k_more = jax.random.split(key)
+        x, spent = self.propose(k_ask, tree, nodes, depth)
+        if n == 1:
+            return x[:, None], spent
+        if not self.randomized:
+            raise ValueError("DOO proposes one point per cell (its centre): attempts must be 1 with proposer 'doo'")
+        lo, hi = np.zeros((len(nodes), 1, x.shape[1])), np.ones((len(nodes), 1, x.shape[1]))
+        for j, (node, slot) in enumerate(self.asked):
+            if slot >= 0:
+                lo[j, 0], hi[j, 0] = self.trees[node]["lo"][slot], self.trees[node]["hi"][slot]
+        more = lo + np.asarray(jax.random.uniform(k_more, (len(nodes), n - 1, x.shape[1]))) * (hi - lo)
+        return np.concatenate([x[:, None], more], 1).astype(x.dtype), spent
 
     def added(self, nodes, edges):
         for (node, slot), edge in zip(self.asked, np.asarray(edges).tolist()):

@@ -333,7 +333,7 @@ def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, co
         best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best), history=history, status=status,
         num_simulations=done, num_evaluations=done,
         num_infeasible=int(sum(np.sum(~r.tree.edge_feasible[: r.tree.num_edges]) for r in runs)),
-        num_rollout_steps=0, root_switches=[], wall_s=time.perf_counter() - t0 - compile_s, compile_s=compile_s,
+        num_rollout_steps=0, num_screened=0, root_switches=[], wall_s=time.perf_counter() - t0 - compile_s, compile_s=compile_s,
         tree=t, states=run.states.used(t.num_nodes), skeleton=s, certificate=certificate,
         pruned=[{"skeleton": r.index, **r.pruned} for r in runs if r.pruned is not None],
         evaluations_per_skeleton=[r.evaluations for r in runs], evaluations=np.arange(1, budget + 1),

@@ -46,7 +46,10 @@ class VOOTConfig:
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
-    that many feasible κ (the reference's root switching). `shard`: split each batched evaluation over
+    that many feasible κ (the reference's root switching). `attempts`: candidates a node tries for each
+    new κ (the reference's feasibility checks): the first that passes the problem's `screen` (geometry
+    and end configurations, no motion) becomes the κ, or the first candidate when none does; one
+    simulation however many are screened, and `SearchResult.num_screened` counts them. `shard`: split each batched evaluation over
     the available JAX devices (no effect on one device; the same answers).
 
     Guides (seed §4–§5; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
@@ -70,6 +73,7 @@ class VOOTConfig:
     lam: float = 0.5
     virtual_loss: float = 1.0
     max_width: int = 64
+    attempts: int = 1
     max_depth: int = 0
     rollout: int = 0
     n_switch: int = 0
@@ -81,7 +85,7 @@ class VOOTConfig:
     q_model: str = ""
 
     def validate(self) -> None:
-        for name in ("batch", "max_width"):
+        for name in ("batch", "max_width", "attempts"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
@@ -104,6 +108,9 @@ class VOOTConfig:
             raise ValueError(f"VOOT: backup must be 'max' or 'mean', got {self.backup!r}")
         if self.proposer not in ("voo", "uniform", "doo", "randdoo"):
             raise ValueError(f"VOOT: proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {self.proposer!r}")
+        if self.attempts > 1 and self.proposer == "doo":
+            raise ValueError("VOOT: attempts must be 1 with proposer 'doo' (it proposes one point per cell, its "
+                             "centre); use 'randdoo' to screen several points of a cell")
         if self.form not in ("sampling", "optimistic"):
             raise ValueError(f"VOOT: form must be 'sampling' or 'optimistic', got {self.form!r}")
         if not 0.0 <= self.omega <= 1.0:
@@ -128,6 +135,7 @@ class SearchResult:
     num_evaluations: int  # transitions evaluated in the tree
     num_infeasible: int
     num_rollout_steps: int
+    num_screened: int  # candidate κ screened (`attempts` > 1), the one kept included
     root_switches: list[int]  # simulations after which the root moved down
     wall_s: float  # search seconds, compiles excluded
     compile_s: float
@@ -139,6 +147,7 @@ class SearchResult:
     evaluations_per_skeleton: list[int] = dataclasses.field(default_factory=list)
     evaluations: np.ndarray | None = None  # [simulations] evaluations spent after each simulation's batch
     first_goal: int | None = None  # simulations spent when a goal was first reached (None: never)
+    best_ends: np.ndarray | None = None  # [simulations] the best path's last edge after each simulation (−1: none)
 
     def save(self, path) -> None:
         """The tree, its node states and the plan as one `.npz`, for learning from search."""
@@ -158,12 +167,15 @@ class _Search:
         self.geometry: Padded = padded(problem)
         self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam)
         self.evaluate = evaluator(problem, shard=cfg.shard)
+        self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
+        parts = getattr(problem, "parts", lambda depth: 1)
+        self.parts = np.array([int(parts(t)) for t in range(self.horizon)], np.int64)
         self.tree = Tree(problem.kappa_dim)
         self.tree.add_root()
         self.states = StateTable(problem.init_state())
         self.key = jax.random.key(seed)
         self.compile_s = 0.0
-        self.num_infeasible = self.num_rollout_steps = 0
+        self.num_infeasible = self.num_rollout_steps = self.num_screened = 0
         self.reached_goal = False
 
     # -- selection --------------------------------------------------------------------------------
@@ -226,6 +238,59 @@ class _Search:
         return lanes
 
     # -- expansion ----------------------------------------------------------------------------------
+    def _propose(self, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """The unit-cube κ `[m, kd]` each of `nodes` adds: the proposer's (or, with probability 1 − p,
+        the guide's); with `attempts` > 1 the first of that many candidates that passes
+        `problem.screen` (`_screened`)."""
+        t, cfg, a = self.tree, self.cfg, self.cfg.attempts
+        m = len(nodes)
+        self.key, k_ask = jax.random.split(self.key)
+        if a == 1:
+            u, spent = self.proposer.propose(k_ask, t, nodes, depth)
+        else:
+            u, spent = self.proposer.propose_many(k_ask, t, nodes, depth, a)
+            u = u.reshape(m * a, -1)
+        self.compile_s += spent
+        rows, rows_depth = np.repeat(nodes, a), np.repeat(depth, a)
+        if self.guide is not None and cfg.p < 1.0:
+            self.key, k_mix, k_guide = jax.random.split(self.key, 3)
+            guided = np.asarray(jax.random.uniform(k_mix, (m * a,))) >= cfg.p
+            if guided.any():
+                g = self.guide.propose(k_guide, self.states.gather(rows[guided]), rows_depth[guided])
+                u = u.copy()
+                u[guided] = np.asarray(g)[:, : u.shape[1]]
+        u = np.clip(u, 0.0, 1.0)
+        return u if a == 1 else self._screened(nodes, depth, u.reshape(m, a, -1))
+
+    def _screened(self, nodes: np.ndarray, depth: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """One κ `[m, kd]` per node from its candidates `cand [m, a, kd]`, part by part: the parts that
+        pass are kept, and the next part is the first candidate's that passes after them — so each part
+        of a multi-part operator (a k-place's boxes) gets its own `a` tries."""
+        m, a, kd = cand.shape
+        parts = self.parts[depth]
+        width = self.geometry.used[depth].sum(1) // parts
+        chosen, fixed = cand[:, 0].copy(), np.zeros(m, np.int64)
+        open_ = np.ones(m, bool)
+        for _ in range(int(parts.max())):
+            rows = np.flatnonzero(open_)
+            if not len(rows):
+                break
+            keep = np.arange(kd)[None, None] < (fixed[rows] * width[rows])[:, None, None]
+            trial = np.where(keep, chosen[rows, None], cand[rows]).reshape(len(rows) * a, kd)
+            size = bucket(len(trial))
+            at = np.repeat(depth[rows], a)
+            passed, spent = timed(self.screen, self.states.gather(pad(np.repeat(nodes[rows], a), size)),
+                                  pad(at, size).astype(np.int32), pad(self.geometry.from_unit(at, trial), size))
+            self.compile_s += spent
+            self.num_screened += len(trial)
+            passed = np.asarray(passed)[: len(trial)].reshape(len(rows), a)
+            best = np.argmax(passed, axis=1)  # the first of the most parts passed
+            got = passed[np.arange(len(rows)), best]
+            chosen[rows] = trial.reshape(len(rows), a, kd)[np.arange(len(rows)), best]
+            open_[rows] = (got > fixed[rows]) & (got < parts[rows])
+            fixed[rows] = got
+        return chosen
+
     def _expand(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One new κ at each of `nodes`, evaluated in one call; returns the edges and their children
         (`NO_CHILD` where infeasible or a goal)."""
@@ -233,17 +298,7 @@ class _Search:
         m = len(nodes)
         size = bucket(m)
         depth = t.node_depth[nodes]
-        self.key, k_ask = jax.random.split(self.key)
-        u, spent = self.proposer.propose(k_ask, t, nodes, depth)
-        self.compile_s += spent
-        if self.guide is not None and self.cfg.p < 1.0:
-            self.key, k_mix, k_guide = jax.random.split(self.key, 3)
-            guided = np.asarray(jax.random.uniform(k_mix, (m,))) >= self.cfg.p
-            if guided.any():
-                g = self.guide.propose(k_guide, self.states.gather(nodes[guided]), depth[guided])
-                u = u.copy()
-                u[guided] = np.asarray(g)[:, : u.shape[1]]
-        u = np.clip(u, 0.0, 1.0)
+        u = self._propose(nodes, depth)
         kappa = self.geometry.from_unit(depth, u)
         out, spent = timed(self.evaluate, self.states.gather(pad(nodes, size)),
                                      pad(depth, size).astype(np.int32), pad(kappa, size))
@@ -316,6 +371,7 @@ class _Search:
         t, cfg = self.tree, self.cfg
         history = np.full(budget, -np.inf)
         spent = np.zeros(budget, np.int64)
+        ends = np.full(budget, -1, np.int64)
         best_return, best_path = -np.inf, []
         root, prefix, switches = ROOT_INDEX, [], []
         done, first_goal = 0, None
@@ -327,6 +383,7 @@ class _Search:
                 if path and value > best_return:
                     best_return, best_path = value, prefix + path
                 history[done + i] = best_return
+                ends[done + i] = best_path[-1] if best_path else -1
             spent[done : done + k] = t.num_edges
             done += k
             if self.reached_goal and first_goal is None:
@@ -345,8 +402,9 @@ class _Search:
         return SearchResult(
             best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best_return), history=history,
             status=status, num_simulations=budget, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
-            num_rollout_steps=self.num_rollout_steps, root_switches=switches, wall_s=wall, compile_s=self.compile_s,
-            tree=t, states=self.states.used(t.num_nodes), evaluations=spent, first_goal=first_goal,
+            num_rollout_steps=self.num_rollout_steps, num_screened=self.num_screened,
+            root_switches=switches, wall_s=wall, compile_s=self.compile_s,
+            tree=t, states=self.states.used(t.num_nodes), evaluations=spent, first_goal=first_goal, best_ends=ends,
         )
 
 
@@ -361,6 +419,9 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ValueError(f"VOOT: budget must be an integer >= 1, got {budget!r}")
     check(problem)
+    if cfg.attempts > 1 and not callable(getattr(problem, "screen", None)):
+        raise ValueError(f"VOOT: attempts={cfg.attempts} needs problem.screen(state, depth, kappa) -> bool (a cheap "
+                         f"necessary condition of feasibility); {type(problem).__name__} has none, so use attempts=1")
     if cfg.sampler or cfg.q_model:
         from gtamp_jax.learning.guides import load_guides
 

@@ -10,7 +10,7 @@ from gtamp_jax import proposers, voot
 from gtamp_jax.problem import Transition, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
-from toy_problems import Ones, TwoStep, Walls
+from toy_problems import Corners, Ones, TwoStep, Walls
 
 
 def sequential(problem, budget, seed, cfg):
@@ -191,7 +191,9 @@ def test_saved_search_loads_back(tmp_path):
     "kwargs, match",
     [({"budget": 0}, "budget must be"), ({"batch": 0}, "batch must be"), ({"delta": 0.0}, "delta must be"),
      ({"proposer": "cma"}, "proposer must be"), ({"expansion": "all"}, "expansion must be"),
-     ({"rollout": -1}, "rollout must be")],
+     ({"rollout": -1}, "rollout must be"), ({"attempts": 0}, "attempts must be"),
+     ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
+     ({"attempts": 4}, "needs problem.screen")],
 )
 def test_bad_settings(kwargs, match):
     args = {"budget": 10, **kwargs}
@@ -253,3 +255,51 @@ def test_sharding_the_evaluator_over_two_devices_keeps_the_answers():
     assert proc.returncode == 0, proc.stderr
     kind, a, b, same_history, same_count = json.loads(proc.stdout.strip().splitlines()[-1])
     assert kind == "Sharded" and a == pytest.approx(b, abs=1e-4) and same_history and same_count
+
+
+@pytest.mark.parametrize("proposer", ["voo", "uniform", "randdoo"])
+def test_screening_tries_each_part_of_a_kappa_until_it_passes(proposer):
+    # A part passes with probability 0.09, a whole κ with 0.0081: unscreened, nearly every κ is a dead
+    # end; screened part by part with 100 tries each, a part fails all of them with probability 1e-4.
+    # Randomised DOO tries inside its chosen cell only, and some cells hold no feasible κ at all.
+    problem = Corners()
+    plain = voot.search(problem, 40, seed=0, proposer=proposer)
+    screened = voot.search(problem, 40, seed=0, proposer=proposer, attempts=100)
+    assert plain.num_infeasible > 30 and plain.num_screened == 0
+    assert screened.status == "goal" and screened.num_screened >= 100 * screened.num_evaluations
+    if proposer == "randdoo":
+        assert screened.num_infeasible < plain.num_infeasible / 3
+    else:
+        assert screened.num_infeasible == 0
+        assert np.all(screened.tree.edge_kappa[: screened.tree.num_edges] < problem.edge)
+
+
+def test_screening_one_part_at_a_time_beats_screening_the_whole_kappa():
+    # The same feasible set, declared as one part: 100 tries of the whole κ (1 − 0.0081)^100 ≈ 0.44 miss.
+    whole = dataclasses.replace(Corners(), parts_per_kappa=2)
+    one = voot.search(_OnePart(), 40, seed=0, proposer="uniform", attempts=100)
+    parts = voot.search(whole, 40, seed=0, proposer="uniform", attempts=100)
+    assert one.num_infeasible > 5 and parts.num_infeasible == 0
+
+
+@dataclasses.dataclass(frozen=True)
+class _OnePart(Corners):
+    def parts(self, depth):
+        return 1
+
+    def screen(self, state, depth, kappa):
+        return (super().screen(state, depth, kappa) == self.parts_per_kappa).astype(jnp.int32)
+
+
+class _Low:
+    """A guide that proposes 0.1 in every coordinate: inside every part's corner."""
+
+    def propose(self, key, states, depth):
+        return np.full((len(depth), 4), 0.1, np.float32)
+
+
+def test_screening_with_batches_and_a_guide_keeps_the_budget_and_screens_the_guides_kappa_too():
+    res = voot.search(Corners(horizon=3), 64, seed=1, batch=8, attempts=20, guide=_Low(), p=0.5)
+    assert res.num_simulations == 64 and len(res.history) == 64 and res.num_infeasible == 0
+    kappa = res.tree.edge_kappa[: res.tree.num_edges]
+    assert np.isclose(kappa, 0.1).all(-1).any()

@@ -88,3 +88,37 @@ class Ones:
 
     def step(self, state, depth, kappa):
         return Transition(state + 1, jnp.float32(1.0), jnp.bool_(True), depth + 1 >= self.horizon)
+
+
+@dataclasses.dataclass(frozen=True)
+class Corners:
+    """`parts` parts of two coordinates each; a part passes when both of its coordinates are below
+    `edge`, and a κ is feasible (earning 1, a goal at the horizon) when every part passes, in order.
+    `screen` counts the parts that pass in order — exact here, so screened κ are never infeasible."""
+
+    parts_per_kappa: int = 2
+    edge: float = 0.3
+    horizon: int = 2
+    discount: float = 1.0
+
+    @property
+    def kappa_dim(self):
+        return 2 * self.parts_per_kappa
+
+    def space(self, depth):
+        return Box([0.0] * self.kappa_dim, [1.0] * self.kappa_dim)
+
+    def init_state(self):
+        return jnp.zeros((), jnp.int32)
+
+    def parts(self, depth):
+        return self.parts_per_kappa
+
+    def screen(self, state, depth, kappa):
+        ok = jnp.all(kappa.reshape(self.parts_per_kappa, 2) < self.edge, axis=1)
+        return jnp.sum(jnp.cumprod(ok)).astype(jnp.int32)
+
+    def step(self, state, depth, kappa):
+        feasible = self.screen(state, depth, kappa) == self.parts_per_kappa
+        return Transition(state + 1, jnp.where(feasible, 1.0, -1.0).astype(jnp.float32), feasible,
+                          feasible & (depth + 1 >= self.horizon))

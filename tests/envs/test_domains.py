@@ -8,6 +8,7 @@ import pytest
 from envs import operators, spec
 from envs.fetching import FETCH_PICK, Fetching
 from envs.packing import ARRIVAL, PICK, Packing
+from experiments.planning import _domain_counts, count_curve, curve
 from gtamp_jax import voot
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,10 +93,51 @@ def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geomet
     assert planned == [1] * 6  # none for the κ whose last box is out, six motions for the good one
 
 
+def test_screen_counts_the_boxes_that_pass_in_order_and_never_passes_an_infeasible_kappa():
+    three = Packing(num_big=0, num_small=3, per_node=3)
+    rng = np.random.default_rng(1)
+    lo, hi = (np.asarray(a) for a in (three.space(0).lo, three.space(0).hi))
+    kappa = rng.uniform(lo, hi, (300, 9)).astype(np.float32)
+    kappa[:3] = [[6.3, 3.0, PI, 6.3, 2.4, PI, 6.3, 1.8, PI]] * 3
+    kappa[1, 6:] = [6.5, 3.3, PI]  # the last box half outside the room
+    kappa[2, 3:6] = [6.35, 3.05, PI]  # the second box onto the first
+    states = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state()))
+    depth = np.zeros(len(kappa), np.int64)
+    passed = three.screen_batch(states, depth, kappa)
+    out = three.step_batch(states, depth, kappa)
+    assert three.parts(0) == 3 and list(passed[:3]) == [3, 2, 1]
+    np.testing.assert_array_equal(passed == 3, out.feasible)  # three boxes in an empty room: no motion fails
+    assert 0 < out.feasible.sum() < len(kappa) - 10
+    jitted = np.asarray(jax.jit(jax.vmap(three.screen))(states, depth.astype(np.int32), kappa))
+    np.testing.assert_array_equal(jitted, passed)
+
+
+def test_screened_voot_places_more_boxes_than_unscreened_at_the_same_simulations():
+    p = Packing(num_big=1, num_small=5, per_node=3)
+    plain = voot.search(p, 24, seed=0, batch=8)
+    screened = voot.search(p, 24, seed=0, batch=8, attempts=50)
+    count = lambda res: int(p.num_placed(p.replay(res.best_plan)[-1].state)[0]) if res.best_plan else 0
+    assert screened.num_infeasible < plain.num_infeasible and count(screened) > count(plain)
+
+
 def test_a_tiny_packing_is_solved_by_voot():
     p = Packing(num_big=1, num_small=2, per_node=3)
     res = voot.search(p, 150, seed=0, batch=8)
     assert res.status == "goal" and len(res.best_plan) == 1
+
+
+def test_the_objects_placed_curve_follows_the_best_plan_and_ends_at_its_count():
+    p = Packing(num_big=1, num_small=5, per_node=3)
+    res = voot.search(p, 60, seed=0, batch=8)
+    at, _ = curve(res.history)
+    placed = count_curve(p, res, at)["objects_placed_curve"]
+    assert len(placed) == len(at) and placed[-1] == _domain_counts(p, res.best_plan)["objects_placed"] > 0
+    # each point is the replayed best plan's count at that simulation
+    for i in (0, len(at) // 2):
+        edge = int(res.best_ends[at[i] - 1])
+        path = res.tree.path_to(int(res.tree.edge_node[edge])) + [edge] if edge >= 0 else []
+        plan = [res.tree.edge_kappa[e] for e in path if res.tree.edge_feasible[e]]
+        assert placed[i] == _domain_counts(p, plan)["objects_placed"]
 
 
 @pytest.fixture(scope="module")
