@@ -1,13 +1,15 @@
 """Robot-domain benchmark: VOOT against PW-UCT, RandDOOT and a uniform-sampling tree on packing and fetching.
 
     python -m experiments.bench_domains [--seeds 10] [--packing-budget 3000] [--fetching-budget 2000]
-        [--engine mujoco] [--jobs 2] [--resume] [--domains packing fetching]
+        [--engine mujoco] [--jobs 2] [--resume] [--domains packing fetching] [--attempts 1]
 
 Every method × domain × seed is one run in its own worker process; each finished run is appended to
 `OUT/runs.jsonl` at once (`--resume` re-runs only what is missing; `--domains` runs only those, the
-table still shows every run in the file). Writes one PNG of best return vs
-simulations per domain (95% bands) and the `domains` section of `benchmarks/RESULTS.md`: best return,
+table still shows every run in the file). Writes PNGs of best return and of objects placed /
+obstacles remaining vs simulations per domain (95% bands) and the `domains` section of `benchmarks/RESULTS.md`: best return,
 success rate, objects placed (packing) or obstacles remaining (fetching), and wall seconds per run.
+`--attempts N` > 1 screens N candidates per new κ for every method (`VOOTConfig.attempts`, the
+reference's feasibility checks) and writes `OUT-screened/` and the `domains-screened` section instead.
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ import numpy as np
 
 from experiments import bench, plots, results
 from experiments.bench_blackbox import write_section
-from experiments.planning import ProblemConfig, _domain_counts, curve
+from experiments.planning import ProblemConfig, _domain_counts, count_curve, count_plots, curve
 
 DOMAINS = {"packing": ProblemConfig(domain="packing"),
            "fetching": ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml")}
@@ -32,19 +34,19 @@ METHODS = {"voot": {"proposer": "voo"},
 BATCH = 8
 
 
-def one_run(domain: str, engine: str, label: str, seed: int, budget: int) -> dict:
+def one_run(domain: str, engine: str, label: str, seed: int, budget: int, attempts: int = 1) -> dict:
     import dataclasses
 
     from gtamp_jax import voot
 
     problem = dataclasses.replace(DOMAINS[domain], engine=engine).make()
-    res = voot.search(problem, budget, seed=seed, batch=BATCH, **METHODS[label])
+    res = voot.search(problem, budget, seed=seed, batch=BATCH, attempts=attempts, **METHODS[label])
     at, hist = curve(res.history)
     return {"domain": domain, "engine": engine, "method": label, "seed": seed, "budget": budget,
             "best_return": res.best_return, "status": res.status, "plan_length": len(res.best_plan),
-            **_domain_counts(problem, res.best_plan), "curve_at": at, "history": hist,
+            **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at), "curve_at": at, "history": hist,
             "num_evaluations": res.num_evaluations, "num_infeasible": res.num_infeasible,
-            "wall_s": res.wall_s, "compile_s": res.compile_s}
+            "attempts": attempts, "num_screened": res.num_screened, "wall_s": res.wall_s, "compile_s": res.compile_s}
 
 
 def _cell(values) -> str:
@@ -52,9 +54,11 @@ def _cell(values) -> str:
     return f"{results.fmt(mean)} ± {results.fmt(half)}"
 
 
-def summarise(rows: list[dict], command: str) -> str:
+def summarise(rows: list[dict], command: str, attempts: int = 1) -> str:
+    screened = (f" Every new κ is the first of {attempts} candidates that passes the problem's screen "
+                "(geometry and end configurations, part by part), as the reference's feasibility checks." if attempts > 1 else "")
     out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           f"VOOT's driver with batch {BATCH} for every method; mean ± 95% CI over seeds. `voot`: VOO proposer "
+           f"VOOT's driver with batch {BATCH} for every method; mean ± 95% CI over seeds.{screened} `voot`: VOO proposer "
            "(ω = 0.3), reference re-evaluation widening; `pw-uct`: uniform proposals, |A| ≤ 0.5·N(s), UCB c = 0.1; "
            "`randdoot`: a randomised DOO tree per node; `uniform`: uniform proposals with VOOT's widening.", "",
            "| domain | method | runs | best return | success | placed / remaining | wall s per run |",
@@ -82,11 +86,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=list(DOMAINS))
+    parser.add_argument("--attempts", type=int, default=1, help="candidates screened per new κ (1: none)")
     args = parser.parse_args(argv)
-    out = Path(args.out)
+    if args.attempts < 1:
+        parser.error(f"--attempts must be >= 1, got {args.attempts}")
+    out = Path(args.out + ("-screened" if args.attempts > 1 else ""))
     budgets = {"packing": args.packing_budget, "fetching": args.fetching_budget}
     writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["domain"], r["method"], r["seed"]), args.resume)
-    jobs = [(d, args.engine, m, s, budgets[d]) for d in args.domains for m in METHODS for s in range(args.seeds)
+    jobs = [(d, args.engine, m, s, budgets[d], args.attempts) for d in args.domains for m in METHODS for s in range(args.seeds)
             if (d, m, s) not in done]
     bench.run_all(one_run, jobs, args.jobs, writer, lambda row: f"{row['domain']} {row['method']} seed {row['seed']}: "
                   f"{row['best_return']:.2f} ({row['status']}) in {row['wall_s']:.1f} s")
@@ -95,9 +102,13 @@ def main(argv: list[str] | None = None) -> int:
         mine = [r for r in rows if r["domain"] == domain]
         if mine:
             plots.best_so_far(mine, out / f"{domain}.png", title=domain, xlabel="simulations", ylabel="best return so far")
+            count_plots(mine, out, domain, prefix=f"{domain}_")
     command = (f"python -m experiments.bench_domains --seeds {args.seeds} --packing-budget {args.packing_budget} "
-               f"--fetching-budget {args.fetching_budget} --engine {args.engine} --jobs {args.jobs}")
-    write_section(Path(args.results), "domains", summarise(rows, command))
+               f"--fetching-budget {args.fetching_budget} --engine {args.engine} --jobs {args.jobs}"
+               + (f" --domains {' '.join(args.domains)}" if args.domains != list(DOMAINS) else "")
+               + (f" --attempts {args.attempts}" if args.attempts > 1 else ""))
+    section = "domains-screened" if args.attempts > 1 else "domains"
+    write_section(Path(args.results), section, summarise(rows, command, args.attempts))
     print(f"wrote {args.results} and {out}/")
     return 0
 
