@@ -16,6 +16,7 @@ the path passes through their connecting region. Cost = metres driven + `turn` m
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -73,13 +74,19 @@ class Motion:
 
 class Roadmap:
     """The grid roadmap of `scene`, checked with `check` (a `envs.checks` checker); `broadphase`: settle
-    configurations apart in the plane without it. `num_checks` counts configurations checked,
-    `num_engine_checks` those the engine saw."""
+    configurations apart in the plane without it. `remember`: how many obstacle layouts (objects, what
+    is carried, the gripper) keep their edge verdicts between queries, least recently used first out
+    (0: none) — a tree's κ at one node all plan among the same objects, and an edge's verdict depends
+    on nothing else. `num_checks` counts configurations checked, `num_engine_checks` those the engine saw."""
 
     def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
-                 connect: int = 6, turn: float = TURN, broadphase: bool = True):
+                 connect: int = 6, turn: float = TURN, broadphase: bool = True, remember: int = 64):
+        if remember < 0:
+            raise ValueError(f"roadmap: remember must be >= 0 layouts, got {remember}")
         self.scene, self.check, self.turn, self.connect = scene, check, turn, connect
         self.broadphase = broadphase
+        self.remember = int(remember)
+        self.verdicts: collections.OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
         self.resolution = resolution
         spec = scene.spec
         (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
@@ -216,8 +223,7 @@ class Roadmap:
         cost = estimate(seg_a, seg_b, self.turn).reshape(1 + g, self.connect)
         if not joined[0].any():
             return
-        blocked = np.zeros(self.num_edges, bool)
-        verified = np.zeros(self.num_edges, bool)
+        blocked, verified = self._verdicts(template, q0)
         todo = [i for i in range(g) if joined[1 + i].any()]
         rounds = 0
         while todo:  # every round blocks a new edge of each unresolved path
@@ -270,6 +276,21 @@ class Roadmap:
                 feasible[q], length[q] = True, routes[i][1]
                 paths[q] = np.concatenate([start[q][None], self.nodes[routes[i][0]], goal[q][None]])
             todo = still
+
+    def _verdicts(self, template: Configs, q: int) -> tuple[np.ndarray, np.ndarray]:
+        """The edges known blocked and those checked `[E]` among template row `q`'s obstacles, shared with
+        every later query among the same ones (updated in place)."""
+        if not self.remember:
+            return np.zeros(self.num_edges, bool), np.zeros(self.num_edges, bool)
+        key = b"".join(np.ascontiguousarray(a[q]).tobytes() for a in (template.robot[:, 3:], template.objects,
+                                                                      template.held, template.carry, template.touch))
+        known = self.verdicts.pop(key, None)
+        if known is None:
+            known = (np.zeros(self.num_edges, bool), np.zeros(self.num_edges, bool))
+        self.verdicts[key] = known
+        while len(self.verdicts) > self.remember:
+            self.verdicts.popitem(last=False)
+        return known
 
     def _edges(self, nodes: np.ndarray) -> np.ndarray:
         """Edge ids along consecutive `nodes` (either direction)."""

@@ -264,9 +264,11 @@ def test_a_motion_between_connected_regions_passes_through_their_connecting_regi
     assert m.length[1] == pytest.approx(motion.estimate(np.array([[1.0, 1.0, 0.0]]), np.array([[1.5, 3.0, 0.0]]))[0])
 
 
-def carrying_queries(seed: int, n: int):
-    """The corridor scene and `n` motions from its start to random goals, carrying the target."""
-    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco")
+def carrying_queries(seed: int, n: int, remember: int = 0):
+    """The corridor scene and `n` motions from its start to random goals, carrying the target (edge
+    verdicts not remembered between queries unless `remember`, so that each query searches afresh)."""
+    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco",
+                          roadmap={"remember": remember})
     rng = np.random.default_rng(seed)
     goals = np.stack([rng.uniform(2.0, 7.6, n), rng.uniform(1.4, 2.6, n), rng.uniform(-np.pi, np.pi, n)], -1)
     start = np.repeat(np.array([[0.8, 2.0, 0.0]]), n, 0)
@@ -316,3 +318,23 @@ def test_the_sweep_after_the_lazy_rounds_gives_the_lazy_searchs_answers(monkeypa
     assert 0 < lazy.feasible.sum() < len(goals)  # both kinds of answer are tested
     np.testing.assert_allclose(swept.length[swept.feasible], lazy.length[lazy.feasible], rtol=1e-6)
     assert swept.checks > lazy.checks  # the sweep checked edges no lazy round needed
+
+
+def test_remembered_edge_verdicts_give_the_same_answers_with_fewer_checks():
+    """Queries among one obstacle layout share its edges' verdicts: a second batch to other goals gets
+    the answers a fresh roadmap gives, checking fewer configurations; another layout starts afresh."""
+    fresh, start, goals, tmpl = carrying_queries(seed=1, n=16)
+    kept = gtamp.GTAMP(fresh.spec, engine="mujoco", roadmap={"remember": 4})
+    feasible = []
+    for rows in (slice(0, 8), slice(8, 16)):
+        part = checks.Configs(*(a[rows] for a in tmpl))
+        a, b = fresh.roadmap.plan(start[rows], goals[rows], part), kept.roadmap.plan(start[rows], goals[rows], part)
+        np.testing.assert_array_equal(a.feasible, b.feasible)
+        np.testing.assert_allclose(a.length[a.feasible], b.length[b.feasible], rtol=1e-9)
+        feasible += list(b.feasible)
+        fresh_checks, kept_checks = a.checks, b.checks
+    assert 0 < sum(feasible) < 16 and kept_checks < fresh_checks  # both kinds of answer; the second batch reuses
+    assert len(kept.roadmap.verdicts) == 1
+    moved = tmpl._replace(objects=tmpl.objects + np.array([0.0, 0.05, 0.0]))
+    kept.roadmap.plan(start[:2], goals[:2], checks.Configs(*(a[:2] for a in moved)))
+    assert len(kept.roadmap.verdicts) == 2
