@@ -1,12 +1,14 @@
-"""Motion benchmark: what the planar broad phase buys a packing search, on both engines.
+"""Motion benchmark: what the planar broad phase and remembered edge verdicts buy a search.
 
-    python -m experiments.bench_motion [--budget 400] [--mjx-budget 400] [--seed 4]
+    python -m experiments.bench_motion [--budget 400] [--mjx-budget 400] [--seed 4] [--fetching-budget 2000]
 
 The same VOOT search on packing (batch 8, default settings) runs with the roadmap's broad phase and
 without it (`Roadmap(broadphase=False)`: every configuration goes to the engine), side by side in one
-process per engine, the two in alternating order. The answers must agree (same best return); the
-table gives wall seconds after compile, compile seconds, configurations checked and those the engine
-saw. Writes `OUT/motion.json` and the `motion` section of `benchmarks/RESULTS.md`.
+process per engine, the two in alternating order. Then a VOOT search of fetching (seed 0, native
+engine) runs with the roadmap remembering the edge verdicts of its last 64 obstacle layouts and with
+it forgetting them (`Roadmap(remember=0)`). The answers must agree (same best return); the tables
+give wall seconds after compile, compile seconds, configurations checked and those the engine saw.
+Writes `OUT/motion.json` and the `motion` section of `benchmarks/RESULTS.md`.
 """
 from __future__ import annotations
 
@@ -20,42 +22,63 @@ from pathlib import Path
 import jax
 import mujoco
 
+from envs.fetching import Fetching
 from envs.packing import Packing
 from experiments.bench_blackbox import write_section
 from gtamp_jax import voot
 
 
-def measure(engine: str, broadphase: bool, budget: int, seed: int) -> dict:
-    problem = Packing(engine=engine, roadmap={"broadphase": broadphase})
+def measure(engine: str, broadphase: bool, budget: int, seed: int, domain: str = "packing", remember: int = 64) -> dict:
+    roadmap = {"broadphase": broadphase, "remember": remember}
+    problem = (Packing(engine=engine, roadmap=roadmap) if domain == "packing" else
+               Fetching("configs/problems/fetch_corridor.toml", engine=engine, roadmap=roadmap))
     rm = problem.roadmap
     static_engine = rm.num_engine_checks
     t0 = time.perf_counter()
     res = voot.search(problem, budget, seed=seed, batch=8)
     wall = time.perf_counter() - t0
-    return {"engine": engine, "broadphase": broadphase, "budget": budget, "seed": seed, "best_return": res.best_return,
-            "wall_s": wall, "compile_s": res.compile_s, "search_s": wall - res.compile_s,
-            "checks": rm.num_checks - rm.static_checks, "engine_checks": rm.num_engine_checks - static_engine,
-            "static_checks": rm.static_checks}
+    return {"domain": domain, "engine": engine, "broadphase": broadphase, "remember": remember, "budget": budget,
+            "seed": seed, "best_return": res.best_return, "wall_s": wall, "compile_s": res.compile_s,
+            "search_s": wall - res.compile_s, "checks": rm.num_checks - rm.static_checks,
+            "engine_checks": rm.num_engine_checks - static_engine, "static_checks": rm.static_checks}
+
+
+def _row(r: dict, setting: str) -> str:
+    return (f"| {r['engine']} | {r['budget']} | {setting} | {r['best_return']:.4f} | {r['search_s']:.1f} "
+            f"| {r['compile_s']:.1f} | {r['checks']:,} | {r['engine_checks']:,} |")
+
+
+def _ratio(name: str, fast: dict, slow: dict) -> str:
+    return (f"{name}: {slow['search_s'] / fast['search_s']:.1f}× faster search, "
+            f"{slow['engine_checks'] / max(fast['engine_checks'], 1):.0f}× fewer engine checks, "
+            f"same best return: {fast['best_return'] == slow['best_return']}.")
 
 
 def summarise(rows: list[dict], command: str) -> str:
+    packing = [r for r in rows if r["domain"] == "packing"]
+    fetching = [r for r in rows if r["domain"] == "fetching"]
+    head = ["| engine | simulations | {} | best return | search s | compile s | checks | engine checks |",
+            "|---|---|---|---|---|---|---|---|"]
     out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, "
-           f"mujoco {mujoco.__version__}. One VOOT search of packing (batch 8, seed {rows[0]['seed']}) per row; "
-           "checks count configurations during the search (the roadmap's static build apart), engine checks "
-           "those the broad phase left to the engine. Search seconds exclude compiles.", "",
-           "| engine | simulations | broad phase | best return | search s | compile s | checks | engine checks |",
-           "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        out.append(f"| {r['engine']} | {r['budget']} | {'on' if r['broadphase'] else 'off'} | {r['best_return']:.4f} "
-                   f"| {r['search_s']:.1f} | {r['compile_s']:.1f} | {r['checks']:,} | {r['engine_checks']:,} |")
-    for engine in dict.fromkeys(r["engine"] for r in rows):
-        on = [r for r in rows if r["engine"] == engine and r["broadphase"]]
-        off = [r for r in rows if r["engine"] == engine and not r["broadphase"]]
+           f"mujoco {mujoco.__version__}. One VOOT search (batch 8) per row; checks count configurations during "
+           "the search (the roadmap's static build apart), engine checks those the broad phase left to the "
+           "engine. Search seconds exclude compiles.", "",
+           f"Broad phase on packing (seed {packing[0]['seed']}, remembered verdicts on):", "",
+           head[0].format("broad phase"), head[1]]
+    out += [_row(r, "on" if r["broadphase"] else "off") for r in packing]
+    for engine in dict.fromkeys(r["engine"] for r in packing):
+        on = [r for r in packing if r["engine"] == engine and r["broadphase"]]
+        off = [r for r in packing if r["engine"] == engine and not r["broadphase"]]
         if on and off:
-            out.append("")
-            out.append(f"{engine}: {off[0]['search_s'] / on[0]['search_s']:.1f}× faster search, "
-                       f"{off[0]['engine_checks'] / max(on[0]['engine_checks'], 1):.0f}× fewer engine checks, "
-                       f"same best return: {on[0]['best_return'] == off[0]['best_return']}.")
+            out += ["", _ratio(engine, on[0], off[0])]
+    if fetching:
+        out += ["", f"Remembered edge verdicts on fetching (seed {fetching[0]['seed']}, broad phase on):", "",
+                head[0].format("layouts remembered"), head[1]]
+        out += [_row(r, str(r["remember"])) for r in fetching]
+        kept = [r for r in fetching if r["remember"]]
+        fresh = [r for r in fetching if not r["remember"]]
+        if kept and fresh:
+            out += ["", _ratio("remembered verdicts", kept[0], fresh[0])]
     return "\n".join(out)
 
 
@@ -64,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=int, default=400)
     parser.add_argument("--mjx-budget", type=int, default=400)
     parser.add_argument("--seed", type=int, default=4)
+    parser.add_argument("--fetching-budget", type=int, default=2000)
     parser.add_argument("--out", default="benchmarks/motion")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     args = parser.parse_args(argv)
@@ -74,13 +98,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{engine} broad phase {'on' if broadphase else 'off'}: return {row['best_return']:.4f}, "
                   f"{row['search_s']:.1f} s search, {row['engine_checks']:,} engine checks", flush=True)
             rows.append(row)
+    for remember in (64, 0):
+        row = measure("mujoco", True, args.fetching_budget, 0, domain="fetching", remember=remember)
+        print(f"fetching, {remember} layouts remembered: return {row['best_return']:.4f}, {row['search_s']:.1f} s search, "
+              f"{row['checks']:,} checks", flush=True)
+        rows.append(row)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".motion.json.tmp"
     tmp.write_text(json.dumps(rows, indent=1))
     tmp.replace(out / "motion.json")
-    command = f"python -m experiments.bench_motion --budget {args.budget} --mjx-budget {args.mjx_budget} --seed {args.seed}"
-    write_section(Path(args.results), "motion", summarise(sorted(rows, key=lambda r: (r["engine"] != "mujoco", not r["broadphase"])), command))
+    command = (f"python -m experiments.bench_motion --budget {args.budget} --mjx-budget {args.mjx_budget} --seed {args.seed} "
+               f"--fetching-budget {args.fetching_budget}")
+    order = lambda r: (r["domain"] != "packing", r["engine"] != "mujoco", not r["broadphase"], -r["remember"])
+    write_section(Path(args.results), "motion", summarise(sorted(rows, key=order), command))
     print(f"wrote {args.results} and {out}/")
     return 0
 
