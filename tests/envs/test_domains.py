@@ -63,15 +63,22 @@ def test_a_bad_second_placement_is_infeasible(two_boxes, second, why):
     assert not out.feasible[0] and out.reward[0] == -2.0, why
 
 
-def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geometry_leaves():
+def three_box_kappas(seed: int) -> tuple[Packing, np.ndarray]:
+    """A 3-box k-place and 300 random κ for it, the first three hand-made: three boxes along the east
+    wall, the same with the last box half outside the room, and with the second box onto the first."""
     three = Packing(num_big=0, num_small=3, per_node=3)
-    ones = Packing(num_big=0, num_small=3, per_node=1)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     lo, hi = (np.asarray(a) for a in (three.space(0).lo, three.space(0).hi))
     kappa = rng.uniform(lo, hi, (300, 9)).astype(np.float32)
     kappa[:3] = [[6.3, 3.0, PI, 6.3, 2.4, PI, 6.3, 1.8, PI]] * 3
-    kappa[1, 6:] = [6.5, 3.3, PI]  # the last box half outside the room
-    kappa[2, 3:6] = [6.35, 3.05, PI]  # the second box onto the first
+    kappa[1, 6:] = [6.5, 3.3, PI]
+    kappa[2, 3:6] = [6.35, 3.05, PI]
+    return three, kappa
+
+
+def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geometry_leaves():
+    three, kappa = three_box_kappas(seed=0)
+    ones = Packing(num_big=0, num_small=3, per_node=1)
     out = three.step_batch(jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state())),
                            np.zeros(len(kappa), np.int64), kappa)
     s, feasible, total = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(ones.init_state())), np.ones(len(kappa), bool), 0.0
@@ -94,13 +101,7 @@ def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geomet
 
 
 def test_screen_counts_the_boxes_that_pass_in_order_and_never_passes_an_infeasible_kappa():
-    three = Packing(num_big=0, num_small=3, per_node=3)
-    rng = np.random.default_rng(1)
-    lo, hi = (np.asarray(a) for a in (three.space(0).lo, three.space(0).hi))
-    kappa = rng.uniform(lo, hi, (300, 9)).astype(np.float32)
-    kappa[:3] = [[6.3, 3.0, PI, 6.3, 2.4, PI, 6.3, 1.8, PI]] * 3
-    kappa[1, 6:] = [6.5, 3.3, PI]  # the last box half outside the room
-    kappa[2, 3:6] = [6.35, 3.05, PI]  # the second box onto the first
+    three, kappa = three_box_kappas(seed=1)
     states = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state()))
     depth = np.zeros(len(kappa), np.int64)
     passed = three.screen_batch(states, depth, kappa)
