@@ -47,9 +47,10 @@ class VOOTConfig:
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
     that many feasible κ (the reference's root switching). `attempts`: candidates a node tries for each
-    new κ (the reference's feasibility checks): the first that passes the problem's `screen` (geometry
-    and end configurations, no motion) becomes the κ, or the first candidate when none does; one
-    simulation however many are screened, and `SearchResult.num_screened` counts them. `shard`: split each batched evaluation over
+    new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
+    configurations, no motion), part by part: the parts that pass are kept and the next part gets its
+    own `attempts` tries; the first candidate stands where no part passes. One simulation however many
+    are screened; `SearchResult.num_screened` counts them. `shard`: split each batched evaluation over
     the available JAX devices (no effect on one device; the same answers).
 
     Guides (seed §4–§5; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
@@ -240,8 +241,7 @@ class _Search:
     # -- expansion ----------------------------------------------------------------------------------
     def _propose(self, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """The unit-cube κ `[m, kd]` each of `nodes` adds: the proposer's (or, with probability 1 − p,
-        the guide's); with `attempts` > 1 the first of that many candidates that passes
-        `problem.screen` (`_screened`)."""
+        the guide's); with `attempts` > 1 the candidates screened part by part (`_screened`)."""
         t, cfg, a = self.tree, self.cfg, self.cfg.attempts
         m = len(nodes)
         self.key, k_ask = jax.random.split(self.key)
