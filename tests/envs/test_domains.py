@@ -121,6 +121,21 @@ def test_screened_voot_places_more_boxes_than_unscreened_at_the_same_simulations
     assert screened.num_infeasible < plain.num_infeasible and count(screened) > count(plain)
 
 
+def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_reference_instance():
+    """The full instance is solvable: east side first, a row at a time, the base always west of its box."""
+    p = Packing()
+    poses = [(6.4, 0.95, PI / 2), (6.4, 3.05, -PI / 2)]  # the two big boxes, in the corners
+    poses += [(x, y, PI) for x in (6.4, 6.1) for y in (1.45, 2.55, 1.75, 2.25)]
+    poses += [(6.0, 3.15, PI), (6.0, 0.85, PI), (5.8, 1.15, PI), (5.8, 2.85, PI)]
+    poses += [(5.8, y, PI) for y in (1.45, 2.55, 1.75, 2.25)] + [(5.5, 3.15, PI), (5.5, 0.85, PI)]
+    flat = np.asarray(poses, np.float32).ravel()
+    steps = p.replay([flat[i:i + 9] for i in range(0, flat.size, 9)])
+    assert len(steps) == 7 and all(s.feasible[0] for s in steps) and steps[-1].goal[0]
+    assert p.num_placed(steps[-1].state)[0] == 20
+    rewards = np.array([s.reward[0] for s in steps])
+    assert np.all((rewards > 0) & (rewards <= [3] * 6 + [2]))
+
+
 def test_a_tiny_packing_is_solved_by_voot():
     p = Packing(num_big=1, num_small=2, per_node=3)
     res = voot.search(p, 150, seed=0, batch=8)
