@@ -314,3 +314,30 @@ class Tree:
         self.edge_visits[unique] = n
         np.add.at(self.node_visits, self.edge_node[unique], count)
         return value
+
+    def revalue_dead_end(self, node: int, discount: float) -> int:
+        """Under max backup, forget the leaf value a dead end was first valued at.
+
+        Max backup keeps the best return through an edge, and the first return through the edge into
+        a fresh node used that node's leaf value (0 without roll-outs) — optimistic for a node whose
+        κ all turn out infeasible, and never corrected, so a greedy search returns to the dead end for
+        good. Here the parent's edge becomes `r + γ·max_a Q(node, a)`, and each edge above is lowered
+        to `r + γ·max_a Q` of the node below it, up to the root or to the first edge that keeps its
+        value (another branch below it is as good). Returns how many edges were lowered.
+        """
+        lowered = 0
+        while self.node_parent_edge[node] != NO_PARENT:
+            edges = self.node_edges[node, : self.node_num_edges[node]]
+            edge = int(self.node_parent_edge[node])
+            value = float(self.edge_reward[edge]) + discount * float(np.max(self.edge_mc[edges]))
+            if value >= self.edge_mc[edge]:
+                break
+            old = self.edge_mc[edge]
+            self.edge_mc[edge] = value
+            prior = self.edge_prior[edge]
+            # Q = (1 − q)·Q_α + q·Q_MC moves by q times the change of Q_MC
+            q = 1.0 if np.isnan(prior) or old == prior else (self.edge_q[edge] - prior) / (old - prior)
+            self.edge_q[edge] = value if np.isnan(prior) else self.edge_q[edge] + q * (value - old)
+            lowered += 1
+            node = int(self.edge_node[edge])
+        return lowered

@@ -50,7 +50,12 @@ class VOOTConfig:
     new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
     configurations, no motion), part by part: the parts that pass are kept and the next part gets its
     own `attempts` tries; the first candidate stands where no part passes. One simulation however many
-    are screened; `SearchResult.num_screened` counts them. `shard`: split each batched evaluation over
+    are screened; `SearchResult.num_screened` counts them. `dead_end` (0: off): infeasible κ are dead
+    ends, not branches — they stop counting towards `max_width`, so a node that found its first
+    feasible κ late can still widen; and with max backup a node below the root that has tried
+    `dead_end` κ, none feasible, is a dead end itself: the κ into it is revalued by the node's best κ
+    instead of the fresh node's leaf value its first return used (`Tree.revalue_dead_end`), so that a
+    greedy search leaves it. `shard`: split each batched evaluation over
     the available JAX devices (no effect on one device; the same answers).
 
     Guides (seed §4–§5; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
@@ -75,6 +80,7 @@ class VOOTConfig:
     virtual_loss: float = 1.0
     max_width: int = 64
     attempts: int = 1
+    dead_end: int = 0
     max_depth: int = 0
     rollout: int = 0
     n_switch: int = 0
@@ -90,7 +96,7 @@ class VOOTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
-        for name in ("max_depth", "rollout", "n_switch"):
+        for name in ("max_depth", "rollout", "n_switch", "dead_end"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
@@ -187,7 +193,8 @@ class _Search:
         n = int(t.node_num_edges[node])
         if n == 0 or t.node_num_feasible[node] == 0:  # selecting a dead end teaches nothing
             return m
-        room = max(cfg.max_width - n, 0)
+        held = int(t.node_num_feasible[node]) if cfg.dead_end else n  # dead ends hold no branch
+        room = max(cfg.max_width - held, 0)
         if cfg.widening == "seed":
             visits, pending = int(t.node_visits[node]), 0
             while pending < min(m, room) and n + pending <= cfg.delta * (visits + pending):
@@ -198,7 +205,7 @@ class _Search:
         limit = cfg.w * cfg.decay ** int(t.node_depth[node])
         reevals, pending = int(t.node_reevals[node]), 0
         for _ in range(m):
-            if n + pending >= cfg.max_width:
+            if held + pending >= cfg.max_width:
                 break
             if reevals < limit:
                 reevals += 1
@@ -358,6 +365,11 @@ class _Search:
         values[at_leaf] = self._leaf_values(np.asarray([lanes[i][0] for i in at_leaf], np.int64))
         paths = [path for _, path, _ in lanes]
         t.backup_many(paths, values, self.problem.discount, self.cfg.backup, self.cfg.q_blend, self.cfg.q_schedule)
+        if self.cfg.dead_end and self.cfg.backup == "max":
+            ends = {int(t.edge_node[p[-1]]) for p in paths if p and not t.edge_feasible[p[-1]]}
+            for node in ends:
+                if t.node_num_feasible[node] == 0 and t.node_num_edges[node] >= self.cfg.dead_end:
+                    t.revalue_dead_end(node, self.problem.discount)
         return list(zip(paths, values))
 
     # -- the loop -----------------------------------------------------------------------------------

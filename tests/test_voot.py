@@ -10,7 +10,7 @@ from gtamp_jax import proposers, voot
 from gtamp_jax.problem import Transition, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
-from toy_problems import Corners, Ones, TwoStep, Walls
+from toy_problems import Corners, Ones, Trap, TwoStep, Walls
 
 
 def sequential(problem, budget, seed, cfg):
@@ -172,6 +172,24 @@ def test_root_switching_commits_to_the_best_child():
     np.testing.assert_array_equal(res.best_plan[0], t.edge_kappa[first])
 
 
+def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
+    trapped = 0
+    for seed in range(6):
+        kept = voot.search(Trap(), 200, seed=seed, omega=0.0)
+        if kept.tree.edge_kappa[0, 0] >= 0.5:  # the first κ missed the trap: nothing to leave
+            continue
+        trapped += 1
+        left = voot.search(Trap(), 200, seed=seed, omega=0.0, dead_end=4)
+        assert kept.status == "feasible" and kept.best_return == pytest.approx(1.0)
+        assert left.status == "goal" and left.best_return == pytest.approx(1.9)
+        t = left.tree
+        root = t.node_edges[0, : t.node_num_edges[0]]
+        dead = [e for e in root if t.edge_child[e] >= 0 and t.node_num_edges[t.edge_child[e]] >= 4
+                and t.node_num_feasible[t.edge_child[e]] == 0]
+        assert dead and all(t.edge_q[e] == pytest.approx(1.0 - 2.0) for e in dead)
+    assert trapped >= 2
+
+
 def test_all_infeasible_gives_an_empty_plan_not_an_exception():
     res = voot.search(Walls(), 20, seed=0)
     assert res.status == "no feasible κ" and res.best_plan == [] and res.num_infeasible > 0
@@ -191,7 +209,7 @@ def test_saved_search_loads_back(tmp_path):
     "kwargs, match",
     [({"budget": 0}, "budget must be"), ({"batch": 0}, "batch must be"), ({"delta": 0.0}, "delta must be"),
      ({"proposer": "cma"}, "proposer must be"), ({"expansion": "all"}, "expansion must be"),
-     ({"rollout": -1}, "rollout must be"), ({"attempts": 0}, "attempts must be"),
+     ({"rollout": -1}, "rollout must be"), ({"dead_end": -1}, "dead_end must be"), ({"attempts": 0}, "attempts must be"),
      ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
      ({"attempts": 4}, "needs problem.screen")],
 )

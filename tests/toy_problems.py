@@ -122,3 +122,28 @@ class Corners:
         feasible = self.screen(state, depth, kappa) == self.parts_per_kappa
         return Transition(state + 1, jnp.where(feasible, 1.0, -1.0).astype(jnp.float32), feasible,
                           feasible & (depth + 1 >= self.horizon))
+
+
+@dataclasses.dataclass(frozen=True)
+class Trap:
+    """Depth 0: κ < 0.5 earns 1 and leads to a dead end (every depth-1 κ infeasible); κ ≥ 0.5 earns
+    0.9 and leads to a goal worth 1 more. The best plan returns 1.9; a greedy max-backup search that
+    keeps the dead end's first, optimistic value of 1 never explores the other branch."""
+
+    horizon: int = 2
+    discount: float = 1.0
+    kappa_dim: int = 1
+
+    def space(self, depth):
+        return Box([0.0], [1.0])
+
+    def init_state(self):
+        return jnp.zeros((), jnp.int32)
+
+    def step(self, state, depth, kappa):
+        trap = kappa[0] < 0.5
+        first = jnp.where(trap, 1.0, 0.9)
+        feasible = jnp.where(depth == 0, True, state == 2)
+        reward = jnp.where(depth == 0, first, jnp.where(feasible, 1.0, -2.0)).astype(jnp.float32)
+        nxt = jnp.where(depth == 0, jnp.where(trap, 1, 2), state).astype(jnp.int32)
+        return Transition(nxt, reward, feasible, feasible & (depth == 1))
