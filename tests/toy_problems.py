@@ -72,19 +72,24 @@ class Walls:
         return Transition(state, jnp.float32(-1.0), jnp.bool_(False), jnp.bool_(False))
 
 
-@dataclasses.dataclass(frozen=True)
-class Ones:
-    """Every κ is feasible and earns 1; the horizon ends it."""
+class _Line:
+    """κ on [0, 1]; an integer state starting at 0."""
 
-    horizon: int = 6
-    discount: float = 0.9
-    kappa_dim: int = 1
+    kappa_dim = 1
 
     def space(self, depth):
         return Box([0.0], [1.0])
 
     def init_state(self):
         return jnp.zeros((), jnp.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class Ones(_Line):
+    """Every κ is feasible and earns 1; the horizon ends it."""
+
+    horizon: int = 6
+    discount: float = 0.9
 
     def step(self, state, depth, kappa):
         return Transition(state + 1, jnp.float32(1.0), jnp.bool_(True), depth + 1 >= self.horizon)
@@ -125,20 +130,13 @@ class Corners:
 
 
 @dataclasses.dataclass(frozen=True)
-class Trap:
+class Trap(_Line):
     """Depth 0: κ < 0.5 earns 1 and leads to a dead end (every depth-1 κ infeasible); κ ≥ 0.5 earns
     0.9 and leads to a goal worth 1 more. The best plan returns 1.9; a greedy max-backup search that
     keeps the dead end's first, optimistic value of 1 never explores the other branch."""
 
     horizon: int = 2
     discount: float = 1.0
-    kappa_dim: int = 1
-
-    def space(self, depth):
-        return Box([0.0], [1.0])
-
-    def init_state(self):
-        return jnp.zeros((), jnp.int32)
 
     def step(self, state, depth, kappa):
         trap = kappa[0] < 0.5
