@@ -116,3 +116,25 @@ def test_bad_use_is_an_error():
     with pytest.raises(ValueError, match="must be >= 1"):
         Tree(kappa_dim=0)
     assert tree.backup([], 2.0, 0.9) == 2.0
+
+
+@pytest.mark.parametrize("prior", [None, 0.5])
+def test_a_dead_end_is_revalued_by_its_best_kappa_and_so_is_every_kappa_above_it(prior):
+    tree = Tree(kappa_dim=1)
+    root = tree.add_root()
+    into, other = tree.add_edges([root, root], [[0.0], [1.0]], [1.0, 0.5], [True, True], [False, False])
+    if prior is not None:
+        tree.set_prior([into], [prior])
+    mid = tree.add_children([into])[0]
+    deeper = tree.add_edges([mid], [[0.0]], [1.0], [True], [False])[0]
+    dead = tree.add_children([deeper])[0]
+    tree.backup([int(other)], 0.0, 1.0, "max")
+    tree.backup([int(into), int(deeper)], 0.0, 1.0, "max", blend=0.5)  # the fresh dead end valued at 0
+    for e in tree.add_edges([dead] * 3, [[0.1], [0.2], [0.3]], [-2.0, -3.0, -2.5], [False] * 3, [False] * 3):
+        tree.backup([int(into), int(deeper), int(e)], 0.0, 1.0, "max", blend=0.5)
+    assert tree.edge_mc[deeper] == 1.0 and tree.edge_mc[into] == 2.0  # max backup kept the 0
+    assert tree.revalue_dead_end(dead, 1.0) == 2
+    assert tree.edge_mc[deeper] == pytest.approx(1.0 - 2.0) and tree.edge_mc[into] == pytest.approx(0.0)
+    expected = 0.0 if prior is None else 0.5 * prior + 0.5 * 0.0
+    assert tree.edge_q[into] == pytest.approx(expected) and tree.edge_q[other] == 0.5
+    assert tree.revalue_dead_end(dead, 1.0) == 0  # nothing left to lower
