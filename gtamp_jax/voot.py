@@ -50,12 +50,15 @@ class VOOTConfig:
     new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
     configurations, no motion), part by part: the parts that pass are kept and the next part gets its
     own `attempts` tries; the first candidate stands where no part passes. One simulation however many
-    are screened; `SearchResult.num_screened` counts them. `dead_end` (0: off): infeasible κ are dead
-    ends, not branches — they stop counting towards `max_width`, so a node that found its first
-    feasible κ late can still widen; and with max backup a node below the root that has tried
-    `dead_end` κ, none feasible, is a dead end itself: the κ into it is revalued by the node's best κ
-    instead of the fresh node's leaf value its first return used (`Tree.revalue_dead_end`), so that a
-    greedy search leaves it. `shard`: split each batched evaluation over
+    are screened; `SearchResult.num_screened` counts them. `dead_end` (0: off): with max backup, a node
+    below the root that has tried `dead_end` κ, none feasible, is a dead end: the κ into it is
+    revalued by the node's best κ instead of the fresh node's leaf value its first return used
+    (`Tree.revalue_dead_end`), so that a greedy search leaves it, and every node whose κ was lowered
+    may try `max_width` κ more — a node that spent its width on infeasible κ before its first
+    feasible one has a sibling to offer. `dead_end_scale` (0: off) lets the threshold grow with the
+    domain: a node is dead after `max(dead_end, dead_end_scale × t̄)` κ, t̄ the mean tries the nodes
+    of this tree needed for their first feasible κ — where live nodes need hundreds of tries (Shekel),
+    a fixed threshold would declare them dead. `shard`: split each batched evaluation over
     the available JAX devices (no effect on one device; the same answers).
 
     Guides (seed §4–§5; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
@@ -81,6 +84,7 @@ class VOOTConfig:
     max_width: int = 64
     attempts: int = 1
     dead_end: int = 0
+    dead_end_scale: float = 0.0
     max_depth: int = 0
     rollout: int = 0
     n_switch: int = 0
@@ -100,6 +104,9 @@ class VOOTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
+        if not self.dead_end_scale >= 0 or (self.dead_end_scale > 0 and not self.dead_end):
+            raise ValueError(f"VOOT: dead_end_scale must be >= 0 and needs dead_end >= 1, got "
+                             f"dead_end_scale={self.dead_end_scale!r}, dead_end={self.dead_end!r}")
         if not self.delta > 0:
             raise ValueError(f"VOOT: delta must be > 0, got {self.delta!r}")
         if not self.w >= 0 or not 0 < self.decay <= 1:
@@ -183,6 +190,8 @@ class _Search:
         self.key = jax.random.key(seed)
         self.compile_s = 0.0
         self.num_infeasible = self.num_rollout_steps = self.num_screened = 0
+        self.first_feasible_tries = []  # per node that has a feasible κ: κ it tried up to the first
+        self.reopened = {}  # node -> its κ count when a κ of it was last lowered to a dead end's value
         self.reached_goal = False
 
     # -- selection --------------------------------------------------------------------------------
@@ -193,7 +202,7 @@ class _Search:
         n = int(t.node_num_edges[node])
         if n == 0 or t.node_num_feasible[node] == 0:  # selecting a dead end teaches nothing
             return m
-        held = int(t.node_num_feasible[node]) if cfg.dead_end else n  # dead ends hold no branch
+        held = n - self.reopened.get(node, 0)  # a node whose κ led into a dead end gets a fresh width
         room = max(cfg.max_width - held, 0)
         if cfg.widening == "seed":
             visits, pending = int(t.node_visits[node]), 0
@@ -312,7 +321,11 @@ class _Search:
         self.compile_s += spent
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
+        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0])
         edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
+        for node in barren[t.node_num_feasible[barren] > 0]:
+            row = t.node_edges[node, : t.node_num_edges[node]]
+            self.first_feasible_tries.append(int(np.argmax(t.edge_feasible[row])) + 1)
         self.proposer.added(nodes, edges)
         if self.prior is not None:
             unit = np.where(self.geometry.used[depth], u, 0.0).astype(np.float32)
@@ -367,9 +380,14 @@ class _Search:
         t.backup_many(paths, values, self.problem.discount, self.cfg.backup, self.cfg.q_blend, self.cfg.q_schedule)
         if self.cfg.dead_end and self.cfg.backup == "max":
             ends = {int(t.edge_node[p[-1]]) for p in paths if p and not t.edge_feasible[p[-1]]}
+            threshold = self.cfg.dead_end
+            if self.cfg.dead_end_scale and self.first_feasible_tries:
+                threshold = max(threshold, self.cfg.dead_end_scale * float(np.mean(self.first_feasible_tries)))
             for node in ends:
-                if t.node_num_feasible[node] == 0 and t.node_num_edges[node] >= self.cfg.dead_end:
-                    t.revalue_dead_end(node, self.problem.discount)
+                if t.node_num_feasible[node] == 0 and t.node_num_edges[node] >= threshold:
+                    for _ in range(t.revalue_dead_end(node, self.problem.discount)):
+                        node = int(t.edge_node[t.node_parent_edge[node]])
+                        self.reopened[node] = int(t.node_num_edges[node])
         return list(zip(paths, values))
 
     # -- the loop -----------------------------------------------------------------------------------

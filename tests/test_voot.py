@@ -10,7 +10,7 @@ from gtamp_jax import proposers, voot
 from gtamp_jax.problem import Transition, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
-from toy_problems import Corners, Ones, Trap, TwoStep, Walls
+from toy_problems import Corners, Needle, Ones, Trap, TwoStep, Walls
 
 
 def sequential(problem, budget, seed, cfg):
@@ -190,6 +190,16 @@ def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
     assert trapped >= 2
 
 
+def test_a_dead_end_threshold_scaled_by_the_tries_nodes_needed_spares_live_nodes():
+    """Every Needle node is live but needs about 10 uniform tries for its first feasible κ: a fixed
+    threshold of 3 declares most of them dead and the chain stalls; scaled, it grows past 10."""
+    needle = Needle(width=0.1, horizon=8)
+    fixed = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3).best_plan) for s in range(4)]
+    scaled = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, dead_end_scale=3.0).best_plan)
+              for s in range(4)]
+    assert min(scaled) > max(fixed)
+
+
 def test_all_infeasible_gives_an_empty_plan_not_an_exception():
     res = voot.search(Walls(), 20, seed=0)
     assert res.status == "no feasible κ" and res.best_plan == [] and res.num_infeasible > 0
@@ -209,7 +219,8 @@ def test_saved_search_loads_back(tmp_path):
     "kwargs, match",
     [({"budget": 0}, "budget must be"), ({"batch": 0}, "batch must be"), ({"delta": 0.0}, "delta must be"),
      ({"proposer": "cma"}, "proposer must be"), ({"expansion": "all"}, "expansion must be"),
-     ({"rollout": -1}, "rollout must be"), ({"dead_end": -1}, "dead_end must be"), ({"attempts": 0}, "attempts must be"),
+     ({"rollout": -1}, "rollout must be"), ({"dead_end": -1}, "dead_end must be"),
+     ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"), ({"attempts": 0}, "attempts must be"),
      ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
      ({"attempts": 4}, "needs problem.screen")],
 )

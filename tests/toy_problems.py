@@ -145,3 +145,18 @@ class Trap(_Line):
         reward = jnp.where(depth == 0, first, jnp.where(feasible, 1.0, -2.0)).astype(jnp.float32)
         nxt = jnp.where(depth == 0, jnp.where(trap, 1, 2), state).astype(jnp.int32)
         return Transition(nxt, reward, feasible, feasible & (depth == 1))
+
+
+@dataclasses.dataclass(frozen=True)
+class Needle(_Line):
+    """At every depth only κ < `width` is feasible (earning 1; a goal at the horizon), the rest earn −1:
+    a live node needs about 1 / `width` uniform tries for its first feasible κ."""
+
+    width: float = 0.05
+    horizon: int = 3
+    discount: float = 1.0
+
+    def step(self, state, depth, kappa):
+        feasible = kappa[0] < self.width
+        reward = jnp.where(feasible, 1.0, -1.0).astype(jnp.float32)
+        return Transition(state + 1, reward, feasible, feasible & (depth + 1 >= self.horizon))
