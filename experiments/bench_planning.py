@@ -27,7 +27,9 @@ from experiments.planning import curve
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
 METHODS = {"voot": {}, "voot ω=0.001": {"omega": 0.001},
-           "voot dead-end": {"dead_end": 200}, "doot": {"proposer": "doo"},
+           "voot dead-end": {"dead_end": 200, "dead_end_scale": 3.0},
+           "voot dead-end ω=0.001": {"dead_end": 200, "dead_end_scale": 3.0, "omega": 0.001},
+           "doot": {"proposer": "doo"},
            "randdoot": {"proposer": "randdoo"}}
 METHODS |= {f"pw-uct w={w} c={c}": {"proposer": "uniform", "widening": "seed", "delta": w, "c": c}
             for w in (0.3, 0.5, 0.8) for c in (0.01, 0.1)}
@@ -69,9 +71,10 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
         "`voot` is the default configuration (VOO proposer, ω = 0.3, one new κ per simulation, reference "
         "re-evaluation widening w = 5, decay 0.9, greedy c = 0, max backup); `voot ω=0.001` the same with the "
         "reference VOO's ω (almost no uniform κ: a node climbs from its best infeasible κ); `voot dead-end` the "
-        "default with `dead_end = 200` (infeasible κ do not count towards a node's 64, so a node that found its "
-        "first feasible κ late can still widen; a node below the root with 200 κ, none feasible, revalues the κ "
-        "into it by its best κ, so that the search leaves it). PW-UCT: uniform proposals, "
+        "default with `dead_end = 200`, `dead_end_scale = 3` (a node below the root that has tried max(200, 3 × "
+        "the mean tries the tree's nodes needed for their first feasible κ), none feasible, revalues the κ into "
+        "it by its best κ, so that the search leaves it, and each node whose κ was lowered may try 64 κ more); "
+        "`voot dead-end ω=0.001` both changes together. PW-UCT: uniform proposals, "
         "widening |A| ≤ w·N(s), UCB weight c. DOOT / RandDOOT: a DOO partition tree per node, λ = 0.5, "
         "evaluated at cell centres / uniformly in the cell. Griewank and Rastrigin have their optimum moved "
         "off the box centre (`Synthetic.shift`), else a partition method's first κ is the optimum.",
