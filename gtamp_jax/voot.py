@@ -190,7 +190,7 @@ class _Search:
         self.key = jax.random.key(seed)
         self.compile_s = 0.0
         self.num_infeasible = self.num_rollout_steps = self.num_screened = 0
-        self.first_feasible_tries = []  # per node that has a feasible κ: κ it tried up to the first
+        self.first_feasible = [0, 0]  # over nodes that have a feasible κ: κ tried up to the first, nodes
         self.reopened = {}  # node -> its κ count when a κ of it was last lowered to a dead end's value
         self.reached_goal = False
 
@@ -325,7 +325,8 @@ class _Search:
         edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
         for node in barren[t.node_num_feasible[barren] > 0]:
             row = t.node_edges[node, : t.node_num_edges[node]]
-            self.first_feasible_tries.append(int(np.argmax(t.edge_feasible[row])) + 1)
+            self.first_feasible[0] += int(np.argmax(t.edge_feasible[row])) + 1
+            self.first_feasible[1] += 1
         self.proposer.added(nodes, edges)
         if self.prior is not None:
             unit = np.where(self.geometry.used[depth], u, 0.0).astype(np.float32)
@@ -381,8 +382,9 @@ class _Search:
         if self.cfg.dead_end and self.cfg.backup == "max":
             ends = {int(t.edge_node[p[-1]]) for p in paths if p and not t.edge_feasible[p[-1]]}
             threshold = self.cfg.dead_end
-            if self.cfg.dead_end_scale and self.first_feasible_tries:
-                threshold = max(threshold, self.cfg.dead_end_scale * float(np.mean(self.first_feasible_tries)))
+            tries, nodes_with = self.first_feasible
+            if self.cfg.dead_end_scale and nodes_with:
+                threshold = max(threshold, self.cfg.dead_end_scale * tries / nodes_with)
             for node in ends:
                 if t.node_num_feasible[node] == 0 and t.node_num_edges[node] >= threshold:
                     for _ in range(t.revalue_dead_end(node, self.problem.discount)):
