@@ -87,9 +87,10 @@ def test_batch_of_one_is_the_sequential_algorithm(overrides):
     np.testing.assert_allclose(t.edge_q[: t.num_edges], ref.edge_q[: ref.num_edges], rtol=1e-5)
 
 
-@pytest.mark.parametrize("proposer", ["voo", "doo", "randdoo"])
-def test_finds_the_two_depth_optimum(proposer):
-    res = voot.search(TwoStep(), 1000, seed=0, proposer=proposer, expansion="chain", c=0.3)
+@pytest.mark.parametrize("proposer, form", [("voo", "sampling"), ("voo", "optimistic"), ("doo", "sampling"),
+                                           ("randdoo", "sampling")])
+def test_finds_the_two_depth_optimum(proposer, form):
+    res = voot.search(TwoStep(), 1000, seed=0, proposer=proposer, form=form, expansion="chain", c=0.3)
     assert res.status == "goal" and res.best_return > 1.95  # within 0.22 of the optimum at each depth
     k0, k1 = res.best_plan
     np.testing.assert_allclose(k0, [0.3, 0.8], atol=0.22)
