@@ -321,7 +321,7 @@ class _Search:
         self.compile_s += spent
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
-        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0])
+        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0]) if self.cfg.dead_end_scale else nodes[:0]
         edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
         for node in barren[t.node_num_feasible[barren] > 0]:
             row = t.node_edges[node, : t.node_num_edges[node]]
