@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from experiments import cli
+
 TINY = """
 kind = "blackbox"
 name = "tiny"
@@ -30,7 +32,19 @@ method = "cmaes"
 
 
 def gtamp(*args, cwd):
+    """`gtamp ARGS` as its own process: the entry point, exit code and streams a user sees."""
     return subprocess.run([sys.executable, "-m", "experiments.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def gtamp_here(capsys, *args) -> tuple[int, str, str]:
+    """`gtamp ARGS` in this process, so that it shares the suite's compiled functions: (exit code,
+    stdout, stderr)."""
+    try:
+        code = cli.main([str(a) for a in args])
+    except SystemExit as exit:
+        code = exit.code
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def test_run_writes_results_plot_and_summary(tmp_path):
@@ -60,26 +74,35 @@ def test_run_writes_results_plot_and_summary(tmp_path):
         (('kind = "blackbox"', 'kind = "poker"'), "kind: must be one of 'blackbox', 'planning'"),
     ],
 )
-def test_a_malformed_config_exits_with_one_line_naming_the_key(tmp_path, edit, message):
+def test_a_malformed_config_exits_with_one_line_naming_the_key(tmp_path, capsys, edit, message):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(TINY.format(out=tmp_path).replace(*edit))
+    code, _, err = gtamp_here(capsys, "run", cfg)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
+    assert not (tmp_path / "tiny").exists()
+
+
+def test_a_malformed_config_prints_one_line_and_no_traceback_from_the_command(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(TINY.format(out=tmp_path).replace("budget = 24", "budget = 24\nbugdet = 3"))
     proc = gtamp("run", str(cfg), cwd=tmp_path)
-    assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("gtamp: config error: bugdet: unknown key; allowed: ")
 
 
-def test_bad_override_and_missing_file(tmp_path):
+def test_bad_override_and_missing_file(tmp_path, capsys):
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TINY.format(out=tmp_path))
-    proc = gtamp("run", str(cfg), "budget", cwd=tmp_path)
-    assert proc.returncode == 2 and "expected key=value" in proc.stderr
-    proc = gtamp("run", str(tmp_path / "none.toml"), cwd=tmp_path)
-    assert proc.returncode == 2 and "no such file" in proc.stderr
+    code, _, err = gtamp_here(capsys, "run", cfg, "budget")
+    assert code == 2 and "expected key=value" in err
+    code, _, err = gtamp_here(capsys, "run", tmp_path / "none.toml")
+    assert code == 2 and "no such file" in err
     (tmp_path / "broken.toml").write_text("budget = [")
-    proc = gtamp("run", str(tmp_path / "broken.toml"), cwd=tmp_path)
-    assert proc.returncode == 2 and "not valid TOML" in proc.stderr
+    code, _, err = gtamp_here(capsys, "run", tmp_path / "broken.toml")
+    assert code == 2 and "not valid TOML" in err
 
 
 PLANNING = """
@@ -111,12 +134,12 @@ options = {{ batch = 4 }}
 """
 
 
-def test_planning_run_writes_results_trees_and_summary(tmp_path):
+def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     cfg = tmp_path / "plan.toml"
     cfg.write_text(PLANNING.format(out=tmp_path / "results"))
-    proc = gtamp("run", str(cfg), "--quiet", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert "| voot | 2 |" in proc.stdout and "| pw-uct | 2 |" in proc.stdout and "| sequence | 2 |" in proc.stdout
+    code, out, err = gtamp_here(capsys, "run", cfg, "--quiet")
+    assert code == 0, err
+    assert "| voot | 2 |" in out and "| pw-uct | 2 |" in out and "| sequence | 2 |" in out
     out = tmp_path / "results/tiny-plan"
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
@@ -133,20 +156,20 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path):
     (('planner = "sequence"\noptions = {{ batch = 4 }}', 'planner = "sequence"\noptions = {{ lam = -1.0 }}'),
      "methods[2].options: sequence search: lam must be"),
 ])
-def test_a_malformed_planning_config_names_the_key(tmp_path, edit, message):
+def test_a_malformed_planning_config_names_the_key(tmp_path, capsys, edit, message):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(PLANNING.replace(*edit).format(out=tmp_path))
-    proc = gtamp("run", str(cfg), cwd=tmp_path)
-    assert proc.returncode == 2 and message in proc.stderr, proc.stderr
+    code, _, err = gtamp_here(capsys, "run", cfg)
+    assert code == 2 and message in err, err
 
 
 ROOMS = """
 kind = "planning"
 name = "rooms"
-budget = {budget}
+budget = 120
 seeds = 1
 output_dir = "{out}"
-save_trees = {save}
+save_trees = true
 
 [problem]
 domain = "gtamp"
@@ -158,45 +181,67 @@ options = {{ batch = 8 }}
 """
 
 
-def rooms_config(tmp_path, budget: int, save_trees: bool = False) -> Path:
-    """A one-method, one-seed planning config on the two-rooms problem."""
+@pytest.fixture(scope="module")
+def rooms(tmp_path_factory) -> Path:
+    """One saved VOOT run of the two-rooms problem (one method, one seed), shared by the tests below:
+    its config path; the results lie in `results/rooms` beside it."""
+    root = tmp_path_factory.mktemp("rooms")
     spec = Path(__file__).resolve().parent.parent / "configs" / "problems" / "two_rooms.toml"
-    cfg = tmp_path / "rooms.toml"
-    cfg.write_text(ROOMS.format(budget=budget, out=tmp_path / "results", save=str(save_trees).lower(), spec=spec))
+    cfg = root / "rooms.toml"
+    cfg.write_text(ROOMS.format(out=root / "results", spec=spec))
+    assert cli.main(["run", str(cfg), "--quiet"]) == 0
     return cfg
 
 
-def test_a_gtamp_planning_config_runs_and_records_the_operators(tmp_path):
-    cfg = rooms_config(tmp_path, 120)
-    proc = gtamp("run", str(cfg), "--quiet", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    row = json.loads((tmp_path / "results/rooms/runs.jsonl").read_text().splitlines()[0])
+def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path, capsys):
+    row = json.loads((rooms.parent / "results/rooms/runs.jsonl").read_text().splitlines()[0])
     assert row["operators"] == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"][:row["plan_length"]]
     assert row["plan_length"] >= 1
-    bad = cfg.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengine = "bullet"')
-    cfg.write_text(bad)
-    proc = gtamp("run", str(cfg), cwd=tmp_path)
-    assert proc.returncode == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in proc.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengine = "bullet"'))
+    code, _, err = gtamp_here(capsys, "run", bad)
+    assert code == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in err
 
 
-def test_seeds_in_parallel_match_one_run_per_seed(tmp_path):
-    base = ["run", "configs/blackbox/griewank10.toml", "budget=80", "seeds=3", "--quiet"]
-    root = Path(__file__).resolve().parent.parent
-    a = gtamp(*base, f"output_dir={tmp_path / 'a'}", cwd=root)
-    b = gtamp(*base, f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true", cwd=root)
-    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
-    load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "griewank10/runs.jsonl").read_text().splitlines())}
+PARALLEL = """
+kind = "blackbox"
+name = "parallel"
+budget = 80
+seeds = 3
+output_dir = "{out}"
+
+[objective]
+name = "griewank"
+dim = 10
+
+[[methods]]
+method = "voo"
+
+[[methods]]
+method = "uniform"
+
+[[methods]]
+method = "cmaes"
+"""
+
+
+def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
+    cfg = tmp_path / "parallel.toml"
+    cfg.write_text(PARALLEL.format(out=tmp_path))
+    a = gtamp_here(capsys, "run", cfg, "--quiet", f"output_dir={tmp_path / 'a'}")
+    b = gtamp_here(capsys, "run", cfg, "--quiet", f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true")
+    assert a[0] == 0 and b[0] == 0, a[2] + b[2]
+    load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "parallel/runs.jsonl").read_text().splitlines())}
     ra, rb = load(tmp_path / "a"), load(tmp_path / "b")
-    assert ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
+    assert len(ra) == 9 and ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
 
 
-def test_render_draws_a_saved_gtamp_plan(tmp_path):
-    cfg = rooms_config(tmp_path, 60, save_trees=True)
-    assert gtamp("run", str(cfg), "--quiet", cwd=tmp_path).returncode == 0
-    proc = gtamp("render", str(tmp_path / "results/rooms/runs.jsonl"), cwd=tmp_path)
+def test_render_draws_a_saved_gtamp_plan(rooms):
+    results = rooms.parent / "results/rooms"
+    proc = gtamp("render", str(results / "runs.jsonl"), cwd=rooms.parent)
     assert proc.returncode == 0, proc.stderr
-    png = tmp_path / "results/rooms/plan-voot-seed0.png"
+    png = results / "plan-voot-seed0.png"
     assert png.stat().st_size > 5000 and "top-down:" in proc.stdout
     assert "frame:" in proc.stdout or "no MuJoCo frame: no GL backend here" in proc.stdout
-    bad = gtamp("render", str(tmp_path / "nothing.jsonl"), cwd=tmp_path)
+    bad = gtamp("render", str(rooms.parent / "nothing.jsonl"), cwd=rooms.parent)
     assert bad.returncode == 2 and "no such results file" in bad.stderr
