@@ -203,35 +203,14 @@ def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path,
     assert code == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in err
 
 
-PARALLEL = """
-kind = "blackbox"
-name = "parallel"
-budget = 80
-seeds = 3
-output_dir = "{out}"
-
-[objective]
-name = "griewank"
-dim = 10
-
-[[methods]]
-method = "voo"
-
-[[methods]]
-method = "uniform"
-
-[[methods]]
-method = "cmaes"
-"""
-
-
 def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
-    cfg = tmp_path / "parallel.toml"
-    cfg.write_text(PARALLEL.format(out=tmp_path))
-    a = gtamp_here(capsys, "run", cfg, "--quiet", f"output_dir={tmp_path / 'a'}")
-    b = gtamp_here(capsys, "run", cfg, "--quiet", f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true")
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY.format(out=tmp_path))
+    base = ("run", cfg, "--quiet", "budget=80", "seeds=3")
+    a = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'a'}")
+    b = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true")
     assert a[0] == 0 and b[0] == 0, a[2] + b[2]
-    load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "parallel/runs.jsonl").read_text().splitlines())}
+    load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "tiny/runs.jsonl").read_text().splitlines())}
     ra, rb = load(tmp_path / "a"), load(tmp_path / "b")
     assert len(ra) == 9 and ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
 
