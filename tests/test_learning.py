@@ -1,12 +1,10 @@
 """Learning from search: datasets from trees, the sampler and Q model, checkpoints, and their use in VOOT."""
-import subprocess
-import sys
-
 import jax
 import numpy as np
 import pytest
 
 from envs.tracking import Tracking
+from experiments import cli
 from gtamp_jax import voot
 from gtamp_jax.learning import QPrior, Sampler, TrainConfig, dataset, fit, load_checkpoint, models, save_checkpoint
 from gtamp_jax.learning.dataset import Dataset
@@ -134,7 +132,7 @@ def test_a_missing_or_mismatched_checkpoint_is_a_clear_error(tmp_path):
         QPrior(small, str(tmp_path / "s.npz"))
 
 
-def test_gtamp_train_writes_checkpoints_and_refuses_overlapping_instances(tmp_path):
+def test_gtamp_train_writes_checkpoints_and_refuses_overlapping_instances(tmp_path, capsys):
     cfg = tmp_path / "t.toml"
     cfg.write_text(f"""
 kind = "train"
@@ -153,17 +151,16 @@ hidden = [16]
 epochs = 3
 top = 1.0
 """)
-    out = subprocess.run([sys.executable, "-m", "experiments.cli", "train", str(cfg), "--quiet"], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert "| sampler |" in out.stdout and "| q |" in out.stdout
+    assert cli.main(["train", str(cfg), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "| sampler |" in out and "| q |" in out
     assert (tmp_path / "tiny" / "sampler.npz").is_file() and (tmp_path / "tiny" / "q.npz").is_file()
     _, meta = dataset.load(tmp_path / "tiny" / "data.npz")
     assert meta["train_instances"] == [1, 2] and meta["val_instances"] == [3]
-    bad = subprocess.run([sys.executable, "-m", "experiments.cli", "train", str(cfg), "collect.val_instances=[2]"],
-                         capture_output=True, text=True)
-    assert bad.returncode == 2 and "must not overlap" in bad.stderr
-    bad = subprocess.run([sys.executable, "-m", "experiments.cli", "train", str(cfg), "model.lr=-1"], capture_output=True, text=True)
-    assert bad.returncode == 2 and "model: lr must be > 0 and weight_decay >= 0" in bad.stderr
+    assert cli.main(["train", str(cfg), "collect.val_instances=[2]"]) == 2
+    assert "must not overlap" in capsys.readouterr().err
+    assert cli.main(["train", str(cfg), "model.lr=-1"]) == 2
+    assert "model: lr must be > 0 and weight_decay >= 0" in capsys.readouterr().err
 
 
 def test_a_prior_serves_as_the_heuristic_of_sequence_search():
