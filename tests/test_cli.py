@@ -91,6 +91,7 @@ def test_a_malformed_config_prints_one_line_and_no_traceback_from_the_command(tm
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert lines[0].startswith("gtamp: config error: bugdet: unknown key; allowed: ")
+    assert "Traceback" not in proc.stderr
 
 
 def test_bad_override_and_missing_file(tmp_path, capsys):
