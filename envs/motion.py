@@ -5,10 +5,13 @@ against static geometry: nodes where the bare base touches no wall and edges (8 
 turns in place) whose interpolated poses are all clear. A query re-checks the edges of its current
 shortest path against the movable objects and what the robot carries, all queries' edges in one batch
 per round, drops the blocked ones and searches again (lazy PRM) until a path holds or none is left.
-A search still open after `LAZY_ROUNDS` rounds checks every edge it has not checked yet in one batch
-and searches once more, exactly: so the verdict and cost are the shortest valid path's whatever the
-rounds or the batch (a cap that answered "infeasible" made a verdict depend on the batch), and a goal
-walled off by many blocked edges costs one sweep of the roadmap, not a round per edge.
+A search still open after `LAZY_ROUNDS` rounds (and, for small pockets, after `FLOOD_ROUNDS`) first
+grows the start's and the goal's components over clear edges, the smaller first, checking the edges
+they reach: a goal in a pocket (or a start boxed in) is infeasible once its component closes, at the
+cost of the pocket's edges. Goals whose components meet check every edge not checked yet in one batch and search once more, exactly: so the
+verdict and cost are the shortest valid path's whatever the rounds or the batch (a cap that answered
+"infeasible" made a verdict depend on the batch), and a goal walled off by many blocked edges costs
+at most one sweep of the roadmap, not a round per edge.
 Configurations and whole segments apart from everything in the plane (`envs.broadphase`, exact) are
 clear without the engine; the engine checks the rest. Shortest paths come from
 `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions that the spec connects,
@@ -33,6 +36,8 @@ __all__ = ["Motion", "Roadmap", "estimate"]
 TURN = 0.2  # metres of cost per radian turned
 CHUNK = 1024  # configurations per checker call: bounds the batch shapes an engine compiles
 LAZY_ROUNDS = 20  # lazy rounds before a search checks all its remaining edges at once
+FLOOD_ROUNDS = 4  # lazy rounds before a search first looks for goals walled off in small pockets
+POCKET = 300  # roadmap nodes that first look grows a component to (the one before the sweep: no bound)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -77,14 +82,17 @@ class Roadmap:
     configurations apart in the plane without it. `remember`: how many obstacle layouts (objects, what
     is carried, the gripper) keep their edge verdicts between queries, least recently used first out
     (0: none) — a tree's κ at one node all plan among the same objects, and an edge's verdict depends
-    on nothing else. `num_checks` counts configurations checked, `num_engine_checks` those the engine saw."""
+    on nothing else. `pockets`: settle goals walled off from the start by growing the two components
+    before sweeping the roadmap (False: sweep at once; the same answers). `num_checks` counts
+    configurations checked, `num_engine_checks` those the engine saw."""
 
     def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
-                 connect: int = 6, turn: float = TURN, broadphase: bool = True, remember: int = 64):
+                 connect: int = 6, turn: float = TURN, broadphase: bool = True, remember: int = 64,
+                 pockets: bool = True):
         if remember < 0:
             raise ValueError(f"roadmap: remember must be >= 0 layouts, got {remember}")
         self.scene, self.check, self.turn, self.connect = scene, check, turn, connect
-        self.broadphase = broadphase
+        self.broadphase, self.pockets = broadphase, pockets
         self.remember = int(remember)
         self.verdicts: collections.OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
         self.resolution = resolution
@@ -228,6 +236,13 @@ class Roadmap:
         rounds = 0
         while todo:  # every round blocks a new edge of each unresolved path
             rounds += 1
+            if self.pockets and rounds in (FLOOD_ROUNDS + 1, LAZY_ROUNDS + 1):  # drop goals walled off from the start
+                cap = POCKET if rounds == FLOOD_ROUNDS + 1 else n
+                start_nodes = near[0][joined[0]]
+                todo = [i for i in todo if vias[group[i]] is not None or not self._walled_off(
+                    start_nodes, near[1 + i][joined[1 + i]], template, q0, blocked, verified, cap)]
+                if not todo:
+                    break
             if rounds == LAZY_ROUNDS + 1:  # check the rest at once: the next search is exact
                 need = np.flatnonzero(~verified)
                 blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q0))
@@ -276,6 +291,37 @@ class Roadmap:
                 feasible[q], length[q] = True, routes[i][1]
                 paths[q] = np.concatenate([start[q][None], self.nodes[routes[i][0]], goal[q][None]])
             todo = still
+
+    def _walled_off(self, a: np.ndarray, b: np.ndarray, template: Configs, q: int, blocked: np.ndarray,
+                    verified: np.ndarray, cap: int) -> bool:
+        """Whether no clear path joins roadmap nodes `a` to nodes `b` among template row `q`'s obstacles:
+        grows both sets' components over clear edges, the smaller one a layer at a time, checking the
+        edges it reaches (`blocked` and `verified` updated in place). True once a component is closed
+        without meeting the other: a goal in a pocket, or a start boxed in, costs the pocket's edges,
+        not a sweep of the roadmap. False as soon as they meet, or once the smaller holds over `cap` nodes."""
+        n = self.num_nodes
+        reached = [np.zeros(n, bool), np.zeros(n, bool)]
+        frontier = [np.unique(a), np.unique(b)]
+        for side in (0, 1):
+            reached[side][frontier[side]] = True
+        while True:
+            if (reached[0] & reached[1]).any():
+                return False
+            if not len(frontier[0]) or not len(frontier[1]):
+                return True
+            side = int(reached[1].sum() < reached[0].sum())
+            if reached[side].sum() > cap:
+                return False
+            rows = self.edge_ids[frontier[side]].tocoo()
+            edge, other = rows.data.astype(np.int64) - 1, rows.col
+            need = np.unique(edge[~verified[edge]])
+            if len(need):
+                blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q))
+                verified[need] = True
+            fresh = np.unique(other[~blocked[edge]])
+            fresh = fresh[~reached[side][fresh]]
+            reached[side][fresh] = True
+            frontier[side] = fresh
 
     def _verdicts(self, template: Configs, q: int) -> tuple[np.ndarray, np.ndarray]:
         """The edges known blocked and those checked `[E]` among template row `q`'s obstacles, shared with

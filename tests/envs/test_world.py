@@ -320,6 +320,28 @@ def test_the_sweep_after_the_lazy_rounds_gives_the_lazy_searchs_answers(monkeypa
     assert swept.checks > lazy.checks  # the sweep checked edges no lazy round needed
 
 
+def test_goals_in_a_pocket_and_a_boxed_in_start_are_settled_by_their_components():
+    """A row of boxes across the loading room's open side walls its inside off: goals in there, and
+    every goal of a start in there, are infeasible once the smaller component closes — the verdicts
+    and costs of checking every edge, at a fraction of the checks."""
+    from envs.packing import Packing
+    problem = Packing()
+    n = len(problem.spec.objects)
+    row = np.array([[4.35, 0.6 + 0.15 + 0.3 * i, 0.0] for i in range(10)])
+    objects = np.concatenate([row, [[100.0 + 2.0 * i, 0.0, 0.0] for i in range(10, n)]])[None]
+    starts = np.array([[1.6, 2.0, np.pi]] * 4 + [[5.5, 2.0, 0.0]] * 2)
+    goals = np.array([[5.5, 1.5, 0.0], [6.0, 2.8, 1.0], [2.0, 1.0, 0.0], [3.0, 3.0, -2.0], [1.6, 2.0, np.pi], [2.5, 1.0, 0.0]])
+    tmpl = checks.Configs(np.zeros((6, 6)), np.repeat(objects, 6, 0), np.full(6, -1), np.zeros((6, 3)), np.full(6, -1))
+    answers = {}
+    for flood in (True, False):
+        roadmap = motion.Roadmap(problem.scene, problem.check, remember=0, pockets=flood)
+        answers[flood] = roadmap.plan(starts, goals, tmpl)
+    np.testing.assert_array_equal(answers[True].feasible, [False, False, True, True, False, False])
+    np.testing.assert_array_equal(answers[True].feasible, answers[False].feasible)
+    np.testing.assert_allclose(answers[True].length, answers[False].length, rtol=1e-6)
+    assert answers[True].checks < answers[False].checks / 2
+
+
 def test_remembered_edge_verdicts_give_the_same_answers_with_fewer_checks():
     """Queries among one obstacle layout share its edges' verdicts: a second batch to other goals gets
     the answers a fresh roadmap gives, checking fewer configurations; another layout starts afresh."""
