@@ -8,10 +8,10 @@ per round, drops the blocked ones and searches again (lazy PRM) until a path hol
 A search still open after `LAZY_ROUNDS` rounds (and, for small pockets, after `FLOOD_ROUNDS`) first
 grows the start's and the goal's components over clear edges, the smaller first, checking the edges
 they reach: a goal in a pocket (or a start boxed in) is infeasible once its component closes, at the
-cost of the pocket's edges. Goals whose components meet check every edge not checked yet in one batch and search once more, exactly: so the
-verdict and cost are the shortest valid path's whatever the rounds or the batch (a cap that answered
-"infeasible" made a verdict depend on the batch), and a goal walled off by many blocked edges costs
-at most one sweep of the roadmap, not a round per edge.
+cost of the pocket's edges. Goals whose components meet check every edge not checked yet in one
+batch and search once more, exactly: so the verdict and cost are the shortest valid path's whatever
+the rounds or the batch (a cap that answered "infeasible" made a verdict depend on the batch), and a
+goal walled off by many blocked edges costs at most one sweep of the roadmap, not a round per edge.
 Configurations and whole segments apart from everything in the plane (`envs.broadphase`, exact) are
 clear without the engine; the engine checks the rest. Shortest paths come from
 `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions that the spec connects,

@@ -10,7 +10,8 @@ engine) runs with the roadmap remembering the edge verdicts of its last 64 obsta
 it forgetting them (`Roadmap(remember=0)`). Last, VOOT on packing (seed 0, `--pocket-budget`
 simulations) and on fetching (seed 0) with the roadmap's pocket test and without (`Roadmap(pockets=False)`:
 a search still open after its lazy rounds sweeps every edge), the pairs in alternating order. The
-answers must agree (same best return); the tables give wall seconds after compile, compile seconds, configurations checked and those the engine saw.
+answers must agree (same best return); the tables give wall seconds after compile, compile seconds,
+configurations checked and those the engine saw.
 Writes `OUT/motion.json` and the `motion` section of `benchmarks/RESULTS.md`.
 """
 from __future__ import annotations
