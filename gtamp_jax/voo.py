@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gtamp_jax.cells import cell_radii
+from gtamp_jax.quadratic import num_neighbours, quadratic_step
 from gtamp_jax.spaces import Box
 
 __all__ = ["VOO", "VOOState", "cell_radii"]
@@ -61,11 +62,14 @@ class VOO:
     (the box shrunk by `e^-k` towards the generator), "gaussian" (std `(hi−lo)·e^-k`), or "mixed"
     (each proposal draws its chain from one of the two at random). `max_levels` bounds the chain;
     each step tests `block // n` levels of all `n` proposals in one matrix product. `mc_samples` uniform points estimate
-    the cell radii of the optimistic form.
+    the cell radii of the optimistic form. `quadratic`: probability that a cell proposal follows the
+    step of a quadratic model fitted to the generator's nearest evaluated points
+    (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0: off, the reference's sampler).
 
-    Defaults (ω = 0.3, mixed) were chosen on the benchmark for robustness: the reference's ω = 0.001
-    with the centered-uniform chain polishes smooth bowls slightly better but loses to uniform random
-    search on deceptive functions (Schwefel), where the Gaussian chains' longer steps escape basins.
+    Defaults (ω = 0.3, mixed, quadratic 0.5) were chosen on the benchmark for robustness: the
+    reference's ω = 0.001 with the centered-uniform chain loses to uniform random search on deceptive
+    functions (Schwefel), where the Gaussian chains' longer steps escape basins; the model's steps
+    follow valleys and bowls that isotropic cell samples climb slowly.
     """
 
     space: Box
@@ -78,6 +82,7 @@ class VOO:
     block: int = 32
     max_levels: int = 16
     mc_samples: int = 2048
+    quadratic: float = 0.5
 
     jittable = True
 
@@ -92,6 +97,8 @@ class VOO:
             raise ValueError(f"VOO: optimism must be 'quantile' or 'lipschitz', got {self.optimism!r}")
         if self.proposal not in ("centered_uniform", "gaussian", "mixed"):
             raise ValueError(f"VOO: proposal must be 'centered_uniform', 'gaussian' or 'mixed', got {self.proposal!r}")
+        if not (isinstance(self.quadratic, (int, float)) and 0.0 <= self.quadratic <= 1.0):
+            raise ValueError(f"VOO: quadratic must be a probability in [0, 1], got {self.quadratic!r}")
         if not (isinstance(self.lam, (int, float)) and np.isfinite(self.lam) and self.lam >= 0):
             raise ValueError(f"VOO: lam must be a finite number >= 0, got {self.lam!r}")
         for name in ("capacity", "block", "max_levels", "mc_samples"):
@@ -163,17 +170,28 @@ class VOO:
             generator = best_index(k_pick, score, valid)
         else:
             generator = best_index(k_pick, state.values, valid)
-        in_cell = self.sample_in_cell(k_cell, state.points, valid, state.points[generator], n)
-        uniform = self.space.sample(k_uniform, n)
+        b = state.points[generator]
         use_uniform = (jax.random.uniform(k_mix, (n,)) < state.omega) | (state.count == 0)
+        step = model_rows = None
+        if self.quadratic > 0:
+            model_rows = (jax.random.uniform(jax.random.fold_in(k_mix, 1), (n,)) < self.quadratic) & ~use_uniform
+            step = jax.lax.cond(
+                jnp.any(model_rows) & (state.count >= num_neighbours(self.space.dim, self.capacity)),
+                lambda: quadratic_step(self.space, state.points, state.values, state.count, b, state.values[generator]),
+                lambda: jnp.zeros_like(b))
+        in_cell = self.sample_in_cell(k_cell, state.points, valid, b, n, step, model_rows)
+        uniform = self.space.sample(k_uniform, n)
         return jnp.where(use_uniform[:, None], uniform, in_cell)
 
-    def sample_in_cell(self, key: jax.Array, points: jax.Array, valid: jax.Array, b: jax.Array, n: int) -> jax.Array:
+    def sample_in_cell(self, key: jax.Array, points: jax.Array, valid: jax.Array, b: jax.Array, n: int,
+                       step: jax.Array | None = None, model_rows: jax.Array | None = None) -> jax.Array:
         """`n` independent points `[n, d]` in the Voronoi cell of `b`.
 
         Each proposal follows the reference's rejection chain: one draw at shrink level 1, 2, … and
         the first draw inside the cell is kept. All proposals advance together, `chunk` levels per
-        step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`.
+        step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`. With a
+        model `step` (non-zero), the `model_rows [n]` draw `step·e^(1−k)` plus noise a tenth its
+        length at level `k` instead.
         """
         space = self.space
         d = space.dim
@@ -197,16 +215,26 @@ class VOO:
             "mixed": jax.random.bernoulli(k_kind, 0.5, (n, 1, 1)),
         }[self.proposal]
 
+        if step is not None:
+            along_rows = model_rows[:, None, None] & jnp.any(step != 0)
+            noise = 0.1 * jnp.sqrt(jnp.sum(step**2) / d)
+
         def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [chunk] -> [n, chunk, d]
             shrink = jnp.exp(-levels.astype(jnp.float32))[None, :, None]
             k_normal, k_uniform = jax.random.split(step_key)
+            if self.proposal != "centered_uniform" or step is not None:
+                normal = jax.random.normal(k_normal, (n, chunk, d))
+            if self.proposal != "gaussian":
+                uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
             if self.proposal == "centered_uniform":
-                return jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
-            normal = jax.random.normal(k_normal, (n, chunk, d)) * (hi - lo) * shrink
-            if self.proposal == "gaussian":
-                return normal
-            uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
-            return jnp.where(gaussian_rows, normal, uniform)
+                x = uniform
+            elif self.proposal == "gaussian":
+                x = normal * (hi - lo) * shrink
+            else:
+                x = jnp.where(gaussian_rows, normal * (hi - lo) * shrink, uniform)
+            if step is None:
+                return x
+            return jnp.where(along_rows, (step + noise * normal) * shrink * np.e, x)
 
         def cond(carry):
             level, done, _, _ = carry
