@@ -64,7 +64,7 @@ class VOO:
     each step tests `block // n` levels of all `n` proposals in one matrix product. `mc_samples` uniform points estimate
     the cell radii of the optimistic form. `quadratic`: probability that a cell proposal follows the
     step of a quadratic model fitted to the generator's nearest evaluated points
-    (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0: off, the reference's sampler).
+    (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0: off).
 
     Defaults (ω = 0.3, mixed, quadratic 0.5) were chosen on the benchmark for robustness: the
     reference's ω = 0.001 with the centered-uniform chain loses to uniform random search on deceptive
