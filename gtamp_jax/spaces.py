@@ -64,6 +64,17 @@ class Box:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "angle_dims", dims)
 
+    def _identity(self) -> tuple:
+        return (self.lo.tobytes(), self.hi.tobytes(), self.weights.tobytes(), self.angle_dims)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal bounds, weights and angle dimensions: a jitted function that takes the box (or an
+        optimizer holding it) as a static argument compiles once for all equal boxes."""
+        return isinstance(other, Box) and self._identity() == other._identity()
+
+    def __hash__(self) -> int:
+        return hash(self._identity())
+
     @classmethod
     def se2(cls, xy_lo: Sequence[float], xy_hi: Sequence[float], angle_weight: float = 1.0) -> "Box":
         """A planar pose `(x, y, yaw)` with yaw in `[−π, π)` and its distance weighted by `angle_weight`."""

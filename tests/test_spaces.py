@@ -44,3 +44,11 @@ def test_pairwise_matches_direct_distance(key):
     x, p = box.sample(key, 7), box.sample(jnp.ones(2, jnp.uint32), 5)
     direct = box.sq_distance(x[:, None], p[None])
     np.testing.assert_allclose(box.pairwise_sq_distance(x, p), direct, rtol=1e-4, atol=1e-4)
+
+
+def test_boxes_are_equal_by_bounds_weights_and_angles():
+    a = Box.se2([0, 0], [4, 4], angle_weight=3.0)
+    assert a == Box.se2([0.0, 0.0], [4.0, 4.0], angle_weight=3.0) and hash(a) == hash(Box.se2([0, 0], [4, 4], 3.0))
+    assert a != Box.se2([0, 0], [4, 4], angle_weight=2.0)
+    assert a != Box([0, 0, -math.pi], [4, 4, math.pi], weights=[1, 1, 3])  # same numbers, no wrap-around
+    assert Box([0, 0], [1, 1]) != Box([0, 0], [1, 2]) and Box([0], [1]) != "Box([0], [1])"
