@@ -21,23 +21,33 @@ def archive(opt: VOO, seed: int, count: int):
 
 
 def nearest_is_best(space: Box, proposals, points, values) -> np.ndarray:
-    sq = np.asarray(space.sq_distance(jnp.asarray(proposals)[:, None], jnp.asarray(points)[None]))
+    """Whether each proposal's nearest point is the best one, by the metric written out in NumPy."""
+    delta = np.asarray(proposals, np.float64)[:, None] - np.asarray(points, np.float64)[None]
+    for j in space.angle_dims:
+        delta[..., j] = (delta[..., j] + np.pi) % (2 * np.pi) - np.pi
+    sq = np.sum(space.weights * delta**2, axis=-1)
     best = int(np.argmax(values))
     return sq[:, best] <= sq.min(axis=1) + 1e-5 * (1 + sq.min(axis=1))
 
 
-@settings(max_examples=25, deadline=None)
-@given(
-    dim=st.sampled_from([1, 2, 5]),
-    count=st.integers(1, CAPACITY),
-    n=st.sampled_from([1, 7, 32]),
-    seed=st.integers(0, 10_000),
-    proposal=st.sampled_from(["centered_uniform", "gaussian", "mixed"]),
-)
-def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, count, n, seed, proposal):
+# Each ask shape (dimension, n, proposal) compiles once, so the shapes form an orthogonal array:
+# every pair of a dimension, an n and a proposal appears together once, in 9 of the 27 shapes.
+SHAPES = [(1, 1, "centered_uniform"), (1, 7, "gaussian"), (1, 32, "mixed"),
+          (2, 1, "gaussian"), (2, 7, "mixed"), (2, 32, "centered_uniform"),
+          (5, 1, "mixed"), (5, 7, "centered_uniform"), (5, 32, "gaussian")]
+
+
+@pytest.mark.parametrize("dim,n,proposal", SHAPES)
+@settings(max_examples=4, deadline=None)
+@given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000))
+def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, seed):
     space = Box(-np.arange(1, dim + 1, dtype=float), np.arange(1, dim + 1, dtype=float) * 2)
     opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal)
-    state, points, values = archive(opt, seed, count)
+    state, points, values = archive(opt, seed, CAPACITY)  # one shape for every count: no recompiles
+    told = jnp.arange(CAPACITY) < count
+    state = state._replace(points=jnp.where(told[:, None], state.points, jnp.nan),
+                           values=jnp.where(told, state.values, -jnp.inf), count=jnp.asarray(count, jnp.int32))
+    points, values = points[:count], values[:count]
     x, _ = opt.ask(jax.random.key(seed + 1), state, n)
     x = np.asarray(x)
     assert x.shape == (n, dim)
@@ -145,6 +155,20 @@ def test_a_second_ask_with_new_values_does_not_recompile():
     opt.ask(jax.random.key(1), state2, 8)
     opt.tell(state2, jnp.zeros((8, 2)), jnp.ones(8))
     assert VOO._ask._cache_size() == size
+
+
+def test_an_equal_optimizer_built_again_reuses_the_compiled_ask():
+    def build(hi):
+        return VOO(Box([0.0] * 3, [1.0, 2.0, hi], weights=[1.0, 2.0, 1.0]), capacity=CAPACITY)
+
+    assert build(3.0) == build(3.0) and hash(build(3.0)) == hash(build(3.0)) and build(3.0) != build(4.0)
+    state, _, _ = archive(build(3.0), 0, 10)
+    build(3.0).ask(jax.random.key(0), state, 5)
+    size = VOO._ask._cache_size()
+    build(3.0).ask(jax.random.key(1), state, 5)
+    assert VOO._ask._cache_size() == size
+    build(4.0).ask(jax.random.key(1), state, 5)
+    assert VOO._ask._cache_size() == size + 1
 
 
 def test_cell_sampling_matches_the_numpy_reference_distribution():
