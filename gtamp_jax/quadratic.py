@@ -32,15 +32,19 @@ def num_coefficients(dim: int) -> int:
     return 1 + 2 * dim + (dim * (dim - 1) // 2 if dim <= FULL_MAX_DIM else 0)
 
 
+def _pairs(d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) of the model's second-order terms: i ≤ j, only i = j when separable."""
+    return np.triu_indices(d) if d <= FULL_MAX_DIM else (np.arange(d), np.arange(d))
+
+
 def _features(z: jax.Array) -> jax.Array:
-    """`[m, d] -> [m, P]`: 1, z, and the products z_i z_j (i ≤ j; only i = j when separable)."""
-    d = z.shape[-1]
-    i, j = np.triu_indices(d) if d <= FULL_MAX_DIM else (np.arange(d), np.arange(d))
+    """`[m, d] -> [m, P]`: 1, z, and the products z_i z_j over `_pairs`."""
+    i, j = _pairs(z.shape[-1])
     return jnp.concatenate([jnp.ones_like(z[:, :1]), z, z[:, i] * z[:, j]], axis=1)
 
 
 def _hessian(coef: jax.Array, d: int) -> jax.Array:
-    i, j = np.triu_indices(d) if d <= FULL_MAX_DIM else (np.arange(d), np.arange(d))
+    i, j = _pairs(d)
     upper = jnp.zeros((d, d), coef.dtype).at[i, j].set(coef)
     return upper + upper.T  # 2·c_ii on the diagonal, c_ij off it
 
