@@ -28,9 +28,9 @@ OBJECTIVES = ("griewank", "rastrigin", "rosenbrock", "shekel", "ackley", "schwef
 DIMS = (3, 10, 20)
 METHODS = {
     "voo": ("voo", {}),
-    "voo quadratic": ("voo", {"quadratic": 0.5}),
-    "voo ω=0.001": ("voo", {"omega": 0.001, "proposal": "centered_uniform"}),
-    "voo-optimistic": ("voo", {"form": "optimistic", "omega": 0.001, "lam": 0.5, "mc_samples": 512}),
+    "voo no model": ("voo", {"quadratic": 0.0}),
+    "voo ω=0.001": ("voo", {"omega": 0.001, "proposal": "centered_uniform", "quadratic": 0.0}),
+    "voo-optimistic": ("voo", {"form": "optimistic", "omega": 0.001, "lam": 0.5, "mc_samples": 512, "quadratic": 0.0}),
     "uniform": ("uniform", {}),
     "doo": ("doo", {}),
     "soo": ("soo", {}),
@@ -60,8 +60,8 @@ def timing() -> dict:
     obj = objectives.get("griewank", 20)
     maximize(obj.fn, obj.space, 1000, method="voo", seed=0)
     runs = [maximize(obj.fn, obj.space, 1000, method="voo", seed=s) for s in range(1, 6)]
-    maximize(obj.fn, obj.space, 1000, method="voo", seed=0, quadratic=0.5)
-    model = [maximize(obj.fn, obj.space, 1000, method="voo", seed=s, quadratic=0.5) for s in range(1, 6)]
+    maximize(obj.fn, obj.space, 1000, method="voo", seed=0, quadratic=0.0)
+    plain = [maximize(obj.fn, obj.space, 1000, method="voo", seed=s, quadratic=0.0) for s in range(1, 6)]
     first = maximize(jax.jit(objectives.griewank), obj.space, 1000, method="voo", seed=0)
     opt = VOO(obj.space, capacity=5000)
     key = jax.random.key(0)
@@ -78,7 +78,7 @@ def timing() -> dict:
         times.append(time.perf_counter() - t0)
     return {
         "run_wall_s": float(np.median([r.wall_s for r in runs])), "run_compile_s": first.compile_s,
-        "model_wall_s": float(np.median([r.wall_s for r in model])),
+        "plain_wall_s": float(np.median([r.wall_s for r in plain])),
         "ask_ms": 1e3 * float(np.median(times)), "ask_compile_s": ask_compile,
     }
 
@@ -93,8 +93,8 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         "",
         "DOO and SOO evaluate the box centre first, which is the optimum of Griewank, Rastrigin and Ackley "
         "with the reference bounds: their 0 there says nothing about search. `voo` is the default (ω = 0.3, "
-        "mixed chains); `voo quadratic` the same with half the cell proposals along the local quadratic "
-        "model's step (`quadratic = 0.5`); `voo ω=0.001` is the reference's setting (centered-uniform "
+        "mixed chains, half the cell proposals along the local quadratic model's step); `voo no model` the "
+        "same without the model (`quadratic = 0`); `voo ω=0.001` is the reference's setting (centered-uniform "
         "chain, no model); `voo-optimistic` is the optimistic form (λ = 0.5, ω = 0.001, 512 Monte-Carlo "
         "samples for the radii, no model). Schwefel, "
         "deceptive, is added to the reference's five. GP-UCB runs where d ≤ 10 and the budget ≤ 1000.",
@@ -128,12 +128,12 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         out.append("| " + " | ".join(line) + " |")
     out += ["", "Against the original implementation's VOO (ω = 0.001, centered uniform). `numpy reference` is "
             "that sampler re-run here, one candidate at a time, with its seconds per run beside ours:", "",
-            "| cell | budget | original's result | voo | voo quadratic | voo ω=0.001 | voo-optimistic | numpy reference | "
+            "| cell | budget | original's result | voo | voo no model | voo ω=0.001 | voo-optimistic | numpy reference | "
             "reference s/run | voo ω=0.001 s/run | speed-up |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for (name, dim), target in TARGETS.items():
         budget = budget_of(name, dim)
         cols = []
-        for m in ("voo", "voo quadratic", "voo ω=0.001", "voo-optimistic"):
+        for m in ("voo", "voo no model", "voo ω=0.001", "voo-optimistic"):
             mean, half = results.mean_ci([r["best_y"] for r in by.get((name, dim, m), [])])
             cols.append(f"{results.fmt(mean)} ± {results.fmt(half)}")
         ref = [r for r in reference if r["objective"] == name and r["dim"] == dim]
@@ -148,7 +148,7 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
     out += ["", "Speed targets (VOO defaults, JAX objective):", "",
             "| what | steady state | compile | target |", "|---|---|---|---|",
             f"| 1000-evaluation run, Griewank-20 | {speed['run_wall_s']:.3f} s | {speed['run_compile_s']:.2f} s | < 0.3 s |",
-            f"| the same with the model (`quadratic = 0.5`), same run | {speed['model_wall_s']:.3f} s | — | — |",
+            f"| the same without the model (`quadratic = 0`), same run | {speed['plain_wall_s']:.3f} s | — | — |",
             f"| one ask of 1024 proposals, 20-D, 5000 points | {speed['ask_ms']:.1f} ms | {speed['ask_compile_s']:.2f} s | < 50 ms |"]
     return "\n".join(out)
 

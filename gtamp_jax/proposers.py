@@ -51,7 +51,7 @@ def _voo_propose(keys: jax.Array, points: jax.Array, values: jax.Array, count: j
                  omega: float, form: str, lam: float) -> jax.Array:
     """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
     voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), omega=omega, form=form, lam=lam,
-              capacity=points.shape[1], mc_samples=256)
+              capacity=points.shape[1], mc_samples=256, quadratic=0.0)
 
     def one(key, p, v, n):
         return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]

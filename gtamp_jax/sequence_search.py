@@ -78,7 +78,7 @@ class SequenceConfig:
 @jax.jit
 def _cut(keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Array, extend: jax.Array) -> jax.Array:
     """Per lane a unit-cube κ: uniform when extending, else inside the cell of `points[generator]`."""
-    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), capacity=points.shape[1])
+    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), capacity=points.shape[1], quadratic=0.0)
 
     def one(key, p, v, g, ext):
         k_cell, k_uniform = jax.random.split(key)

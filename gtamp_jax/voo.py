@@ -64,13 +64,13 @@ class VOO:
     each step tests `block // n` levels of all `n` proposals in one matrix product. `mc_samples` uniform points estimate
     the cell radii of the optimistic form. `quadratic`: probability that a cell proposal follows the
     step of a quadratic model fitted to the generator's nearest evaluated points
-    (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0, the default: off; 0.5 is the
-    benchmarked setting — opt-in because the fit adds compile time to every new ask shape).
+    (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0: off, as in the tree searches'
+    proposers).
 
-    Defaults (ω = 0.3, mixed) were chosen on the benchmark for robustness: the reference's ω = 0.001
-    with the centered-uniform chain loses to uniform random search on deceptive functions (Schwefel),
-    where the Gaussian chains' longer steps escape basins. `quadratic = 0.5` follows valleys and bowls
-    that isotropic cell samples climb slowly.
+    Defaults (ω = 0.3, mixed, quadratic 0.5) were chosen on the benchmark for robustness: the
+    reference's ω = 0.001 with the centered-uniform chain loses to uniform random search on deceptive
+    functions (Schwefel), where the Gaussian chains' longer steps escape basins; the model's steps
+    follow valleys and bowls that isotropic cell samples climb slowly.
     """
 
     space: Box
@@ -83,7 +83,7 @@ class VOO:
     block: int = 32
     max_levels: int = 16
     mc_samples: int = 2048
-    quadratic: float = 0.0
+    quadratic: float = 0.5
 
     jittable = True
 

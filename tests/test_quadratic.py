@@ -66,8 +66,8 @@ def test_the_model_climbs_a_narrow_rotated_valley_faster():
     space = Box([-50.0] * 2, [50.0] * 2)
     r = np.array([[1.0, 1.0], [-1.0, 1.0]]) / np.sqrt(2)
     f = concave(np.array([30.0, 30.0]), r @ np.diag([0.001, 1.0]) @ r.T)
-    with_model = [maximize(f, space, 300, seed=s, quadratic=0.5).best_y for s in range(3)]
-    without = [maximize(f, space, 300, seed=s).best_y for s in range(3)]
+    with_model = [maximize(f, space, 300, seed=s).best_y for s in range(3)]
+    without = [maximize(f, space, 300, seed=s, quadratic=0.0).best_y for s in range(3)]
     assert min(with_model) > -1e-6
     assert max(without) < -1e-2
 

@@ -174,7 +174,7 @@ def test_an_equal_optimizer_built_again_reuses_the_compiled_ask():
 def test_cell_sampling_matches_the_numpy_reference_distribution():
     """Same archive, same rejection chain: the distance of proposals to the best point agrees."""
     space = Box([-3.0] * 4, [3.0] * 4)
-    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal="centered_uniform")
+    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal="centered_uniform", quadratic=0.0)
     state, points, values = archive(opt, 5, 40)
     best = points[np.argmax(values)]
     ours = np.asarray(opt.ask(jax.random.key(2), state, 1500)[0])
