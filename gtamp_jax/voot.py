@@ -35,14 +35,25 @@ class VOOTConfig:
     adds κ down to a dead end, a goal or the depth limit); "single" adds one κ per simulation and
     values the fresh node by its leaf value (0, or a roll-out), the classic MCTS expansion.
 
-    `widening`: "seed" adds a κ when `|A(s)| ≤ δ·N(s)` (Algorithm 2); "reevaluate" is the reference
-    VOOT rule: after a new κ a node re-evaluates its κ `w·decay^depth` times (UCB with weight `c`)
-    before it samples again, and samples at once while its newest κ is infeasible.
+    `widening`: "seed" adds a κ when `|A(s)| ≤ δ·N(s)^α` (progressive widening; α = 1 is Algorithm 2
+    as written, the default α = 0.5 lets every node keep widening while the visits that pass through it
+    still reach the nodes below); "reevaluate" is the reference VOOT rule: after a new κ a node
+    re-evaluates its κ `w·decay^depth` times (UCB with weight `c`) before it samples again, and samples
+    at once while its newest κ is infeasible — a fixed share of a node's visits, so uncapped it spends
+    most simulations near the root.
+    `widen_last`: a simulation whose walk would evaluate nothing new (it re-walks known κ to the
+    horizon, a goal or a dead end) widens the last node it passed instead, so that every simulation
+    tries a new κ (`SearchResult.fresh` records which did). `graft`: a fresh node continues with the
+    best plan's κ of each depth below it — evaluated from the fresh node's own state, kept as real
+    edges — until one fails, a goal or the end of that plan: a new κ is then judged with the rest of the
+    best plan instead of by an empty leaf, which greedy max backup could never prefer to a complete
+    plan (a roll-out whose policy is the incumbent plan, §3.2; `num_grafted` counts its transitions).
     `c`: UCB weight among existing κ (0 is greedy). `backup`: "max" (deterministic problems, the
     reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
     "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
-    size in the optimistic VOO and in DOO. `max_width`: most κ a node may hold once one of them is
-    feasible (a node of only infeasible κ always widens: selecting a dead end teaches nothing).
+    size in the optimistic VOO and in DOO. The widening rule alone decides when a node adds a κ, for as
+    long as the budget lasts (a node of only infeasible κ always widens: selecting a dead end teaches
+    nothing); `max_width` > 0 caps the κ a node may hold once one of them is feasible (0: no cap).
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
@@ -58,7 +69,8 @@ class VOOTConfig:
     feasible one has a sibling to offer. `dead_end_scale` (0: off) lets the threshold grow with the
     domain: a node is dead after `max(dead_end, dead_end_scale × t̄)` κ, t̄ the mean tries the nodes
     of this tree needed for their first feasible κ — where live nodes need hundreds of tries (Shekel),
-    a fixed threshold would declare them dead. `shard`: split each batched evaluation over
+    a fixed threshold would declare them dead. `stop_at_goal`: end the search at the first goal
+    (`num_simulations` then counts what was spent). `shard`: split each batched evaluation over
     the available JAX devices (no effect on one device; the same answers).
 
     Guides (seed §4–§5; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
@@ -70,8 +82,9 @@ class VOOTConfig:
 
     batch: int = 1
     expansion: Literal["chain", "single"] = "single"
-    widening: Literal["seed", "reevaluate"] = "reevaluate"
-    delta: float = 0.5
+    widening: Literal["seed", "reevaluate"] = "seed"
+    delta: float = 1.0
+    alpha: float = 0.5
     w: float = 5.0
     decay: float = 0.9
     c: float = 0.0
@@ -81,13 +94,16 @@ class VOOTConfig:
     omega: float = 0.3
     lam: float = 0.5
     virtual_loss: float = 1.0
-    max_width: int = 64
+    max_width: int = 0
     attempts: int = 1
     dead_end: int = 0
     dead_end_scale: float = 0.0
     max_depth: int = 0
     rollout: int = 0
     n_switch: int = 0
+    stop_at_goal: bool = False
+    graft: bool = True
+    widen_last: bool = True
     shard: bool = False
     p: float = 1.0
     q_blend: float = 1.0
@@ -96,19 +112,19 @@ class VOOTConfig:
     q_model: str = ""
 
     def validate(self) -> None:
-        for name in ("batch", "max_width", "attempts"):
+        for name in ("batch", "attempts"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
-        for name in ("max_depth", "rollout", "n_switch", "dead_end"):
+        for name in ("max_width", "max_depth", "rollout", "n_switch", "dead_end"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
         if not self.dead_end_scale >= 0 or (self.dead_end_scale > 0 and not self.dead_end):
             raise ValueError(f"VOOT: dead_end_scale must be >= 0 and needs dead_end >= 1, got "
                              f"dead_end_scale={self.dead_end_scale!r}, dead_end={self.dead_end!r}")
-        if not self.delta > 0:
-            raise ValueError(f"VOOT: delta must be > 0, got {self.delta!r}")
+        if not self.delta > 0 or not 0 < self.alpha <= 1:
+            raise ValueError(f"VOOT: delta must be > 0 and alpha in (0, 1], got delta={self.delta!r}, alpha={self.alpha!r}")
         if not self.w >= 0 or not 0 < self.decay <= 1:
             raise ValueError(f"VOOT: w must be >= 0 and decay in (0, 1], got w={self.w!r}, decay={self.decay!r}")
         if self.expansion not in ("chain", "single"):
@@ -150,6 +166,7 @@ class SearchResult:
     num_infeasible: int
     num_rollout_steps: int
     num_screened: int  # candidate κ screened (`attempts` > 1), the one kept included
+    num_grafted: int  # transitions evaluated to continue fresh nodes with the best plan (`graft`)
     root_switches: list[int]  # simulations after which the root moved down
     wall_s: float  # search seconds, compiles excluded
     compile_s: float
@@ -162,6 +179,13 @@ class SearchResult:
     evaluations: np.ndarray | None = None  # [simulations] evaluations spent after each simulation's batch
     first_goal: int | None = None  # simulations spent when a goal was first reached (None: never)
     best_ends: np.ndarray | None = None  # [simulations] the best path's last edge after each simulation (−1: none)
+    fresh: np.ndarray | None = None  # [simulations] bool: the simulation evaluated a new κ
+    seconds: np.ndarray | None = None  # [simulations] search seconds (compiles excluded) after each simulation's batch
+
+    @property
+    def num_empty(self) -> int:
+        """Simulations that evaluated no new κ (their walk re-used known edges to its end)."""
+        return 0 if self.fresh is None else int(np.sum(~self.fresh))
 
     def save(self, path) -> None:
         """The tree, its node states and the plan as one `.npz`, for learning from search."""
@@ -193,6 +217,9 @@ class _Search:
         self.first_feasible = [0, 0]  # over nodes that have a feasible κ: κ tried up to the first, nodes
         self.reopened = {}  # node -> its κ count when a κ of it was last lowered to a dead end's value
         self.reached_goal = False
+        self.incumbent: list[np.ndarray] = []  # κ per depth of the best plan so far
+        self.num_grafted = 0
+        self.fresh: list[bool] = []  # per simulation: whether it evaluated a new κ
 
     # -- selection --------------------------------------------------------------------------------
     def _widenings(self, node: int, m: int) -> int:
@@ -203,10 +230,10 @@ class _Search:
         if n == 0 or t.node_num_feasible[node] == 0:  # selecting a dead end teaches nothing
             return m
         held = n - self.reopened.get(node, 0)  # a node whose κ led into a dead end gets a fresh width
-        room = max(cfg.max_width - held, 0)
+        room = max(cfg.max_width - held, 0) if cfg.max_width else m
         if cfg.widening == "seed":
             visits, pending = int(t.node_visits[node]), 0
-            while pending < min(m, room) and n + pending <= cfg.delta * (visits + pending):
+            while pending < min(m, room) and n + pending <= cfg.delta * (visits + pending) ** cfg.alpha:
                 pending += 1
             return pending
         if not t.edge_feasible[t.node_edges[node, n - 1]]:
@@ -214,7 +241,7 @@ class _Search:
         limit = cfg.w * cfg.decay ** int(t.node_depth[node])
         reevals, pending = int(t.node_reevals[node]), 0
         for _ in range(m):
-            if held + pending >= cfg.max_width:
+            if cfg.max_width and held + pending >= cfg.max_width:
                 break
             if reevals < limit:
                 reevals += 1
@@ -252,6 +279,12 @@ class _Search:
                     else:
                         below.setdefault(child, []).append(i)
             groups = below
+        if cfg.widen_last:  # a walk that would try nothing new widens the last node it passed instead
+            for lane in lanes:
+                if lane[2] != "expand" and lane[1]:
+                    last = int(t.edge_node[lane[1][-1]])
+                    if not cfg.max_width or t.node_num_edges[last] - self.reopened.get(last, 0) < cfg.max_width:
+                        lane[0], lane[1], lane[2] = last, lane[1][:-1], "expand"
         return lanes
 
     # -- expansion ----------------------------------------------------------------------------------
@@ -307,30 +340,19 @@ class _Search:
             fixed[rows] = got
         return chosen
 
-    def _expand(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One new κ at each of `nodes`, evaluated in one call; returns the edges and their children
+    def _evaluate(self, nodes: np.ndarray, kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """κ `[m, kd]` tried at `nodes` in one call, added as edges; returns the edges and their children
         (`NO_CHILD` where infeasible or a goal)."""
         t = self.tree
         m = len(nodes)
         size = bucket(m)
         depth = t.node_depth[nodes]
-        u = self._propose(nodes, depth)
-        kappa = self.geometry.from_unit(depth, u)
-        out, spent = timed(self.evaluate, self.states.gather(pad(nodes, size)),
-                                     pad(depth, size).astype(np.int32), pad(kappa, size))
+        out, spent = timed(self.evaluate, self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32),
+                           pad(kappa, size))
         self.compile_s += spent
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
-        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0]) if self.cfg.dead_end_scale else nodes[:0]
         edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
-        for node in barren[t.node_num_feasible[barren] > 0]:
-            row = t.node_edges[node, : t.node_num_edges[node]]
-            self.first_feasible[0] += int(np.argmax(t.edge_feasible[row])) + 1
-            self.first_feasible[1] += 1
-        self.proposer.added(nodes, edges)
-        if self.prior is not None:
-            unit = np.where(self.geometry.used[depth], u, 0.0).astype(np.float32)
-            t.set_prior(edges, np.asarray(self.prior.value(self.states.gather(nodes), depth, unit), np.float64))
         self.num_infeasible += int(np.sum(~feasible))
         self.reached_goal |= bool(goal.any())
         children = np.full(m, NO_CHILD, np.int64)
@@ -339,6 +361,44 @@ class _Search:
             children[grow] = t.add_children(edges[grow])
             self.states.put(children[grow], jax.tree.map(lambda a: a[grow], out.state))
         return edges, children
+
+    def _expand(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One new κ at each of `nodes`, proposed and evaluated in one call each; returns the edges and
+        their children."""
+        t = self.tree
+        depth = t.node_depth[nodes]
+        u = self._propose(nodes, depth)
+        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0]) if self.cfg.dead_end_scale else nodes[:0]
+        edges, children = self._evaluate(nodes, self.geometry.from_unit(depth, u))
+        for node in barren[t.node_num_feasible[barren] > 0]:
+            row = t.node_edges[node, : t.node_num_edges[node]]
+            self.first_feasible[0] += int(np.argmax(t.edge_feasible[row])) + 1
+            self.first_feasible[1] += 1
+        self.proposer.added(nodes, edges)
+        if self.prior is not None:
+            unit = np.where(self.geometry.used[depth], u, 0.0).astype(np.float32)
+            t.set_prior(edges, np.asarray(self.prior.value(self.states.gather(nodes), depth, unit), np.float64))
+        return edges, children
+
+    def _graft(self, lanes: list[list]) -> None:
+        """Lanes that end at a fresh node continue down with the best plan's κ of each depth below, each
+        evaluated from the lane's own state and kept as the fresh node's first edge (`graft`), until a κ
+        fails, a goal, the depth limit or the end of the best plan."""
+        t = self.tree
+        going = [lane for lane in lanes if lane[2] == "leaf" and t.node_num_edges[lane[0]] == 0]
+        while True:
+            going = [lane for lane in going if t.node_depth[lane[0]] < min(self.limit, len(self.incumbent))]
+            if not going:
+                return
+            nodes = np.asarray([lane[0] for lane in going], np.int64)
+            edges, children = self._evaluate(nodes, np.stack([self.incumbent[d] for d in t.node_depth[nodes]]))
+            self.num_grafted += len(nodes)
+            for lane, edge, child in zip(going, edges.tolist(), children.tolist(), strict=True):
+                lane[1] = lane[1] + [edge]
+                lane[0] = child
+                if child == NO_CHILD:
+                    lane[2] = "end"
+            going = [lane for lane in going if lane[2] == "leaf"]
 
     def _leaf_values(self, nodes: np.ndarray) -> np.ndarray:
         """Roll-out returns `[m]` from `nodes` at the depth limit (zeros without roll-outs)."""
@@ -359,6 +419,7 @@ class _Search:
         t = self.tree
         lanes = self._descend(root, k)
         active = [i for i, lane in enumerate(lanes) if lane[2] == "expand"]
+        self.fresh.extend(lane[2] == "expand" for lane in lanes)
         while active:
             nodes = np.asarray([lanes[i][0] for i in active], np.int64)
             edges, children = self._expand(nodes)
@@ -374,6 +435,8 @@ class _Search:
                 else:
                     still.append(i)
             active = still
+        if self.cfg.graft:
+            self._graft(lanes)
         at_leaf = [i for i, lane in enumerate(lanes) if lane[2] == "leaf" and t.node_depth[lane[0]] < self.horizon]
         values = np.zeros(k)
         values[at_leaf] = self._leaf_values(np.asarray([lanes[i][0] for i in at_leaf], np.int64))
@@ -404,6 +467,7 @@ class _Search:
         history = np.full(budget, -np.inf)
         spent = np.zeros(budget, np.int64)
         ends = np.full(budget, -1, np.int64)
+        seconds = np.zeros(budget)
         best_return, best_path = -np.inf, []
         root, prefix, switches = ROOT_INDEX, [], []
         done, first_goal = 0, None
@@ -414,12 +478,16 @@ class _Search:
                 value = self.plan_return(prefix + path)
                 if path and value > best_return:
                     best_return, best_path = value, prefix + path
+                    self.incumbent = [t.edge_kappa[e] for e in best_path if t.edge_feasible[e]]
                 history[done + i] = best_return
                 ends[done + i] = best_path[-1] if best_path else -1
             spent[done : done + k] = t.num_edges
+            seconds[done : done + k] = time.perf_counter() - t0 - self.compile_s
             done += k
             if self.reached_goal and first_goal is None:
                 first_goal = done
+            if self.reached_goal and cfg.stop_at_goal:
+                break
             if cfg.n_switch and done < budget:
                 n = int(t.node_num_edges[root])
                 edges = t.node_edges[root, :n]
@@ -431,12 +499,14 @@ class _Search:
         wall = time.perf_counter() - t0 - self.compile_s
         plan = [e for e in best_path if t.edge_feasible[e]]
         status = "goal" if self.reached_goal else ("feasible" if plan else "no feasible κ")
+        history, spent, ends, seconds = history[:done], spent[:done], ends[:done], seconds[:done]
         return SearchResult(
             best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best_return), history=history,
-            status=status, num_simulations=budget, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
-            num_rollout_steps=self.num_rollout_steps, num_screened=self.num_screened,
+            status=status, num_simulations=done, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
+            num_rollout_steps=self.num_rollout_steps, num_screened=self.num_screened, num_grafted=self.num_grafted,
             root_switches=switches, wall_s=wall, compile_s=self.compile_s,
             tree=t, states=self.states.used(t.num_nodes), evaluations=spent, first_goal=first_goal, best_ends=ends,
+            fresh=np.asarray(self.fresh, bool), seconds=seconds,
         )
 
 

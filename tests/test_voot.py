@@ -10,27 +10,32 @@ from gtamp_jax import proposers, voot
 from gtamp_jax.problem import Transition, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
-from toy_problems import Corners, Needle, Ones, Trap, TwoStep, Walls
+from toy_problems import Bullseye, Corners, Needle, Ones, Trap, TwoStep, Walls
+
+
+REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver
 
 
 def sequential(problem, budget, seed, cfg):
-    """Algorithm 2 as a plain recursion over the same tree type, proposer and key schedule."""
+    """Algorithm 2 as a plain recursion over the same tree type, proposer and key schedule, with the
+    driver's uncapped widening rules, `widen_last` and `graft`."""
     geometry = padded(problem)
     proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam)
     tree = Tree(problem.kappa_dim)
     tree.add_root()
     states = {0: problem.init_state()}
     key = jax.random.key(seed)
+    best = {"return": -np.inf, "plan": []}
 
     def widens(node):
         n = tree.node_num_edges[node]
         edges = tree.node_edges[node, :n]
         if n == 0 or not tree.edge_feasible[edges].any():
             return True
-        if n >= cfg.max_width:
+        if cfg.max_width and n >= cfg.max_width:
             return False
         if cfg.widening == "seed":
-            return n <= cfg.delta * tree.node_visits[node]
+            return n <= cfg.delta * tree.node_visits[node] ** cfg.alpha
         if not tree.edge_feasible[edges[-1]]:
             return True
         if tree.node_reevals[node] < cfg.w * cfg.decay ** tree.node_depth[node]:
@@ -39,30 +44,51 @@ def sequential(problem, budget, seed, cfg):
         tree.node_reevals[node] = 0
         return True
 
-    def simulate(node, fresh):
+    def evaluate(node, kappa):
+        out = problem.step(states[node], jnp.int32(tree.node_depth[node]), jnp.asarray(kappa[0]))
+        feasible, goal = bool(out.feasible), bool(out.goal)
+        edge = int(tree.add_edges([node], kappa, [float(out.reward)], [feasible], [goal])[0])
+        child = None
+        if feasible and not goal:
+            child = int(tree.add_children([edge])[0])
+            states[child] = out.state
+        return edge, child
+
+    def graft(node):
+        depth = int(tree.node_depth[node])
+        if not cfg.graft or depth >= min(problem.horizon, len(best["plan"])):
+            return []
+        edge, child = evaluate(node, best["plan"][depth][None])
+        return [edge] + ([] if child is None else graft(child))
+
+    def expand(node):
         nonlocal key
+        depth = int(tree.node_depth[node])
+        key, sub = jax.random.split(key)
+        u, _ = proposer.propose(sub, tree, np.array([node]), np.array([depth]))
+        edge, child = evaluate(node, geometry.from_unit(np.array([depth]), np.clip(u, 0, 1)))
+        proposer.added(np.array([node]), np.array([edge]))
+        if child is None:
+            return [edge]
+        return [edge] + (simulate(child, True) if cfg.expansion == "chain" else graft(child))
+
+    def simulate(node, fresh):
         depth = int(tree.node_depth[node])
         if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
             return []
         if widens(node):
-            key, sub = jax.random.split(key)
-            u, _ = proposer.propose(sub, tree, np.array([node]), np.array([depth]))
-            kappa = geometry.from_unit(np.array([depth]), np.clip(u, 0, 1))
-            out = problem.step(states[node], jnp.int32(depth), jnp.asarray(kappa[0]))
-            feasible, goal = bool(out.feasible), bool(out.goal)
-            edge = int(tree.add_edges([node], kappa, [float(out.reward)], [feasible], [goal])[0])
-            proposer.added(np.array([node]), np.array([edge]))
-            if feasible and not goal:
-                child = int(tree.add_children([edge])[0])
-                states[child] = out.state
-                return [edge] + simulate(child, True)
-            return [edge]
+            return expand(node)
         edge = tree.select(node, cfg.c)
         child = int(tree.edge_child[edge])
-        return [edge] if child == NO_CHILD else [edge] + simulate(child, False)
+        if child == NO_CHILD or tree.node_depth[child] >= problem.horizon:
+            return expand(node) if cfg.widen_last else [edge]
+        return [edge] + simulate(child, False)
 
     for _ in range(budget):
-        tree.backup(simulate(0, False), 0.0, problem.discount, cfg.backup)
+        path = simulate(0, False)
+        value = tree.backup(path, 0.0, problem.discount, cfg.backup)
+        if path and value > best["return"]:
+            best["return"], best["plan"] = value, [tree.edge_kappa[e] for e in path if tree.edge_feasible[e]]
     return tree
 
 
@@ -95,6 +121,47 @@ def test_finds_the_two_depth_optimum(proposer, form):
     k0, k1 = res.best_plan
     np.testing.assert_allclose(k0, [0.3, 0.8], atol=0.22)
     np.testing.assert_allclose(k1, 1.0 - k0, atol=0.22)
+
+
+def test_a_node_keeps_widening_past_the_old_cap_and_reaches_an_optimum_that_needs_many_kappa():
+    for seed in range(2):
+        res = voot.search(Bullseye(), 1500, seed=seed)
+        capped = voot.search(Bullseye(), 1500, seed=seed, max_width=64)
+        assert res.tree.node_num_edges[0] == 1500 and res.status == "goal"
+        assert capped.tree.node_num_edges[0] == 64 and capped.status == "feasible" and capped.best_return < -0.02
+
+
+def test_where_no_node_reaches_the_old_cap_the_search_is_the_capped_one_draw_for_draw():
+    p = Synthetic("griewank", 3, horizon=3)
+    a, b = voot.search(p, 60, seed=2), voot.search(p, 60, seed=2, max_width=64)
+    t, u = a.tree, b.tree
+    assert t.node_num_edges[: t.num_nodes].max() < 64
+    np.testing.assert_array_equal(t.edge_kappa[: t.num_edges], u.edge_kappa[: u.num_edges])
+    np.testing.assert_array_equal(a.history, b.history)
+
+
+def test_with_widen_last_every_simulation_evaluates_a_new_kappa_and_without_it_the_empty_ones_are_counted():
+    rule = {"graft": False, "widening": "seed", "delta": 1.0, "alpha": 0.5}
+    on = voot.search(Ones(horizon=3), 300, seed=0, widen_last=True, **rule)
+    off = voot.search(Ones(horizon=3), 300, seed=0, widen_last=False, **rule)
+    assert on.num_empty == 0 and on.num_evaluations == 300 and on.fresh.all()
+    assert off.num_empty == 300 - off.num_evaluations > 100 and off.num_empty == int((~off.fresh).sum())
+
+
+def test_a_fresh_node_continues_with_the_best_plans_kappa():
+    """Grafted edges copy the best plan's κ at their depth (VOO never proposes the same float twice), and
+    each is evaluated from its own node's state: TwoStep's depth-1 reward depends on the κ before it."""
+    res = voot.search(TwoStep(), 200, seed=0)
+    t = res.tree
+    assert res.num_grafted > 0 and res.status == "goal"
+    below = [e for e in range(t.num_edges) if t.node_depth[t.edge_node[e]] == 1]
+    first = [int(t.node_edges[n, 0]) for n in range(t.num_nodes) if t.node_depth[n] == 1 and t.node_num_edges[n]]
+    copied = [e for e in first if any((t.edge_kappa[e] == t.edge_kappa[f]).all() for f in below if f < e)]
+    assert len(copied) == res.num_grafted
+    rewards = {float(t.edge_reward[e]) for e in copied}
+    assert len(rewards) > 1  # the same κ scored from different states
+    plain = voot.search(TwoStep(), 200, seed=0, graft=False)
+    assert plain.num_grafted == 0
 
 
 def test_reaches_feasible_kappa_where_uniform_widening_does_not():
@@ -176,11 +243,11 @@ def test_root_switching_commits_to_the_best_child():
 def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
     trapped = 0
     for seed in range(6):
-        kept = voot.search(Trap(), 200, seed=seed, omega=0.0)
+        kept = voot.search(Trap(), 200, seed=seed, omega=0.0, **REFERENCE)
         if kept.tree.edge_kappa[0, 0] >= 0.5:  # the first κ missed the trap: nothing to leave
             continue
         trapped += 1
-        left = voot.search(Trap(), 200, seed=seed, omega=0.0, dead_end=4)
+        left = voot.search(Trap(), 200, seed=seed, omega=0.0, dead_end=4, **REFERENCE)
         assert kept.status == "feasible" and kept.best_return == pytest.approx(1.0)
         assert left.status == "goal" and left.best_return == pytest.approx(1.9)
         t = left.tree
@@ -195,8 +262,9 @@ def test_a_dead_end_threshold_scaled_by_the_tries_nodes_needed_spares_live_nodes
     """Every Needle node is live but needs about 10 uniform tries for its first feasible κ: a fixed
     threshold of 3 declares most of them dead and the chain stalls; scaled, it grows past 10."""
     needle = Needle(width=0.1, horizon=8)
-    fixed = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3).best_plan) for s in range(4)]
-    scaled = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, dead_end_scale=3.0).best_plan)
+    capped = {**REFERENCE, "max_width": 64}  # uncapped, the reference rule never gets this deep in 400 simulations
+    fixed = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, **capped).best_plan) for s in range(4)]
+    scaled = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, dead_end_scale=3.0, **capped).best_plan)
               for s in range(4)]
     assert min(scaled) > max(fixed)
 
@@ -296,7 +364,8 @@ def test_screening_tries_each_part_of_a_kappa_until_it_passes(proposer):
     plain = voot.search(problem, 40, seed=0, proposer=proposer)
     screened = voot.search(problem, 40, seed=0, proposer=proposer, attempts=100)
     assert plain.num_infeasible > 30 and plain.num_screened == 0
-    assert screened.status == "goal" and screened.num_screened >= 100 * screened.num_evaluations
+    new = screened.num_evaluations - screened.num_grafted  # grafted transitions re-use the best plan's κ
+    assert screened.status == "goal" and screened.num_screened >= 100 * new
     if proposer == "randdoo":
         assert screened.num_infeasible < plain.num_infeasible / 3
     else:

@@ -160,3 +160,24 @@ class Needle(_Line):
         feasible = kappa[0] < self.width
         reward = jnp.where(feasible, 1.0, -1.0).astype(jnp.float32)
         return Transition(state + 1, reward, feasible, feasible & (depth + 1 >= self.horizon))
+
+
+@dataclasses.dataclass(frozen=True)
+class Bullseye:
+    """One step in 6-D: reward −‖κ − target‖, every κ feasible, a goal within `radius` of the target —
+    an optimum that only many κ at the root reach."""
+
+    radius: float = 0.02
+    horizon: int = 1
+    discount: float = 1.0
+    kappa_dim: int = 6
+
+    def space(self, depth):
+        return Box([0.0] * 6, [1.0] * 6)
+
+    def init_state(self):
+        return jnp.zeros((), jnp.int32)
+
+    def step(self, state, depth, kappa):
+        miss = jnp.linalg.norm(kappa - jnp.array([0.37, 0.61, 0.2, 0.8, 0.55, 0.44]))
+        return Transition(state + 1, (-miss).astype(jnp.float32), jnp.bool_(True), miss < self.radius)
