@@ -84,17 +84,26 @@ class Roadmap:
     (0: none) — a tree's κ at one node all plan among the same objects, and an edge's verdict depends
     on nothing else. `pockets`: settle goals walled off from the start by growing the two components
     before sweeping the roadmap (False: sweep at once; the same answers). `num_checks` counts
-    configurations checked, `num_engine_checks` those the engine saw."""
+    configurations checked, `num_engine_checks` those the engine saw. `halo`: from a query's second
+    lazy round on, the edges within that many hops of its path are checked with it (0: the path's
+    only) — a path blocked once tends to be blocked again one cell over. `per_object`: how many (carried configuration, object, object pose) triples keep the verdicts of the
+    edges checked against that object alone (0: none) — a configuration collides in a layout exactly when
+    it collides with one of its objects or a wall (present in every layout), so an edge is checked
+    against a placed object once and that verdict serves every later layout holding the object at that
+    pose, as every state below a placement in a tree does; a query starts from every verdict its layout's
+    objects and walls already settle."""
 
     def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
                  connect: int = 6, turn: float = TURN, broadphase: bool = True, remember: int = 64,
-                 pockets: bool = True):
-        if remember < 0:
-            raise ValueError(f"roadmap: remember must be >= 0 layouts, got {remember}")
+                 pockets: bool = True, halo: int = 0, per_object: int = 0):
+        if remember < 0 or halo < 0 or per_object < 0:
+            raise ValueError(f"roadmap: remember, halo and per_object must be >= 0, got {remember}, {halo} and {per_object}")
         self.scene, self.check, self.turn, self.connect = scene, check, turn, connect
         self.broadphase, self.pockets = broadphase, pockets
-        self.remember = int(remember)
+        self.remember, self.halo = int(remember), int(halo)
         self.verdicts: collections.OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
+        self.per_object = int(per_object)
+        self.objects: collections.OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
         self.resolution = resolution
         spec = scene.spec
         (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
@@ -127,6 +136,8 @@ class Roadmap:
         self.src, self.dst = src[clear], dst[clear]
         self.cost = estimate(self.nodes[self.src], self.nodes[self.dst], turn)
         self.edge_poses = _segment(self.nodes[self.src], self.nodes[self.dst], self.points)  # [E, M, 3]
+        self.edge_mid = (self.nodes[self.src, :2] + self.nodes[self.dst, :2]) / 2  # [E, 2]
+        self.edge_half = np.linalg.norm(self.nodes[self.dst, :2] - self.nodes[self.src, :2], axis=-1) / 2  # [E]
         ids = np.arange(1, len(self.src) + 1)  # stored + 1: a sparse matrix's absent entries read 0
         n = len(self.nodes)
         self.edge_ids = csr_matrix((np.concatenate([ids, ids]), (np.concatenate([self.src, self.dst]),
@@ -232,6 +243,8 @@ class Roadmap:
         if not joined[0].any():
             return
         blocked, verified = self._verdicts(template, q0)
+        if self.per_object:
+            self._prefill(template, q0, blocked, verified)
         todo = [i for i in range(g) if joined[1 + i].any()]
         rounds = 0
         while todo:  # every round blocks a new edge of each unresolved path
@@ -245,7 +258,7 @@ class Roadmap:
                     break
             if rounds == LAZY_ROUNDS + 1:  # check the rest at once: the next search is exact
                 need = np.flatnonzero(~verified)
-                blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q0))
+                blocked[need] = self._blocked(need, template, q0)
                 verified[:] = True
             open_ = ~blocked
             s_n, s_c = near[0][joined[0]], cost[0][joined[0]]
@@ -278,9 +291,15 @@ class Roadmap:
             routes = {i: (np.array([c for c in chain if c < n], np.int64), c) for i, (chain, c) in routes.items()}
             edges = {i: self._edges(nodes) for i, (nodes, _) in routes.items()}
             need = np.unique(np.concatenate([e for e in edges.values()] + [np.zeros(0, np.int64)]))
+            if self.halo and rounds > 1:  # a path blocked before: check the edges around it as well
+                near_path = np.unique(np.concatenate([nodes for nodes, _ in routes.values()] + [np.zeros(0, np.int64)]))
+                for _ in range(self.halo):
+                    around = self.edge_ids[near_path].tocoo()
+                    need = np.union1d(need, around.data.astype(np.int64) - 1)
+                    near_path = np.union1d(near_path, around.col)
             need = need[~verified[need]]
             if len(need):
-                blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q0))
+                blocked[need] = self._blocked(need, template, q0)
                 verified[need] = True
             still = []
             for i in todo:
@@ -316,7 +335,7 @@ class Roadmap:
             edge, other = rows.data.astype(np.int64) - 1, rows.col
             need = np.unique(edge[~verified[edge]])
             if len(need):
-                blocked[need] = ~self._clear(self.edge_poses[need], template, np.full(len(need), q))
+                blocked[need] = self._blocked(need, template, q)
                 verified[need] = True
             fresh = np.unique(other[~blocked[edge]])
             fresh = fresh[~reached[side][fresh]]
@@ -337,6 +356,76 @@ class Roadmap:
         while len(self.verdicts) > self.remember:
             self.verdicts.popitem(last=False)
         return known
+
+    def _entries(self, template: Configs, q: int) -> tuple[Configs, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+        """Template row `q` and its obstacles' kept verdicts: per entry — the walls (unless the bare base's
+        static roadmap settles them) and each object on the floor — its verdicts `[E]` int8 (0 unknown, 1
+        clear, 2 blocked; updated in place), the edges near it `[E]` bool and the object layout to check it
+        alone in."""
+        row = Configs(*(a[q:q + 1] for a in template))
+        (x0, y0), (x1, y1) = self.scene.spec.workspace.lo, self.scene.spec.workspace.hi
+        carry = b"".join(np.ascontiguousarray(a).tobytes() for a in (row.robot[:, 3:], row.held, row.carry))
+        far = _park_all(row, self.scene).objects[0]
+        radius = None
+        entries = []
+        if not (row.held[0] < 0 and not row.robot[0, 3:].any()):
+            entries.append((carry + b"walls", -1, None))
+        for o in range(self.scene.num_objects):
+            pose = row.objects[0, o]
+            if o != row.held[0] and x0 - 1 <= pose[0] <= x1 + 1 and y0 - 1 <= pose[1] <= y1 + 1:  # on the floor
+                entries.append((carry + o.to_bytes(4, "little", signed=True) + pose.tobytes(), o, pose))
+        out = []
+        for key, o, pose in entries:
+            kept = self.objects.pop(key, None)
+            if kept is None:
+                if o < 0:
+                    near = np.ones(self.num_edges, bool)
+                else:
+                    if radius is None:
+                        half = np.array([b.size[:2] for b in self.scene.spec.objects], np.float64).reshape(-1, 2) / 2
+                        radius = reach(self.scene, row)[0] + np.linalg.norm(half, axis=-1)  # [N]
+                    near = np.linalg.norm(self.edge_mid - pose[:2], axis=-1) <= self.edge_half + radius[o]
+                kept = (np.zeros(self.num_edges, np.int8), near)
+            self.objects[key] = kept
+            alone = far.copy()
+            if o >= 0:
+                alone[o] = pose
+            out.append((*kept, alone))
+        while len(self.objects) > self.per_object:
+            self.objects.popitem(last=False)
+        return row, out
+
+    def _prefill(self, template: Configs, q: int, blocked: np.ndarray, verified: np.ndarray) -> None:
+        """What the kept per-object verdicts already settle for template row `q`'s layout, in place: an
+        edge is blocked when one of its obstacles is known to block it, clear when all are known not to."""
+        _, entries = self._entries(template, q)
+        unknown = np.zeros(self.num_edges, bool)
+        for verdicts, near, _ in entries:
+            blocked |= near & (verdicts == 2)
+            unknown |= near & (verdicts == 0)
+        verified |= blocked | ~unknown
+
+    def _blocked(self, edges: np.ndarray, template: Configs, q: int) -> np.ndarray:
+        """`[len(edges)]` bool: the edges blocked among template row `q`'s obstacles — with `per_object`,
+        from the verdicts kept per obstacle: each edge is checked only against the walls and the objects
+        near it whose verdict is not known yet, each alone, all in one batch."""
+        if not self.per_object:
+            return ~self._clear(self.edge_poses[edges], template, np.full(len(edges), q))
+        row, entries = self._entries(template, q)
+        todo = [np.flatnonzero(near[edges] & (verdicts[edges] == 0)) for verdicts, near, _ in entries]
+        count = [len(t) for t in todo]
+        if sum(count):
+            single = Configs(np.repeat(row.robot, len(entries), 0), np.stack([e[2] for e in entries]),
+                             np.repeat(row.held, len(entries)), np.repeat(row.carry, len(entries), 0),
+                             np.full(len(entries), -1))
+            clear = self._clear(self.edge_poses[edges[np.concatenate(todo)]], single,
+                                np.repeat(np.arange(len(entries)), count))
+            for (verdicts, _, _), part, ok in zip(entries, todo, np.split(clear, np.cumsum(count)[:-1]), strict=True):
+                verdicts[edges[part]] = np.where(ok, 1, 2)
+        blocked = np.zeros(len(edges), bool)
+        for verdicts, near, _ in entries:
+            blocked |= near[edges] & (verdicts[edges] == 2)
+        return blocked
 
     def _edges(self, nodes: np.ndarray) -> np.ndarray:
         """Edge ids along consecutive `nodes` (either direction)."""
