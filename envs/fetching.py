@@ -74,14 +74,16 @@ class Fetching(GTAMP):
     (object index, its pose in the base frame) swept along it; `keep_clear` (rectangles `[M, 4, 2]`) adds
     areas no obstacle may be left in; `fetch=False` ends at a clear volume with the hand empty, no pick of
     the target; `approach` are the angles around the target tried for the fetch path's end (the shortest
-    path wins). `instance` > 0 moves the obstacles (`moved`), so that instances differ.
+    path wins). `instance` > 0 moves the obstacles (`moved`), so that instances differ. `forbidden`: names
+    of regions where no obstacle may be set down (a place overlapping one is infeasible), the reference's
+    forbidden zone.
     """
 
     def __init__(self, spec: Spec | str, target: str = "target", region: str = "floor", max_obstacles: int | None = None,
                  engine: str = "mujoco", sweep_step: float = 0.1, movable: Sequence[int] | None = None,
                  path: np.ndarray | None = None, carried: tuple[int, np.ndarray] | None = None,
                  keep_clear: np.ndarray | None = None, fetch: bool = True, approach: Sequence[float] = (np.pi,),
-                 instance: int = 0, **options):
+                 instance: int = 0, forbidden: Sequence[str] = (), **options):
         spec = specs.load(spec) if isinstance(spec, str) else spec
         if instance:
             spec = moved(spec, target, instance)
@@ -89,6 +91,12 @@ class Fetching(GTAMP):
             raise ValueError(f"target: unknown object {target!r}; objects are {[o.name for o in spec.objects]}")
         if region not in spec.regions:
             raise ValueError(f"region: unknown region {region!r}; regions are {sorted(spec.regions)}")
+        for name in forbidden:
+            if name not in spec.regions:
+                raise ValueError(f"forbidden: unknown region {name!r}; regions are {sorted(spec.regions)}")
+        self.forbidden = [corners(np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]), np.zeros(()),
+                                  np.array([(r.hi[0] - r.lo[0]) / 2, (r.hi[1] - r.lo[1]) / 2]))
+                          for r in (spec.regions[name] for name in forbidden)]
         self.target, self.fetch = spec.index(target), bool(fetch)
         self.movable = np.zeros(len(spec.objects), bool)
         self.movable[list(movable) if movable is not None else range(len(spec.objects))] = True
@@ -138,6 +146,16 @@ class Fetching(GTAMP):
         first = np.where(hit.any(-1), hit.argmax(-1), np.iinfo(np.int32).max)
         first[:, ~self.movable] = np.iinfo(np.int32).max
         return first
+
+    def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """No object set down overlapping a `forbidden` region: `[B]` bool."""
+        ok = np.ones(len(obj), bool)
+        if self.forbidden:
+            half = np.array([o.size[:2] for o in self.spec.objects])[obj] / 2
+            quad = corners(target[:, :2], target[:, 2], half)
+            for zone in self.forbidden:
+                ok &= ~specs.overlap(quad, zone[None])
+        return ok
 
     def resolve(self, op: Operator, s: World) -> np.ndarray:
         if op.objects[0] != NEXT:

@@ -217,7 +217,7 @@ class GTAMP:
                 obj = np.full(n, o)
                 s = self.arrive(s, obj)
                 s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (n, 1))), ok)
-                place = operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, 3 * j:3 * j + 3])
+                place = self._place(s, obj, op.region, k[:, 3 * j:3 * j + 3])
                 s, ok = decide("place", obj, s, place, ok)
                 passed += ok
         else:
@@ -226,10 +226,19 @@ class GTAMP:
                 s = self.arrive(s, obj)
                 s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, k[:, :6]), ok & (obj >= 0))
             else:
-                place = operators.place(self.spec, s, obj, op.region, self._key(obj, op.region), k[:, :3])
+                place = self._place(s, obj, op.region, k[:, :3])
                 s, ok = decide("place", obj, s, place, ok & (obj >= 0))
             passed += ok
         return decided, s, ok, passed
+
+    def _place(self, s: World, obj: np.ndarray, region: str, k: np.ndarray) -> operators.Decided:
+        """A place of `obj [B]` at κ `k [B, 3]`, feasible only where the domain admits the pose."""
+        d = operators.place(self.spec, s, obj, region, self._key(obj, region), k)
+        return d._replace(ok=d.ok & self.admissible(np.maximum(obj, 0), d.after.objects[np.arange(len(obj)), np.maximum(obj, 0)]))
+
+    def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Whether object `obj[b]` may be set down at pose `target [B, 3]` (a domain's keep-out zones): `[B]`."""
+        return np.ones(len(obj), bool)
 
     def arrive(self, s: World, obj: np.ndarray) -> World:
         """The state in which object `obj[b]` is to be picked (a conveyor domain moves it into place)."""

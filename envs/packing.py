@@ -1,32 +1,50 @@
-"""Conveyor-belt packing (the VOOT paper's packing domain) on the MuJoCo world.
+"""Conveyor-belt packing (the VOOT paper's packing domain) on the MuJoCo world, in two layouts.
 
-Boxes arrive one at a time at the end of a conveyor; the robot picks each with a fixed grasp and places
-it into the loading room, whose west side is open. A tree node places `per_node` boxes (k-place: a 3k-D
-κ of (x, y, yaw) per box). A box placed earns exp(−`decay` · the length of its pick and place motions);
-a placement that leaves no room (or no way in) for a later box shows up as an infeasible κ later.
-Success: every box placed. Boxes not yet arrived wait outside the workspace, out of every check.
+`layout="reference"` is the paper's instance (facts in the project notes, the reference's coordinates):
+two rooms behind a 1.5 m door in a front wall, joined by a 2 m gap at the south end of an inner wall;
+20 boxes whose sizes are drawn per instance from the reference's distributions, big ones first. Every
+box waits on the belt; the robot picks it with one fixed grasp standing at the belt pose, so every
+placement's motion starts there, and a box placed earns exp(−`decay` · that motion's length). Big boxes
+may not stand in the two passages (the door's approach and the gap): the difficulty is to place early
+boxes so that they do not block the way for later ones.
+
+`layout="tight"` is the earlier instance: boxes come off a conveyor one at a time and go into a 2.4 ×
+2.8 m room walled on three sides, a bin-packing problem; a box earns exp(−`decay` · (pick + place
+motion)).
+
+A tree node places `per_node` boxes (k-place: a 3k-D κ of (x, y, yaw) per box); a placement that leaves
+no room or no way in for a later box shows up as an infeasible κ later. Success: every box placed.
+Boxes not yet arrived wait outside the workspace, out of every check.
 """
 from __future__ import annotations
 
 import dataclasses
-
 import math
+from typing import Literal
 
 import numpy as np
 
 from envs.gtamp import GTAMP, Rewards
 from envs.operators import Operator, World
-from envs.spec import Goal, Object, Region, Robot, Spec, Wall
+from envs.spec import Goal, Object, Region, Robot, Spec, Wall, corners, overlap
 
-__all__ = ["ARRIVAL", "Packing", "packing_spec"]
+__all__ = ["ARRIVAL", "BELT", "DOOR", "GAP", "PASSAGES", "PICK", "Packing", "packing_spec", "reference_sizes",
+           "reference_spec"]
 
-ARRIVAL = (1.0, 2.0, 0.0)  # where each box comes off the conveyor
-PICK = (0.0, 0.5, 0.5, 0.2, 0.0, 0.0)  # the fixed grasp: the base east of the box, facing it
+ARRIVAL = (1.0, 2.0, 0.0)  # tight layout: where each box comes off the conveyor
+PICK = (0.0, 0.5, 0.5, 0.2, 0.0, 0.0)  # tight layout's fixed grasp: the base east of the box, facing it
+BELT = (0.0, 1.05, 0.0)  # reference layout: the robot's pose at the belt, facing it (east)
+BELT_PICK = (0.0, 0.5, 0.5, 0.2, math.pi, 0.0)  # reference layout's fixed grasp: the base west of the box
+DOOR = ((-0.7, 0.1), (-0.7, 1.6))  # the front wall's door: x, then its y extent
+GAP = ((-4.0, -7.5), (-4.0, -5.5))  # the inner wall's gap into the second room
+PASSAGES = (Region("door_passage", (-2.2, 0.1), (-0.7, 1.6)), Region("gap_passage", (-5.0, -7.5), (-3.0, -5.5)))
+PR2 = Robot(start=BELT, footprint=(0.67, 0.67), height=1.0, reach=0.45)
+REFERENCE_ROADMAP = {"step": 0.25, "resolution": 0.1, "halo": 3, "per_object": 4096}
 
 
 def packing_spec(num_big: int = 2, num_small: int = 18, big=(0.6, 0.4, 0.3), small=(0.3, 0.3, 0.3),
                  room=((4.2, 0.6), (6.6, 3.4))) -> Spec:
-    """The packing scene: a 7 × 4 m floor, the conveyor's end at `ARRIVAL`, and the loading `room`
+    """The tight layout: a 7 × 4 m floor, the conveyor's end at `ARRIVAL`, and the loading `room`
     walled on its north, east and south sides."""
     (x0, y0), (x1, y1) = room
     t, h = 0.1, 0.5
@@ -36,48 +54,122 @@ def packing_spec(num_big: int = 2, num_small: int = 18, big=(0.6, 0.4, 0.3), sma
     sizes = [big] * num_big + [small] * num_small
     objects = tuple(Object(f"box{i}", tuple(map(float, size)), (100.0 + 2.0 * i, 0.0, 0.0)) for i, size in enumerate(sizes))
     regions = {"room": Region("room", (x0, y0), (x1, y1))}
-    return Spec(name="packing", workspace=Region("workspace", (0.0, 0.0), (7.0, 4.0)), regions=regions,
+    return Spec(name="packing-tight", workspace=Region("workspace", (0.0, 0.0), (7.0, 4.0)), regions=regions,
                 task=(Goal("room", tuple(o.name for o in objects), True),), connecting=(), objects=objects,
                 walls=walls, robot=Robot(start=(1.6, 2.0, math.pi)))
 
 
-class Packing(GTAMP):
-    """`Packing(num_big=2, num_small=18, per_node=3, decay=0.1, engine="mujoco")`: boxes in arrival
-    order, `per_node` to a node. `instance` > 0 draws every box's length and width within ±15% of the
-    reference's (seeded), so that instances to learn on and to test on differ."""
+def reference_sizes(instance: int, num_big: int = 2, num_small: int = 18) -> list[tuple[float, float, float]]:
+    """Box sizes (length, width, height) of an instance, big ones first: the reference draws big boxes
+    0.7 long and U[0.6, 0.7] wide, small ones U[0.5, 0.6] long and U[0.4, 0.5] wide, all U[0.7, 1.0] high."""
+    rng = np.random.default_rng(instance)
+    sizes = []
+    for i in range(num_big + num_small):
+        if i < num_big:
+            length, width = 0.7, rng.uniform(0.6, 0.7)
+        else:
+            length, width = rng.uniform(0.5, 0.6), rng.uniform(0.4, 0.5)
+        sizes.append((round(float(length), 3), round(float(width), 3), round(float(rng.uniform(0.7, 1.0)), 3)))
+    return sizes
 
-    def __init__(self, num_big: int = 2, num_small: int = 18, per_node: int = 3, decay: float = 0.1,
-                 engine: str = "mujoco", instance: int = 0, **options):
+
+def reference_spec(instance: int = 0, num_big: int = 2, num_small: int = 18) -> Spec:
+    """The reference layout: floor x ∈ [−7.4, −0.16], y ∈ [−7.5, 2.5] behind a front wall at x = −0.7
+    with a door at y ∈ [0.1, 1.6]; an inner wall at x = −4 over y ∈ [−5.5, 2.5] leaves a 2 m gap into the
+    second room. The workspace reaches east past the belt pose so that the robot can turn there;
+    placements are drawn in x ∈ [−7.4, −0.5], y ∈ [−7.5, 3.0] as the reference draws them (those past the
+    north side or on a wall are infeasible)."""
+    t, h = 0.1, 1.0
+    (dx, d0), (_, d1) = DOOR
+    (gx, g0), (_, g1) = GAP
+    y0, y1 = -7.5, 2.5
+    walls = (Wall("front_south", (dx, (y0 + d0) / 2), (t, d0 - y0, h)),
+             Wall("front_north", (dx, (d1 + y1) / 2), (t, y1 - d1, h)),
+             Wall("inner", (gx, (g1 + y1) / 2), (t, y1 - g1, h)))
+    objects = tuple(Object(f"box{i}", size, (100.0 + 2.0 * i, 0.0, 0.0))
+                    for i, size in enumerate(reference_sizes(instance, num_big, num_small)))
+    regions = {"loading": Region("loading", (-7.4, -7.5), (-0.5, 3.0))}
+    return Spec(name=f"packing-{instance}", workspace=Region("workspace", (-7.4, y0), (2.0, y1)), regions=regions,
+                task=(Goal("loading", tuple(o.name for o in objects), True),), connecting=(), objects=objects,
+                walls=walls, robot=PR2, wall_height=h)
+
+
+class Packing(GTAMP):
+    """`Packing(layout="reference", num_big=2, num_small=18, per_node=3, decay=0.1, engine="mujoco",
+    instance=0)`: boxes in arrival order, big ones first, `per_node` to a node.
+
+    `instance` seeds the reference layout's box sizes (every instance is a draw); in the tight layout
+    `instance` > 0 draws every box's length and width within ±15% of its fixed sizes, so that instances to
+    learn on and to test on differ."""
+
+    def __init__(self, layout: Literal["reference", "tight"] = "reference", num_big: int = 2, num_small: int = 18,
+                 per_node: int = 3, decay: float = 0.1, engine: str = "mujoco", instance: int = 0, **options):
+        if layout not in ("reference", "tight"):
+            raise ValueError(f"layout must be 'reference' or 'tight', got {layout!r}")
         if per_node < 1:
             raise ValueError(f"per_node must be >= 1, got {per_node}")
         if decay < 0:
             raise ValueError(f"decay must be >= 0, got {decay}")
-        spec = packing_spec(num_big, num_small)
-        if instance:
-            rng = np.random.default_rng(instance)
-            spec = dataclasses.replace(spec, objects=tuple(dataclasses.replace(
-                o, size=tuple(float(v) for v in np.round(np.asarray(o.size) * np.r_[rng.uniform(0.85, 1.15, 2), 1.0], 3)))
-                for o in spec.objects))
+        if num_big < 0 or num_small < 0 or num_big + num_small < 1:
+            raise ValueError(f"num_big and num_small must be >= 0 with at least one box, got {num_big} and {num_small}")
+        self.layout = layout
+        if layout == "reference":
+            spec = reference_spec(instance, num_big, num_small)
+        else:
+            spec = packing_spec(num_big, num_small)
+            if instance:
+                rng = np.random.default_rng(instance)
+                spec = dataclasses.replace(spec, objects=tuple(dataclasses.replace(
+                    o, size=tuple(float(v) for v in np.round(np.asarray(o.size) * np.r_[rng.uniform(0.85, 1.15, 2), 1.0], 3)))
+                    for o in spec.objects))
         n = len(spec.objects)
-        skeleton = [Operator("kplace", tuple(range(i, min(i + per_node, n))), "room") for i in range(0, n, per_node)]
+        region = next(iter(spec.regions))
+        skeleton = [Operator("kplace", tuple(range(i, min(i + per_node, n))), region) for i in range(0, n, per_node)]
         self.decay = float(decay)
-        super().__init__(spec, engine=engine, skeleton=skeleton, pick_kappa=PICK, rewards=Rewards(), **options)
+        self.big = np.arange(n) < num_big
+        pick = BELT_PICK if layout == "reference" else PICK
+        if layout == "reference":  # a 9 × 10 m floor: a coarser roadmap, and walls swept once per box carried
+            options["roadmap"] = {**REFERENCE_ROADMAP, **options.get("roadmap", {})}
+        super().__init__(spec, engine=engine, skeleton=skeleton, pick_kappa=pick, rewards=Rewards(), **options)
+        size = np.array([o.size for o in spec.objects])
+        reach = 0.5 * np.hypot(size[:, 0], size[:, 1]) + pick[3] * spec.robot.reach + spec.robot.footprint[0] / 2
+        self.arrival = (np.stack([BELT[0] + reach, np.full(n, BELT[1]), np.zeros(n)], -1) if layout == "reference"
+                        else np.broadcast_to(np.asarray(ARRIVAL), (n, 3)))
 
     def arrive(self, s: World, obj: np.ndarray) -> World:
-        """Box `obj[b]` comes off the conveyor (boxes already placed or held stay where they are)."""
+        """Box `obj[b]` comes off the conveyor (boxes already placed or held stay where they are); in the
+        reference layout the robot is back at the belt pose, where the fixed grasp holds the box."""
         rows = np.arange(len(obj))
         waiting = ~s.placed[rows, obj] & (s.held != obj)
         objects = s.objects.copy()
-        objects[rows[waiting], obj[waiting]] = ARRIVAL
-        return s._replace(objects=objects)
+        objects[rows[waiting], obj[waiting]] = self.arrival[obj[waiting]]
+        s = s._replace(objects=objects)
+        if self.layout == "reference":
+            robot = s.robot.copy()
+            robot[waiting] = BELT
+            s = s._replace(robot=robot)
+        return s
+
+    def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Big boxes stay out of the door's approach and the gap (reference layout): `[B]` bool."""
+        if self.layout != "reference":
+            return np.ones(len(obj), bool)
+        half = np.array([o.size[:2] for o in self.spec.objects])[obj] / 2
+        quad = corners(target[:, :2], target[:, 2], half)
+        hit = np.zeros(len(obj), bool)
+        for r in PASSAGES:
+            box = corners(np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]), np.zeros(()),
+                          np.array([(r.hi[0] - r.lo[0]) / 2, (r.hi[1] - r.lo[1]) / 2]))
+            hit |= overlap(quad, box[None])
+        return ~(hit & self.big[obj])
 
     def score(self, steps, before: World, after: World) -> np.ndarray:
-        """exp(−decay · (pick + place motion)) per box placed."""
+        """exp(−decay · (pick + place motion)) per box placed (the reference layout's picks do not move)."""
         total = 0.0
-        for (_, _, _, pick_len), (_, _, placed, place_len) in zip(steps[::2], steps[1::2]):
+        for (_, _, _, pick_len), (_, _, placed, place_len) in zip(steps[::2], steps[1::2], strict=True):
             total = total + placed * np.exp(-self.decay * (pick_len + place_len))
         return total
 
     def num_placed(self, s: World) -> np.ndarray:
-        """Boxes in the room `[B]`."""
+        """Boxes in the loading area `[B]`."""
         return s.placed.sum(-1)

@@ -33,7 +33,7 @@ P_GRID, Q_GRID = (0.1, 0.3, 0.5), (0.1, 0.5, 0.9)
 DOMAINS = {  # problem config, simulations, batch, instances
     "tracking": (dict(domain="tracking", objective="griewank", dim=3, horizon=5), 300, BATCH, 10),
     "fetching": (dict(domain="fetching", spec="configs/problems/fetch_corridor.toml"), 300, 8, 5),
-    "packing": (dict(domain="packing", num_big=1, num_small=5, per_node=3), 300, 8, 5),
+    "packing": (dict(domain="packing", layout="tight", num_big=1, num_small=5, per_node=3), 300, 8, 5),
 }
 DELTAS_PI, P_QUESTION = (0.0, 0.05, 0.1, 0.2), (0.1, 0.3, 0.5, 0.9)
 DELTAS_Q, Q_QUESTION = (0.0, 0.1, 0.3), (0.1, 0.5, 0.9)

@@ -35,7 +35,7 @@ from gtamp_jax import voot
 def measure(engine: str, broadphase: bool, budget: int, seed: int, domain: str = "packing", remember: int = 64,
             pockets: bool = True) -> dict:
     roadmap = {"broadphase": broadphase, "remember": remember, "pockets": pockets}
-    problem = (Packing(engine=engine, roadmap=roadmap) if domain == "packing" else
+    problem = (Packing("tight", engine=engine, roadmap=roadmap) if domain == "packing" else
                Fetching("configs/problems/fetch_corridor.toml", engine=engine, roadmap=roadmap))
     rm = problem.roadmap
     static_engine = rm.num_engine_checks

@@ -24,8 +24,9 @@ class ProblemConfig:
     reference's): a seeded variant — the start state, the box sizes, the obstacles' poses. `domain = "gtamp"`: the problem file `spec`
     (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
     each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
-    "packing"`: `num_big`, `num_small` boxes, `per_node` to a node. `domain = "fetching"`: `spec` and
-    the `target` object. `domain = "spec"`: any problem file solved subproblem by subproblem
+    "packing"`: `layout` ("reference", the paper's instance, its box sizes drawn per `instance`; or
+    "tight", the 2.4 × 2.8 m room), `num_big`, `num_small` boxes, `per_node` to a node. `domain =
+    "fetching"`: `spec`, the `target` object and the `forbidden` regions where no obstacle may be set down. `domain = "spec"`: any problem file solved subproblem by subproblem
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
     region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
     fresh searches of a subproblem that ends without its goal. The G-TAMP domains take
@@ -40,16 +41,22 @@ class ProblemConfig:
     engine: str = "mujoco"
     settle: int = 0
     estimate_motion: bool = False
+    layout: Literal["reference", "tight"] = "reference"
     num_big: int = 2
     num_small: int = 18
     per_node: int = 3
     target: str = "target"
+    forbidden: list[str] = dataclasses.field(default_factory=list)
     park: str = ""
     lookahead: bool = True
     retries: int = 2
     instance: int = 0
 
     def validate(self, prefix: str) -> None:
+        if self.layout != "reference" and self.domain != "packing":
+            raise ConfigError(f"{prefix}.layout: only the packing domain has layouts")
+        if self.forbidden and self.domain != "fetching":
+            raise ConfigError(f"{prefix}.forbidden: only the fetching domain has forbidden regions")
         if self.instance and self.domain not in ("tracking", "packing", "fetching"):
             raise ConfigError(f"{prefix}.instance: the {self.domain} domain has no instances; only tracking, packing "
                               "and fetching do")
@@ -76,6 +83,9 @@ class ProblemConfig:
                 raise ConfigError(f"{prefix}.spec: {err}") from None
             if self.domain == "fetching" and self.target not in [o.name for o in loaded.objects]:
                 raise ConfigError(f"{prefix}.target: no object {self.target!r} in {self.spec}")
+            if self.domain == "fetching" and (unknown := [r for r in self.forbidden if r not in loaded.regions]):
+                raise ConfigError(f"{prefix}.forbidden: no region {unknown[0]!r} in {self.spec}; regions are "
+                                  f"{sorted(loaded.regions)}")
             if self.domain == "spec" and (isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0):
                 raise ConfigError(f"{prefix}.retries: must be an integer >= 0, got {self.retries!r}")
             if self.domain == "spec" and self.park and self.park not in loaded.regions:
@@ -101,11 +111,11 @@ class ProblemConfig:
         if self.domain == "packing":
             from envs.packing import Packing
 
-            return Packing(self.num_big, self.num_small, self.per_node, instance=self.instance, **world)
+            return Packing(self.layout, self.num_big, self.num_small, self.per_node, instance=self.instance, **world)
         if self.domain == "fetching":
             from envs.fetching import Fetching
 
-            return Fetching(self.spec, target=self.target, instance=self.instance, **world)
+            return Fetching(self.spec, target=self.target, instance=self.instance, forbidden=tuple(self.forbidden), **world)
         if self.domain == "tracking":
             from envs.tracking import Tracking
 
@@ -119,7 +129,7 @@ class ProblemConfig:
         if self.domain == "spec":
             return f"{Path(self.spec).stem}, by subproblems{'' if self.lookahead else ', greedy placement'} ({self.engine})"
         if self.domain == "packing":
-            return f"packing {self.num_big} + {self.num_small} boxes ({self.engine})"
+            return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes ({self.engine})"
         if self.domain == "fetching":
             return f"fetching, {Path(self.spec).stem} ({self.engine})"
         if self.domain == "tracking":
@@ -227,10 +237,22 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
         "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
         "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
         **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at),
-        "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
-        "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s,
+        "curve_at": at, "history": hist, **cost(res),
         "started_at": started, "versions": results.versions(),
     }
+
+
+def cost(res: voot.SearchResult) -> dict:
+    """What a search spent: simulations and evaluations (per second after compiling), how many
+    simulations evaluated a new κ (their share over each tenth of the budget too), and its seconds."""
+    fresh = res.fresh if res.fresh is not None else np.ones(res.num_simulations, bool)
+    tenths = [float(part.mean()) for part in np.array_split(fresh, 10) if len(part)]
+    wall = max(res.wall_s, 1e-9)
+    return {"num_simulations": res.num_simulations, "num_evaluations": res.num_evaluations,
+            "num_infeasible": res.num_infeasible, "num_grafted": res.num_grafted, "num_empty": res.num_empty,
+            "fresh_share": float(fresh.mean()) if len(fresh) else 0.0, "fresh_share_tenths": tenths,
+            "simulations_per_s": res.num_simulations / wall, "evaluations_per_s": res.num_evaluations / wall,
+            "wall_s": res.wall_s, "compile_s": res.compile_s}
 
 
 def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver, started: float) -> dict:
@@ -294,16 +316,20 @@ def count_curve(problem, res, at: list[int]) -> dict:
 
 def summary_table(rows: list[dict]) -> str:
     """Markdown table: mean ± 95% CI of the best return, plan length and speed, per method."""
-    lines = ["| method | runs | best return (mean ± 95% CI) | plan length | simulations/s | compile s (once) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| method | runs | best return (mean ± 95% CI) | plan length | simulations/s | evaluations/s "
+             "| new κ per simulation | compile s (once) |",
+             "|---|---|---|---|---|---|---|---|"]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
         mean, half = results.mean_ci([r["best_return"] for r in mine])
         length = np.mean([r["plan_length"] for r in mine])
-        rate = np.sum([r["budget"] for r in mine]) / max(np.sum([r["wall_s"] for r in mine]), 1e-9)
+        wall = max(np.sum([r["wall_s"] for r in mine]), 1e-9)
+        rate = np.sum([r["budget"] for r in mine]) / wall
+        evals = np.sum([r["num_evaluations"] for r in mine]) / wall
+        fresh = np.mean([r.get("fresh_share", 1.0) for r in mine])
         comp = np.sum([r["compile_s"] for r in mine])
         lines.append(f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {length:.1f} "
-                     f"| {rate:.0f} | {comp:.2f} |")
+                     f"| {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp:.2f} |")
     return "\n".join(lines)
 
 

@@ -1,4 +1,5 @@
-"""Packing and fetching: hand-made plans score as computed by hand; tiny instances are solved."""
+"""Packing (the tight layout) and fetching (the corridor): hand-made plans score as computed by hand;
+tiny instances are solved."""
 from pathlib import Path
 
 import jax
@@ -27,7 +28,7 @@ def motion_cost(problem, start, goal, template):
 
 @pytest.fixture(scope="module")
 def two_boxes():
-    return Packing(num_big=0, num_small=2, per_node=2)
+    return Packing("tight", num_big=0, num_small=2, per_node=2)
 
 
 def test_a_hand_made_two_box_packing_scores_as_computed(two_boxes):
@@ -66,7 +67,7 @@ def test_a_bad_second_placement_is_infeasible(two_boxes, second, why):
 def three_box_kappas(seed: int) -> tuple[Packing, np.ndarray]:
     """A 3-box k-place and 300 random κ for it, the first three hand-made: three boxes along the east
     wall, the same with the last box half outside the room, and with the second box onto the first."""
-    three = Packing(num_big=0, num_small=3, per_node=3)
+    three = Packing("tight", num_big=0, num_small=3, per_node=3)
     rng = np.random.default_rng(seed)
     lo, hi = (np.asarray(a) for a in (three.space(0).lo, three.space(0).hi))
     kappa = rng.uniform(lo, hi, (300, 9)).astype(np.float32)
@@ -78,7 +79,7 @@ def three_box_kappas(seed: int) -> tuple[Packing, np.ndarray]:
 
 def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geometry_leaves():
     three, kappa = three_box_kappas(seed=0)
-    ones = Packing(num_big=0, num_small=3, per_node=1)
+    ones = Packing("tight", num_big=0, num_small=3, per_node=1)
     out = three.step_batch(jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state())),
                            np.zeros(len(kappa), np.int64), kappa)
     s, feasible, total = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(ones.init_state())), np.ones(len(kappa), bool), 0.0
@@ -114,16 +115,16 @@ def test_screen_counts_the_boxes_that_pass_in_order_and_never_passes_an_infeasib
 
 
 def test_screened_voot_places_more_boxes_than_unscreened_at_the_same_simulations():
-    p = Packing(num_big=1, num_small=5, per_node=3)
+    p = Packing("tight", num_big=1, num_small=5, per_node=3)
     plain = voot.search(p, 24, seed=0, batch=8)
     screened = voot.search(p, 24, seed=0, batch=8, attempts=50)
     count = lambda res: int(p.num_placed(p.replay(res.best_plan)[-1].state)[0]) if res.best_plan else 0
     assert screened.num_infeasible < plain.num_infeasible and count(screened) > count(plain)
 
 
-def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_reference_instance():
+def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_tight_instance():
     """The full instance is solvable: east side first, a row at a time, the base always west of its box."""
-    p = Packing()
+    p = Packing("tight")
     poses = [(6.4, 0.95, PI / 2), (6.4, 3.05, -PI / 2)]  # the two big boxes, in the corners
     poses += [(x, y, PI) for x in (6.4, 6.1) for y in (1.45, 2.55, 1.75, 2.25)]
     poses += [(6.0, 3.15, PI), (6.0, 0.85, PI), (5.8, 1.15, PI), (5.8, 2.85, PI)]
@@ -137,13 +138,13 @@ def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_reference_instance():
 
 
 def test_a_tiny_packing_is_solved_by_voot():
-    p = Packing(num_big=1, num_small=2, per_node=3)
+    p = Packing("tight", num_big=1, num_small=2, per_node=3)
     res = voot.search(p, 150, seed=0, batch=8)
     assert res.status == "goal" and len(res.best_plan) == 1
 
 
 def test_the_objects_placed_curve_follows_the_best_plan_and_ends_at_its_count():
-    p = Packing(num_big=1, num_small=5, per_node=3)
+    p = Packing("tight", num_big=1, num_small=5, per_node=3)
     res = voot.search(p, 60, seed=0, batch=8)
     at, _ = curve(res.history)
     placed = count_curve(p, res, at)["objects_placed_curve"]

@@ -325,7 +325,7 @@ def test_goals_in_a_pocket_and_a_boxed_in_start_are_settled_by_their_components(
     every goal of a start in there, are infeasible once the smaller component closes — the verdicts
     and costs of checking every edge, at a fraction of the checks."""
     from envs.packing import Packing
-    problem = Packing()
+    problem = Packing("tight")
     n = len(problem.spec.objects)
     row = np.array([[4.35, 0.6 + 0.15 + 0.3 * i, 0.0] for i in range(10)])
     objects = np.concatenate([row, [[100.0 + 2.0 * i, 0.0, 0.0] for i in range(10, n)]])[None]
