@@ -1,19 +1,30 @@
-"""Robot-domain benchmark: VOOT against PW-UCT, RandDOOT and a uniform-sampling tree on packing and fetching.
+"""Robot-domain benchmark: the reference's packing and fetching, searched as the paper ran them.
 
-    python -m experiments.bench_domains [--seeds 10] [--packing-budget 3000] [--fetching-budget 2000]
-        [--engine mujoco] [--jobs 2] [--resume] [--domains packing packing-1 fetching] [--attempts 1]
+    python -m experiments.bench_domains --stage tune|eval|batched [--domains packing fetching ...]
+        [--seeds 20] [--tune-seeds 3] [--jobs 2] [--resume] [--packing-budget 3000] [--fetching-budget 2000]
 
-Every method × domain × seed is one run in its own worker process; each finished run is appended to
-`OUT/runs.jsonl` at once (`--resume` re-runs only what is missing; `--domains` runs only those, the
-table still shows every run in the file). Writes PNGs of best return and of objects placed /
-obstacles remaining vs simulations per domain (95% bands) and the `domains` section of `benchmarks/RESULTS.md`: best return,
-success rate, objects placed (packing) or obstacles remaining (fetching), and wall seconds per run.
-`--attempts N` > 1 screens N candidates per new κ for every method (`VOOTConfig.attempts`, the
-reference's feasibility checks) and writes `OUT-screened/` and the `domains-screened` section instead.
+`tune` runs every setting of each method's grid on the tuning seeds (100, 101, …); `eval` runs each
+method at the setting with the best mean return on those seeds, on the evaluation seeds 0 … seeds − 1
+(the two never overlap), and the project's own VOOT (`voot (ours)`: the library's defaults) beside
+them; `batched` runs `voot (ours)` with K = 8 and 32 simulations per iteration for three times the
+budget, so that each can be read at the K = 1 run's seconds (equal wall time) as well as at equal
+simulations. Every (stage, domain, method, setting, seed) is one run in its own worker process, its row
+appended to `OUT/runs.jsonl` at once with the commit, the date and the full resolved options; `--resume`
+re-runs only what is missing, keyed by everything that changes a run. Writes the `domains` section of
+`benchmarks/RESULTS.md` (the chosen settings and the tuning table; best return, boxes placed or
+obstacles left, success, simulations to the first goal, seconds per run) and curves with 95% bands of
+best return and of boxes placed / obstacles left against simulations, per domain.
+
+The paper's settings for every method: one simulation at a time, its discount, UCB weight c = 0
+(PW-UCT's c is tuned), max backup, w = 5·0.99^depth re-evaluations before a new κ (the reference's tree
+has a pick node between 3-box nodes, so a packing node is two of its depths: discount and decay 0.99²),
+root switching after 10 feasible κ, up to 50 screened candidates per new κ.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import os
 import platform
 from pathlib import Path
@@ -23,94 +34,190 @@ import numpy as np
 
 from experiments import bench, plots, results
 from experiments.bench_blackbox import write_section
-from experiments.planning import ProblemConfig, _domain_counts, count_curve, count_plots, curve
+from experiments.planning import ProblemConfig, _domain_counts, cost, count_curve, count_plots, curve
 
-DOMAINS = {"packing": ProblemConfig(domain="packing"),
-           "packing-1": ProblemConfig(domain="packing", per_node=1),
-           "fetching": ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml")}
-METHODS = {"voot": {"proposer": "voo"},
-           "pw-uct": {"proposer": "uniform", "widening": "seed", "delta": 0.5, "c": 0.1},
-           "randdoot": {"proposer": "randdoo"},
-           "uniform": {"proposer": "uniform"}}
-BATCH = 8
+HOUSE = "configs/problems/fetch_house.toml"
+DOMAINS = {
+    "packing": (ProblemConfig(domain="packing", discount=0.99**2), 0.99**2),
+    "fetching": (ProblemConfig(domain="fetching", spec=HOUSE, forbidden=["east"], discount=0.9), 0.99),
+    "packing-tight": (ProblemConfig(domain="packing", layout="tight", discount=0.99**2), 0.99**2),
+    "fetching-corridor": (ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml", discount=0.9), 0.99),
+}
+PAPER = {"batch": 1, "c": 0.0, "backup": "max", "widening": "reevaluate", "w": 5.0, "n_switch": 10, "attempts": 50,
+         "graft": False, "widen_last": False}
+GRIDS = {  # the paper's methods and the settings tuned for each
+    "voot": [{"proposer": "voo", "omega": w} for w in (0.1, 0.3, 0.5)],
+    "pw-uct": [{"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": d, "c": c}
+               for d in (0.1, 0.3) for c in (0.1, 1.0)],
+    "randdoot": [{"proposer": "randdoo", "lam": lam} for lam in (0.1, 0.5)],
+    "uniform": [{"proposer": "uniform"}],
+}
+OURS = "voot (ours)"
+TUNE_SEED = 100
 
 
-def one_run(domain: str, engine: str, label: str, seed: int, budget: int, attempts: int = 1) -> dict:
-    import dataclasses
+def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
+    """The resolved search options of a run: the paper's (or the library's defaults, for ours) and the setting."""
+    decay = DOMAINS[domain][1]
+    if method == OURS:
+        return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **setting}
+    return {**PAPER, "decay": decay, **setting}
 
+
+def problem_for(domain: str, seed: int):
+    """A packing instance is drawn per seed (the reference sets the seed before building the problem); the
+    fetching house is fixed."""
+    cfg = DOMAINS[domain][0]
+    return dataclasses.replace(cfg, instance=seed if cfg.domain == "packing" and cfg.layout == "reference" else 0).make()
+
+
+def one_run(stage: str, domain: str, method: str, setting: dict, seed: int, budget: int, batch: int = 1) -> dict:
     from gtamp_jax import voot
 
-    problem = dataclasses.replace(DOMAINS[domain], engine=engine).make()
-    res = voot.search(problem, budget, seed=seed, batch=BATCH, attempts=attempts, **METHODS[label])
+    opts = options(domain, method, setting, batch)
+    problem = problem_for(domain, seed)
+    res = voot.search(problem, budget, seed=seed, **opts)
     at, hist = curve(res.history)
-    return {"domain": domain, "engine": engine, "method": label, "seed": seed, "budget": budget,
-            "best_return": res.best_return, "status": res.status, "plan_length": len(res.best_plan),
-            **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at), "curve_at": at, "history": hist,
-            "num_evaluations": res.num_evaluations, "num_infeasible": res.num_infeasible,
-            "attempts": attempts, "num_screened": res.num_screened, "wall_s": res.wall_s, "compile_s": res.compile_s}
+    seconds = res.seconds if res.seconds is not None else np.zeros(len(res.history))
+    return {"stage": stage, "domain": domain, "method": method, "setting": setting, "options": opts, "seed": seed,
+            "budget": budget, "batch": batch, "best_return": res.best_return, "status": res.status,
+            "plan_length": len(res.best_plan), "first_goal": res.first_goal,
+            **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at), "curve_at": at,
+            "history": hist, "seconds": seconds[np.asarray(at) - 1].tolist(), **cost(res),
+            "num_screened": res.num_screened, **results.provenance(), "versions": results.versions()}
+
+
+def key(row: dict) -> tuple:
+    return (row["stage"], row["domain"], row["method"], json.dumps(row["options"], sort_keys=True), row["seed"],
+            row["budget"])
 
 
 def _cell(values) -> str:
-    mean, half = results.mean_ci(values)
-    return f"{results.fmt(mean)} ± {results.fmt(half)}"
+    v = np.asarray(values, np.float64)
+    mean, half = results.mean_ci(v)
+    dropped = int(np.sum(~np.isfinite(v)))
+    return f"{results.fmt(mean)} ± {results.fmt(half)}" + (f" ({dropped} non-finite left out)" if dropped else "")
 
 
-def summarise(rows: list[dict], command: str, attempts: int = 1) -> str:
-    screened = (f" Every new κ is the first of {attempts} candidates that passes the problem's screen "
-                "(geometry and end configurations, part by part), as the reference's feasibility checks." if attempts > 1 else "")
-    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           f"VOOT's driver with batch {BATCH} for every method; mean ± 95% CI over seeds.{screened} `voot`: VOO proposer "
-           "(ω = 0.3), reference re-evaluation widening; `pw-uct`: uniform proposals, |A| ≤ 0.5·N(s), UCB c = 0.1; "
-           "`randdoot`: a randomised DOO tree per node; `uniform`: uniform proposals with VOOT's widening. `packing-1` is "
-           "packing with one box to a node (a 3-D κ, 20 nodes deep) instead of the reference's three.", "",
-           "| domain | method | runs | best return | success | placed / remaining | wall s per run |",
-           "|---|---|---|---|---|---|---|"]
+def chosen(rows: list[dict], domain: str, method: str) -> dict:
+    """The setting of `method` with the best mean return over the tuning seeds of `domain` (the first of
+    the grid when nothing was tuned)."""
+    scores = {}
+    for setting in GRIDS[method]:
+        mine = [r["best_return"] for r in rows if r["stage"] == "tune" and r["domain"] == domain
+                and r["method"] == method and r["setting"] == setting]
+        if mine:
+            scores[json.dumps(setting, sort_keys=True)] = np.mean(mine)
+    return json.loads(max(scores, key=scores.get)) if scores else GRIDS[method][0]
+
+
+def at_seconds(row: dict, seconds: float) -> float:
+    """The best return a run had reached after `seconds` of search (−inf before its first point)."""
+    t, h = np.asarray(row["seconds"]), np.asarray(row["history"])
+    done = np.flatnonzero(t <= seconds)
+    return float(h[done[-1]]) if len(done) else -np.inf
+
+
+def summarise(rows: list[dict], command: str) -> str:
+    counted = {"packing": "objects_placed", "packing-tight": "objects_placed"}
+    out = [f"Commands: {command}. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+           "Rows from commits " + ", ".join(sorted({r['commit'] for r in rows})) + " on "
+           + ", ".join(sorted({r['date'] for r in rows})) + ". Tuning seeds start at 100, evaluation seeds at 0; "
+           "mean ± 95% CI over the evaluation seeds.", "",
+           "Settings chosen on the tuning seeds (mean best return per setting):", "",
+           "| domain | method | setting | tuning seeds | mean best return |", "|---|---|---|---|---|"]
     for domain in DOMAINS:
-        for method in METHODS:
-            mine = [r for r in rows if r["domain"] == domain and r["method"] == method]
+        for method in GRIDS:
+            pick = chosen(rows, domain, method)
+            for setting in GRIDS[method]:
+                mine = [r for r in rows if r["stage"] == "tune" and r["domain"] == domain and r["method"] == method
+                        and r["setting"] == setting]
+                if mine:
+                    mark = " (chosen)" if setting == pick else ""
+                    out.append(f"| {domain} | {method} | {json.dumps(setting)}{mark} | {len(mine)} | "
+                               f"{results.fmt(np.mean([r['best_return'] for r in mine]))} |")
+    out += ["", "| domain | method | seeds | best return | success | placed / remaining | first goal (simulations) "
+            "| new κ per simulation | seconds per run |", "|---|---|---|---|---|---|---|---|---|"]
+    for domain in DOMAINS:
+        for method in [*GRIDS, OURS]:
+            mine = [r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == method]
             if not mine:
                 continue
-            count = "objects_placed" if "objects_placed" in mine[0] else "obstacles_remaining"
-            success = np.mean([r["status"] == "goal" for r in mine])
+            count = counted.get(domain, "obstacles_remaining")
+            goals = [r["first_goal"] for r in mine if r["first_goal"] is not None]
+            first = f"{np.mean(goals):.0f} ({len(goals)} runs)" if goals else "–"
             out.append(f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | {_cell([r['best_return'] for r in mine])} "
-                       f"| {success:.0%} | {_cell([r[count] for r in mine])} | {np.mean([r['wall_s'] for r in mine]):.1f} |")
+                       f"| {np.mean([r['status'] == 'goal' for r in mine]):.0%} | {_cell([r[count] for r in mine])} "
+                       f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | {np.mean([r['wall_s'] for r in mine]):.1f} |")
+    batched = [r for r in rows if r["stage"] == "batched"]
+    if batched:
+        out += ["", f"`{OURS}` batched: K simulations per iteration; the K = 1 column is the evaluation run, the others "
+                "are read at the K = 1 run's seconds (equal wall time) and at its simulations.", "",
+                "| domain | K | seeds | best return, equal wall time | best return, equal simulations | simulations in that time "
+                "| evaluations/s |", "|---|---|---|---|---|---|---|"]
+        for domain in DOMAINS:
+            base = {r["seed"]: r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == OURS}
+            for k in sorted({r["batch"] for r in batched if r["domain"] == domain}):
+                mine = [r for r in batched if r["domain"] == domain and r["batch"] == k and r["seed"] in base]
+                if not mine:
+                    continue
+                wall = [at_seconds(r, base[r["seed"]]["wall_s"]) for r in mine]
+                sims = [float(np.asarray(r["history"])[np.searchsorted(r["curve_at"], base[r["seed"]]["num_simulations"])
+                                                       .clip(0, len(r["history"]) - 1)]) for r in mine]
+                reached = [r["curve_at"][max(int(np.sum(np.asarray(r["seconds"]) <= base[r["seed"]]["wall_s"])) - 1, 0)]
+                           for r in mine]
+                out.append(f"| {domain} | {k} | {len(mine)} | {_cell(wall)} | {_cell(sims)} | {np.mean(reached):.0f} "
+                           f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |")
     return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
+    parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
+    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, OURS], default=[*GRIDS, OURS])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--tune-seeds", type=int, default=3)
     parser.add_argument("--packing-budget", type=int, default=3000)
     parser.add_argument("--fetching-budget", type=int, default=2000)
-    parser.add_argument("--engine", default="mujoco", choices=["mujoco", "mjx"])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/domains")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     parser.add_argument("--resume", action="store_true")
-    parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=list(DOMAINS))
-    parser.add_argument("--attempts", type=int, default=1, help="candidates screened per new κ (1: none)")
     args = parser.parse_args(argv)
-    if args.attempts < 1:
-        parser.error(f"--attempts must be >= 1, got {args.attempts}")
-    out = Path(args.out + ("-screened" if args.attempts > 1 else ""))
-    budgets = {"packing": args.packing_budget, "packing-1": args.packing_budget, "fetching": args.fetching_budget}
-    writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["domain"], r["method"], r["seed"]), args.resume)
-    jobs = [(d, args.engine, m, s, budgets[d], args.attempts) for d in args.domains for m in METHODS for s in range(args.seeds)
-            if (d, m, s) not in done]
-    bench.run_all(one_run, jobs, args.jobs, writer, lambda row: f"{row['domain']} {row['method']} seed {row['seed']}: "
-                  f"{row['best_return']:.2f} ({row['status']}) in {row['wall_s']:.1f} s")
-    rows = sorted(writer.rows, key=lambda r: (list(DOMAINS).index(r["domain"]), list(METHODS).index(r["method"]), r["seed"]))
+    if args.seeds < 1 or args.tune_seeds < 1:
+        parser.error("--seeds and --tune-seeds must be >= 1")
+    out = Path(args.out)
+    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
+    budget = {d: args.packing_budget if d.startswith("packing") else args.fetching_budget for d in DOMAINS}
+    jobs = []
+    for domain in args.domains:
+        for method in args.methods:
+            if args.stage == "tune" and method in GRIDS:
+                jobs += [("tune", domain, method, s, TUNE_SEED + i, budget[domain]) for s in GRIDS[method]
+                         for i in range(args.tune_seeds)]
+            elif args.stage == "eval":
+                setting = {} if method == OURS else chosen(writer.rows, domain, method)
+                jobs += [("eval", domain, method, setting, seed, budget[domain]) for seed in range(args.seeds)]
+            elif args.stage == "batched" and method == OURS:
+                jobs += [("batched", domain, OURS, {}, seed, 3 * budget[domain], k) for k in (8, 32) for seed in range(args.seeds)]
+    jobs = [j for j in jobs if key({"stage": j[0], "domain": j[1], "method": j[2], "seed": j[4], "budget": j[5],
+                                    "options": options(j[1], j[2], j[3], j[6] if len(j) > 6 else 1)}) not in done]
+    bench.run_all(one_run, jobs, args.jobs, writer, lambda r: f"{r['stage']} {r['domain']} {r['method']} {r['setting']} "
+                  f"K={r['batch']} seed {r['seed']}: {r['best_return']:.2f} ({r['status']}) in {r['wall_s']:.1f} s")
+    rows = writer.rows
     for domain in DOMAINS:
-        mine = [r for r in rows if r["domain"] == domain]
+        mine = [r for r in rows if r["domain"] == domain and r["stage"] == "eval"]
         if mine:
             plots.best_so_far(mine, out / f"{domain}.png", title=domain, xlabel="simulations", ylabel="best return so far")
             count_plots(mine, out, domain, prefix=f"{domain}_")
-    command = (f"python -m experiments.bench_domains --seeds {args.seeds} --packing-budget {args.packing_budget} "
-               f"--fetching-budget {args.fetching_budget} --engine {args.engine} --jobs {args.jobs}"
-               + (f" --domains {' '.join(args.domains)}" if args.domains != list(DOMAINS) else "")
-               + (f" --attempts {args.attempts}" if args.attempts > 1 else ""))
-    section = "domains-screened" if args.attempts > 1 else "domains"
-    write_section(Path(args.results), section, summarise(rows, command, args.attempts))
+    command = f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} " \
+              f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}" + (" --resume" if args.resume else "") + "`"
+    log = out / "commands.txt"
+    commands = list(dict.fromkeys([*(log.read_text().splitlines() if log.exists() else []), command]))
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log.write_text("\n".join(commands) + "\n")
+    write_section(Path(args.results), "domains", summarise(rows, ", ".join(commands)))
     print(f"wrote {args.results} and {out}/")
     return 0
 

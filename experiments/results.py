@@ -65,3 +65,21 @@ def mean_ci(values) -> tuple[float, float]:
 
 def fmt(x: float) -> str:
     return f"{x:.4g}"
+
+
+def provenance() -> dict[str, str]:
+    """The commit (with `+dirty` when the tree has uncommitted changes) and the UTC date a row was made."""
+    import datetime
+    import subprocess
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                                  cwd=Path(__file__).resolve().parent).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return ""
+
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    return {"commit": commit + ("+dirty" if dirty else ""),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")}
