@@ -26,7 +26,8 @@ METHODS = {
     "sequence": ("sequence", {}),
     "best-first": ("sequence", {"use_radius": False}),
     "voot": ("voot", {}),
-    "pw-uct w=0.5 c=0.1": ("voot", {"proposer": "uniform", "widening": "seed", "delta": 0.5, "c": 0.1}),
+    "pw-uct δ=0.5 c=0.1": ("voot", {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": 0.5, "c": 0.1,
+                                    "graft": False, "widen_last": False}),
 }
 
 

@@ -139,21 +139,26 @@ class ProblemConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
-    """`planner`: "voot" (options of `VOOTConfig`) or "sequence" (options of `SequenceConfig`)."""
+    """`planner`: "voot" (options of `VOOTConfig`, on top of a `preset` of `voot.PRESETS` if given:
+    "pw-uct", "voot-reference", "doot", …) or "sequence" (options of `SequenceConfig`)."""
 
     label: str
     planner: Literal["voot", "sequence"] = "voot"
+    preset: str = ""
     options: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def validate(self, prefix: str) -> None:
+        if self.preset and (self.planner != "voot" or self.preset not in voot.PRESETS):
+            raise ConfigError(f"{prefix}.preset: {self.preset!r} is not a VOOT preset; presets are {sorted(voot.PRESETS)}")
         try:
             self.config().validate()
         except (ValueError, TypeError) as err:
             raise ConfigError(f"{prefix}.options: {err}") from None
 
     def config(self) -> voot.VOOTConfig | sequence_search.SequenceConfig:
-        schema = voot.VOOTConfig if self.planner == "voot" else sequence_search.SequenceConfig
-        return schema(**self.options)
+        if self.planner == "voot":
+            return voot.preset(self.preset, **self.options) if self.preset else voot.VOOTConfig(**self.options)
+        return sequence_search.SequenceConfig(**self.options)
 
     def search(self, problem, budget: int, seed: int) -> voot.SearchResult:
         planner = voot if self.planner == "voot" else sequence_search
@@ -170,8 +175,12 @@ class PlanningConfig:
     seeds: int = 5
     output_dir: str = "results"
     save_trees: bool = False
+    instance_per_seed: bool = False  # seed s searches problem instance s (as the reference builds packing per seed)
 
     def validate(self, prefix: str) -> None:
+        if self.instance_per_seed and self.problem.domain not in ("tracking", "packing", "fetching"):
+            raise ConfigError(f"instance_per_seed: the {self.problem.domain} domain has no instances; only tracking, "
+                              "packing and fetching do")
         for key in ("budget", "seeds"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
@@ -193,11 +202,14 @@ def curve(history: np.ndarray, points: int = 200) -> tuple[list[int], list[float
 def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     """Run every method × seed, writing results as each finishes; returns the results folder."""
     out = Path(cfg.output_dir) / cfg.name
-    problem = cfg.problem.make()
+    problems = {}
     writer = results.Writer(out / "runs.jsonl")
     jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
-        writer.append(one_run(cfg, m, seed, raw, problem, out / "trees" if cfg.save_trees else None))
+        instance = seed if cfg.instance_per_seed else cfg.problem.instance
+        if instance not in problems:
+            problems[instance] = dataclasses.replace(cfg.problem, instance=instance).make()
+        writer.append(one_run(cfg, m, seed, raw, problems[instance], out / "trees" if cfg.save_trees else None))
     rows = writer.rows
     spec = cfg.problem.domain == "spec"
     plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title, xlabel="simulations" + (" over all subproblems" if spec else ""),
@@ -223,7 +235,9 @@ def count_plots(rows: list[dict], out: Path, title: str, prefix: str = "") -> li
 
 def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=None, trees: Path | None = None) -> dict:
     """One method × seed of `cfg` (on `problem`, made from the config when not given): its results row."""
-    problem = problem if problem is not None else cfg.problem.make()
+    instance = seed if cfg.instance_per_seed else cfg.problem.instance
+    if problem is None:
+        problem = dataclasses.replace(cfg.problem, instance=instance).make()
     started = time.time()
     if cfg.problem.domain == "spec":
         return _spec_row(cfg, m, seed, raw, problem, started)
@@ -232,7 +246,7 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
         res.save(trees / f"{m.label}-seed{seed}.npz")
     at, hist = curve(res.history)
     return {
-        "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
+        "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem) | {"instance": instance},
         "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
         "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
         "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],

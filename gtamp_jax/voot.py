@@ -24,7 +24,7 @@ from gtamp_jax.problem import Padded, Problem, check, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
 
-__all__ = ["VOOTConfig", "SearchResult", "search"]
+__all__ = ["PRESETS", "VOOTConfig", "SearchResult", "preset", "search"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +149,36 @@ class VOOTConfig:
             raise ValueError(f"VOOT: p and q_blend must be in [0, 1], got p={self.p!r}, q_blend={self.q_blend!r}")
         if self.q_schedule not in ("constant", "visits"):
             raise ValueError(f"VOOT: q_schedule must be 'constant' or 'visits', got {self.q_schedule!r}")
+        defaults = VOOTConfig()
+        unused = {"w": "widening='reevaluate'", "decay": "widening='reevaluate'"} if self.widening == "seed" else \
+            {"delta": "widening='seed'", "alpha": "widening='seed'"}
+        if self.proposer != "voo":
+            unused |= {"omega": "proposer='voo'", "form": "proposer='voo'"}
+        if self.proposer == "uniform" or (self.proposer == "voo" and self.form == "sampling"):
+            unused["lam"] = "proposer 'doo' or 'randdoo', or form='optimistic'"
+        for name, where in unused.items():
+            if getattr(self, name) != getattr(defaults, name):
+                raise ValueError(f"VOOT: {name}={getattr(self, name)!r} has no effect with widening={self.widening!r} "
+                                 f"and proposer={self.proposer!r} (it is used with {where}); drop it")
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "voot": {},  # the library's VOOT
+    "voot-reference": {"widening": "reevaluate", "graft": False, "widen_last": False},  # the reference VOOT's driver
+    "pw-uct": {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": 0.5, "c": 0.1, "graft": False,
+               "widen_last": False},  # uniform κ, |A(s)| ≤ δ·N(s), UCB
+    "doot": {"proposer": "doo"},
+    "randdoot": {"proposer": "randdoo"},
+    "uniform-tree": {"proposer": "uniform"},  # the library's driver with uniform κ
+}
+
+
+def preset(name: str, **overrides: Any) -> VOOTConfig:
+    """A named configuration (`PRESETS`) with `overrides` on top: a baseline as it is published, so that a
+    config cannot get half of one (PW-UCT needs its own widening, its UCB and no grafting together)."""
+    if name not in PRESETS:
+        raise ValueError(f"VOOT: unknown preset {name!r}; presets are {sorted(PRESETS)}")
+    return VOOTConfig(**(PRESETS[name] | overrides))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -126,7 +126,8 @@ options = {{ batch = 4 }}
 
 [[methods]]
 label = "pw-uct"
-options = {{ proposer = "uniform", widening = "seed", c = 0.1 }}
+preset = "pw-uct"
+options = {{ c = 0.1 }}
 
 [[methods]]
 label = "sequence"
