@@ -31,6 +31,7 @@ class MaximizeResult:
     compile_s: float  # seconds spent tracing and compiling in this call (0 if cached or on the host path)
     points: np.ndarray  # [budget, d] every evaluated point, in order
     values: np.ndarray  # [budget] their raw values
+    path: str = "host"  # "jit": the whole loop compiled around a JAX objective; "host": f called on NumPy arrays
 
 
 def _positive_int(value: Any, name: str) -> int:
@@ -40,22 +41,27 @@ def _positive_int(value: Any, name: str) -> int:
 
 
 def _traces_as_jax(f: Callable, n: int, d: int) -> bool:
-    """Whether `f` maps a traced `[n, d]` array to `[n]` (i.e. is a vectorised JAX function)."""
+    """Whether `f` maps a traced `[n, d]` array to `[n]` (i.e. is a vectorised JAX function). Only JAX's
+    own "this is not traceable" errors (a NumPy conversion, a Python `float` or `if` on a traced value)
+    send `f` to the host; any other error of a JAX function is raised as it is."""
     try:
         out = jax.eval_shape(f, jax.ShapeDtypeStruct((n, d), jnp.float32))
-    except Exception:
+    except jax.errors.JAXTypeError:
         return False
+    except Exception as err:
+        raise ValueError(f"f failed while traced as a JAX function [n, d] -> [n] ({type(err).__name__}: {err}); "
+                         "fix it, or pass jax_objective=False to call it on NumPy arrays") from err
     return getattr(out, "shape", None) == (n,)
 
 
-def _result(points: np.ndarray, values: np.ndarray, wall_s: float, compile_s: float) -> MaximizeResult:
+def _result(points: np.ndarray, values: np.ndarray, wall_s: float, compile_s: float, path: str) -> MaximizeResult:
     finite = np.isfinite(values)
     ranked = np.where(finite, values, -np.inf)
     history = np.maximum.accumulate(ranked)
     best = int(np.argmax(ranked))
     return MaximizeResult(
         best_x=points[best], best_y=float(ranked[best]), history=history, n_evals=int(values.size),
-        num_nonfinite=int(np.sum(~finite)), wall_s=wall_s, compile_s=compile_s, points=points, values=values,
+        num_nonfinite=int(np.sum(~finite)), wall_s=wall_s, compile_s=compile_s, points=points, values=values, path=path,
     )
 
 
@@ -113,7 +119,7 @@ def maximize_seeds(f: Callable, space: Box, budget: int, seeds: Sequence[int], m
     xs, ys = jax.block_until_ready(compiled(keys))
     wall_s = (time.perf_counter() - t0) / len(seeds)
     xs, ys = np.asarray(xs, np.float64), np.asarray(ys, np.float64)
-    return [_result(xs[i], ys[i], wall_s, compile_s if i == 0 else 0.0) for i in range(len(seeds))]
+    return [_result(xs[i], ys[i], wall_s, compile_s if i == 0 else 0.0, "jit") for i in range(len(seeds))]
 
 
 def _maximize_jit(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -> MaximizeResult:
@@ -123,7 +129,7 @@ def _maximize_jit(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -
     t0 = time.perf_counter()
     xs, ys = jax.block_until_ready(compiled(key))
     wall_s = time.perf_counter() - t0
-    return _result(np.asarray(xs, np.float64), np.asarray(ys, np.float64), wall_s, compile_s)
+    return _result(np.asarray(xs, np.float64), np.asarray(ys, np.float64), wall_s, compile_s, "jit")
 
 
 _LOOPS: dict[tuple, Callable] = {}
@@ -192,4 +198,4 @@ def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) 
         xs[done:done + n], ys[done:done + n] = x_host, y
         done, i = done + n, i + 1
     wall_s = time.perf_counter() - t0
-    return _result(xs, ys, wall_s, 0.0)
+    return _result(xs, ys, wall_s, 0.0, "host")

@@ -7,6 +7,7 @@ dimension (10 narrow peaks, as in the reference's DEAP-based instance), a needle
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Callable
 
 import jax
@@ -83,13 +84,19 @@ def names() -> tuple[str, ...]:
 
 
 def get(name: str, dim: int) -> Objective:
-    """The objective `name` in `dim` dimensions with the reference's bounds."""
+    """The objective `name` in `dim` dimensions with the reference's bounds — the same object (and so the
+    same jitted function, compiled once by every loop that runs it) each time it is asked for."""
     if name not in _BOUNDS:
         raise ValueError(f"objective: unknown name {name!r}; choose one of {', '.join(_BOUNDS)}")
     if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
         raise ValueError(f"objective: dim must be an integer >= 1, got {dim!r}")
     if name == "rosenbrock" and dim < 2:
         raise ValueError("objective: rosenbrock needs dim >= 2")
+    return _made(name, int(dim))
+
+
+@functools.lru_cache(maxsize=None)
+def _made(name: str, dim: int) -> Objective:
     bound, fn = _BOUNDS[name]
     space = Box([-bound] * dim, [bound] * dim)
     if name == "shekel":

@@ -44,8 +44,8 @@ def test_python_objectives_run_on_the_host():
         calls.append(len(x))
         return -np.sum(x**2, axis=1)
 
-    res = maximize(host, SPACE, 50, batch_size=8)
-    assert sum(calls) == 50 and res.best_y > -1.0 and res.compile_s == 0.0
+    res = maximize(host, SPACE, 50, batch_size=8, jax_objective=False)
+    assert sum(calls) == 50 and res.best_y > -1.0 and res.compile_s == 0.0 and res.path == "host"
 
 
 def test_jax_path_compiles_once_then_reuses_the_loop():
@@ -78,3 +78,16 @@ def test_seeds_in_parallel_give_the_per_seed_numbers():
     assert [r.best_y for r in host] == [g.maximize(on_host, obj.space, 30, method="voo", seed=s).best_y for s in (0, 1)]
     with pytest.raises(ValueError, match="seeds must hold at least one seed"):
         g.maximize_seeds(obj.fn, obj.space, 10, [])
+
+
+def test_a_buggy_jax_objective_raises_instead_of_running_on_the_host():
+    import jax.numpy as jnp
+
+    def buggy(x):  # a JAX function with a shape bug: [n, 2] @ [3] does not multiply
+        return jnp.dot(x, jnp.ones(3))
+
+    with pytest.raises(ValueError, match="failed while traced as a JAX function .*TypeError"):
+        maximize(buggy, SPACE, 8, batch_size=4)
+    jitted = maximize(lambda x: -jnp.sum(x**2, -1), SPACE, 8, batch_size=4)
+    host = maximize(lambda x: -np.sum(np.asarray(x) ** 2, -1), SPACE, 8, batch_size=4)
+    assert jitted.path == "jit" and host.path == "host"

@@ -40,3 +40,13 @@ def test_unknown_objective_and_bad_dim():
         objectives.get("sphere", 3)
     with pytest.raises(ValueError, match="dim must be an integer >= 1"):
         objectives.get("griewank", 0)
+
+
+def test_an_objective_fetched_again_is_the_same_compiled_function():
+    import gtamp_jax as g
+
+    a, b = objectives.get("rastrigin", 5), objectives.get("rastrigin", 5)
+    assert a is b and a.fn is b.fn
+    first = g.maximize(a.fn, a.space, 40, method="uniform", seed=0, batch_size=8)
+    again = g.maximize(objectives.get("rastrigin", 5).fn, a.space, 40, method="uniform", seed=1, batch_size=8)
+    assert first.compile_s > 0 and again.compile_s == 0
