@@ -61,7 +61,10 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     decay = DOMAINS[domain][1]
     if method == OURS:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **setting}
-    return {**PAPER, "decay": decay, **setting}
+    opts = {**PAPER, "decay": decay, **setting}
+    if opts["widening"] == "seed":  # PW-UCT widens by its own rule
+        opts = {k: v for k, v in opts.items() if k not in ("w", "decay")}
+    return opts
 
 
 def problem_for(domain: str, seed: int):
@@ -136,7 +139,9 @@ def summarise(rows: list[dict], command: str) -> str:
                     mark = " (chosen)" if setting == pick else ""
                     out.append(f"| {domain} | {method} | {json.dumps(setting)}{mark} | {len(mine)} | "
                                f"{results.fmt(np.mean([r['best_return'] for r in mine]))} |")
-    out += ["", "| domain | method | seeds | best return | success | placed / remaining | first goal (simulations) "
+    out += ["", "Success: the goal reached (every box placed, the volume clear); for packing also the reference's own "
+            "success count, fewer than 10 of 20 boxes left.", "",
+            "| domain | method | seeds | best return | success | placed / remaining | first goal (simulations) "
             "| new κ per simulation | seconds per run |", "|---|---|---|---|---|---|---|---|---|"]
     for domain in DOMAINS:
         for method in [*GRIDS, OURS]:
@@ -146,8 +151,11 @@ def summarise(rows: list[dict], command: str) -> str:
             count = counted.get(domain, "obstacles_remaining")
             goals = [r["first_goal"] for r in mine if r["first_goal"] is not None]
             first = f"{np.mean(goals):.0f} ({len(goals)} runs)" if goals else "–"
+            success = f"{np.mean([r['status'] == 'goal' for r in mine]):.0%}"
+            if count == "objects_placed":
+                success += f" ({np.mean([r[count] > 10 for r in mine]):.0%} < 10 left)"
             out.append(f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | {_cell([r['best_return'] for r in mine])} "
-                       f"| {np.mean([r['status'] == 'goal' for r in mine]):.0%} | {_cell([r[count] for r in mine])} "
+                       f"| {success} | {_cell([r[count] for r in mine])} "
                        f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | {np.mean([r['wall_s'] for r in mine]):.1f} |")
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
@@ -193,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = []
     for domain in args.domains:
         for method in args.methods:
-            if args.stage == "tune" and method in GRIDS:
+            if args.stage == "tune" and method in GRIDS and len(GRIDS[method]) > 1:
                 jobs += [("tune", domain, method, s, TUNE_SEED + i, budget[domain]) for s in GRIDS[method]
                          for i in range(args.tune_seeds)]
             elif args.stage == "eval":

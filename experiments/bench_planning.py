@@ -1,21 +1,21 @@
 """Planning benchmark: VOOT against PW-UCT, DOOT and RandDOOT on the synthetic domains (horizon 20).
 
-    python -m experiments.bench_planning [--seeds 10] [--budget 10000] [--jobs 2] [--resume] [--domains griewank-10 ...]
-    python -m experiments.bench_planning --speed-only   # re-measure only the batch-1 / batch-32 speed rows
+    python -m experiments.bench_planning [--seeds 10] [--budget 10000] [--jobs 2] [--resume]
+        [--domains griewank-10 ...] [--methods voot doot ... "voot K=8" "voot K=32"]
 
 Every method × domain × seed is one run in its own worker process (`--jobs` of them); each finished
-run is appended to `OUT/runs.jsonl` at once, so `--resume` after an interruption re-runs only what
-is missing. Writes one PNG of best return vs simulations per domain and the `planning` section of
-`benchmarks/RESULTS.md`: final returns, the original implementation's Griewank-10 returns beside
-ours at its checkpoints, and simulations per second at batch 1 and 32 with the quality at equal
-simulations. `--speed-only` keeps `OUT/runs.jsonl` and re-runs the speed rows alone, one at a time,
-so that nothing else shares the cores while they are timed.
+run is appended to `OUT/runs.jsonl` at once with its commit, date and options, so `--resume` after an
+interruption re-runs only what is missing. Writes one PNG of best return vs simulations per domain
+and the `planning` section of `benchmarks/RESULTS.md`: final returns, the return at 2000 simulations
+beside the budget's, the share of simulations that evaluated a new κ, the original implementation's
+Griewank-10 returns beside ours at its checkpoints, and batched VOOT (K = 8, 32, three times the budget)
+read at the K = 1 run's seconds and at its simulations.
 """
 from __future__ import annotations
 
+import json
 import os
 import platform
-from concurrent.futures import as_completed
 from pathlib import Path
 
 import jax
@@ -23,20 +23,21 @@ import numpy as np
 
 from experiments import bench, results
 from experiments.bench_blackbox import write_section
-from experiments.planning import curve
+from experiments.planning import cost, curve
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
-METHODS = {"voot": {}, "voot ω=0.001": {"omega": 0.001},
-           "voot dead-end": {"dead_end": 200, "dead_end_scale": 3.0},
-           "voot dead-end ω=0.001": {"dead_end": 200, "dead_end_scale": 3.0, "omega": 0.001},
-           "doot": {"proposer": "doo"},
-           "randdoot": {"proposer": "randdoo"}}
-METHODS |= {f"pw-uct w={w} c={c}": {"proposer": "uniform", "widening": "seed", "delta": w, "c": c}
-            for w in (0.3, 0.5, 0.8) for c in (0.01, 0.1)}
+REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver, uncapped
+METHODS = {"voot": {}, "voot (reference)": REFERENCE, "voot capped": {**REFERENCE, "max_width": 64},
+           "doot": {"proposer": "doo"}}
+METHODS |= {f"pw-uct δ={d} c={c}": {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": d, "c": c,
+                                    "graft": False, "widen_last": False}  # voot.PRESETS["pw-uct"] at (δ, c)
+            for d in (0.3, 0.8) for c in (0.1, 1.0)}
+BATCHED = (8, 32)  # `voot` with K lanes, run for three times the budget and read at the K = 1 run's seconds too
 CHECKPOINTS = (500, 1000, 2000, 5000, 10000)
-# The original code with its own settings on Griewank-10 (best return at each checkpoint).
-ORIGINAL = {"voot": (311, 345, 419, 544, 632), "pw-uct": (-85, -84, -65, -65, -56)}
-SPEED_SEEDS = 3
+# The original code with its own settings on Griewank-10 (best return at each checkpoint), from
+# benchmarks/original/planning.json.
+ORIGINAL = {k: tuple(v) for k, v in json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "original"
+                                                 / "planning.json").read_text())["griewank-10"].items()}
 
 
 def one_run(name: str, dim: int, label: str, options: dict, seed: int, budget: int, batch: int = 1) -> dict:
@@ -45,11 +46,23 @@ def one_run(name: str, dim: int, label: str, options: dict, seed: int, budget: i
 
     res = voot.search(Synthetic(name, dim), budget, seed=seed, batch=batch, **options)
     at, hist = curve(res.history)
-    return {"objective": name, "dim": dim, "method": label, "seed": seed, "budget": budget, "batch": batch,
-            "best_return": res.best_return, "status": res.status, "plan_length": len(res.best_plan),
-            "at_checkpoints": [float(res.history[c - 1]) for c in CHECKPOINTS if c <= budget],
-            "curve_at": at, "history": hist, "num_evaluations": res.num_evaluations,
-            "num_infeasible": res.num_infeasible, "wall_s": res.wall_s, "compile_s": res.compile_s}
+    return {"objective": name, "dim": dim, "method": label, "options": options, "seed": seed, "budget": budget,
+            "batch": batch, "best_return": res.best_return, "status": res.status, "plan_length": len(res.best_plan),
+            "at_checkpoints": [float(res.history[c - 1]) for c in CHECKPOINTS if c <= len(res.history)],
+            "curve_at": at, "history": hist, "seconds": res.seconds[np.asarray(at) - 1].tolist(), **cost(res),
+            **results.provenance()}
+
+
+def key(row: dict) -> tuple:
+    return (row["objective"], row["dim"], row["method"], json.dumps(row.get("options", {}), sort_keys=True),
+            row["seed"], row["budget"], row.get("batch", 1))
+
+
+def at_seconds(row: dict, seconds: float) -> float:
+    """The best return a run had after `seconds` of search (−inf before its first point)."""
+    t, h = np.asarray(row["seconds"]), np.asarray(row["history"])
+    done = np.flatnonzero(t <= seconds)
+    return float(h[done[-1]]) if len(done) else -np.inf
 
 
 def _cell(values) -> str:
@@ -57,35 +70,41 @@ def _cell(values) -> str:
     return f"{results.fmt(mean)} ± {results.fmt(half)}"
 
 
-def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, command: str) -> str:
+def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
+    base = [r for r in rows if r["batch"] == 1]
     by: dict = {}
-    for r in rows:
+    for r in base:
         by.setdefault((r["objective"], r["dim"], r["method"]), []).append(r)
-    methods = list(METHODS)
+    methods = [m for m in METHODS if any(r["method"] == m for r in base)]
+    domains = [d for d in DOMAINS if any((r["objective"], r["dim"]) == d for r in base)]
     out = [
-        f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. Rows "
+        f"from commits {', '.join(sorted({r.get('commit', '?') for r in rows}))} on {', '.join(sorted({r.get('date', '?') for r in rows}))}. "
         f"Synthetic domains, horizon 20, reference scoring (feasible: value + 100, Shekel + 1; infeasible: "
-        f"value − 2, and the episode stops). {seeds} seeds, {budget} simulations, batch 1; mean ± 95% CI of "
-        "the best return (higher is better; 20 feasible steps at the optimum give 2000, Shekel 20 + 20·max).",
+        f"value − 2, and the episode stops). {budget} simulations, batch 1; mean ± 95% CI of the best return over "
+        "the seeds in brackets (higher is better; 20 feasible steps at the optimum give 2000, Shekel 20 + 20·max).",
         "",
-        "`voot` is the default configuration (VOO proposer, ω = 0.3, one new κ per simulation, reference "
-        "re-evaluation widening w = 5, decay 0.9, greedy c = 0, max backup); `voot ω=0.001` the same with the "
-        "reference VOO's ω (almost no uniform κ: a node climbs from its best infeasible κ); `voot dead-end` the "
-        "default with `dead_end = 200`, `dead_end_scale = 3` (a node below the root that has tried max(200, 3 × "
-        "the mean tries the tree's nodes needed for their first feasible κ), none feasible, revalues the κ into "
-        "it by its best κ, so that the search leaves it, and each node whose κ was lowered may try 64 κ more); "
-        "`voot dead-end ω=0.001` both changes together. PW-UCT: uniform proposals, "
-        "widening |A| ≤ w·N(s), UCB weight c. DOOT / RandDOOT: a DOO partition tree per node, λ = 0.5, "
-        "evaluated at cell centres / uniformly in the cell. Griewank and Rastrigin have their optimum moved "
-        "off the box centre (`Synthetic.shift`), else a partition method's first κ is the optimum.",
+        "`voot` is the library's default (VOO proposer, ω = 0.3, one new κ per simulation, progressive widening "
+        "|A| ≤ N^0.5 with no cap, a fresh node continued with the best plan's κ (`graft`), a walk that would try "
+        "nothing new widening its last node (`widen_last`), greedy c = 0, max backup); `voot (reference)` the "
+        "reference's driver uncapped (re-evaluation widening w = 5, decay 0.9, no graft); `voot capped` the same "
+        "with at most 64 κ a node (the earlier default). `doot`: the DOO proposer (λ = 0.5, cell centres) with "
+        "`voot`'s driver. PW-UCT: uniform proposals, widening |A| ≤ δ·N(s) uncapped, UCB weight c, no graft.",
         "",
     ]
-    out += bench.table(rows, DOMAINS, methods, lambda runs: _cell([r["best_return"] for r in runs]))
-    out += ["", "Wall seconds per run after compile:", ""]
-    out += bench.table(rows, DOMAINS, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.2f}")
+    out += bench.table(base, domains, methods, lambda runs: _cell([r["best_return"] for r in runs]) + f" ({len(runs)})")
+    out += ["", "Best return at 2000 simulations → at the budget, and the share of simulations that evaluated a new κ "
+            "(over the whole budget; lowest tenth):", ""]
+    out += bench.table(base, domains, methods, lambda runs: (
+        f"{results.fmt(np.mean([r['at_checkpoints'][min(2, len(r['at_checkpoints']) - 1)] for r in runs]))} → {results.fmt(np.mean([r['best_return'] for r in runs]))}; "
+        f"{np.mean([r['fresh_share'] for r in runs]):.0%} ({min(min(r['fresh_share_tenths']) for r in runs):.0%})"))
+    out += ["", "Wall seconds per run after compile, and evaluations per second:", ""]
+    out += bench.table(base, domains, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.2f} s, "
+                       f"{np.mean([r['evaluations_per_s'] for r in runs]):.0f}/s")
     marks = [c for c in CHECKPOINTS if c <= budget]
-    out += ["", "Griewank-10 against the original code run with its own settings (best return at each number of "
-            "simulations):", "", "| method | " + " | ".join(str(c) for c in marks) + " |", "|---|" + "---|" * len(marks)]
+    out += ["", "Griewank-10 against the original code run with its own settings (`benchmarks/original/planning.json`; "
+            "best return at each number of simulations):", "",
+            "| method | " + " | ".join(str(c) for c in marks) + " |", "|---|" + "---|" * len(marks)]
     for label, values in ORIGINAL.items():
         out.append(f"| original {label} | " + " | ".join(str(v) for v in values[: len(marks)]) + " |")
     for m in methods:
@@ -93,50 +112,44 @@ def summarise(rows: list[dict], speed: list[dict], seeds: int, budget: int, comm
         if mine:
             cols = [_cell([r["at_checkpoints"][i] for r in mine]) for i in range(len(marks))]
             out.append(f"| {m} | " + " | ".join(cols) + " |")
-    if speed:
-        out += ["", f"Speed on Griewank-10 (`{speed[0].get('command', command)}`: `voot`, {SPEED_SEEDS} seeds, {speed[0]['budget']} "
-                "simulations; steady state, compile apart; quality at equal simulations beside it):", "",
-                "| batch K | simulations/s | compile s | best return | evaluations |", "|---|---|---|---|---|"]
-        rates = {}
-        for k in sorted({r["batch"] for r in speed}):
-            mine = [r for r in speed if r["batch"] == k]
-            rates[k] = sum(r["budget"] for r in mine) / sum(r["wall_s"] for r in mine)
-            out.append(f"| {k} | {rates[k]:.0f} | {max(r['compile_s'] for r in mine):.1f} | "
-                       f"{_cell([r['best_return'] for r in mine])} | {np.mean([r['num_evaluations'] for r in mine]):.0f} |")
-        if 1 in rates and 32 in rates:
-            out += ["", f"K = 32 runs {rates[32] / rates[1]:.1f}× the K = 1 rate (targets: ≥ 2000 simulations/s "
-                    "and ≥ 5×)."]
+    batched = [r for r in rows if r["batch"] > 1]
+    if batched:
+        out += ["", f"`voot` with K lanes a iteration, run for {3 * budget} simulations and read at the K = 1 run's search "
+                "seconds (equal wall time) and at its simulations (equal simulations); evaluations per second beside "
+                "K = 1's:", "", "| domain | K | seeds | K = 1 | equal wall time | equal simulations | evaluations/s (K = 1) |",
+                "|---|---|---|---|---|---|---|"]
+        for name, dim in domains:
+            ones = {r["seed"]: r for r in by.get((name, dim, "voot"), [])}
+            for k in BATCHED:
+                mine = [r for r in batched if (r["objective"], r["dim"], r["batch"]) == (name, dim, k) and r["seed"] in ones]
+                if not mine:
+                    continue
+                wall = [at_seconds(r, ones[r["seed"]]["wall_s"]) for r in mine]
+                sims = [r["at_checkpoints"][len(marks) - 1] for r in mine]
+                out.append(f"| {name}-{dim} | {k} | {len(mine)} | {_cell([ones[r['seed']]['best_return'] for r in mine])} "
+                           f"| {_cell(wall)} | {_cell(sims)} | {np.mean([r['evaluations_per_s'] for r in mine]):.0f} "
+                           f"({np.mean([ones[r['seed']]['evaluations_per_s'] for r in mine]):.0f}) |")
     return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = bench.arguments(__doc__, "benchmarks/planning", DOMAINS, argv, lambda p: p.add_argument(
-        "--speed-only", action="store_true", help="keep runs.jsonl; re-run only the speed rows, one at a time"))
+        "--methods", nargs="*", default=[*METHODS, *(f"voot K={k}" for k in BATCHED)]))
     out = Path(args.out)
-    key = lambda r: (r["objective"], r["dim"], r["method"], r["seed"])  # noqa: E731
-    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume or args.speed_only)
-    speed_writer, speed_done = bench.resumable(out / "speed.jsonl", lambda r: (r["batch"], r["seed"]),
-                                               args.resume and not args.speed_only)
-    jobs = [(name, dim, label, options, seed) for name, dim in args.wanted for label, options in METHODS.items()
-            for seed in range(args.seeds) if (name, dim, label, seed) not in done and not args.speed_only]
-    with bench.pool(1 if args.speed_only else args.jobs) as workers:
-        futures = {workers.submit(one_run, *job, args.budget): job for job in jobs}
-        for k in (1, 32):
-            for seed in range(SPEED_SEEDS):
-                if (k, seed) not in speed_done:
-                    futures[workers.submit(one_run, "griewank", 10, "voot", {}, seed, args.budget, k)] = ("speed", k)
-        for future in as_completed(futures):
-            row = future.result()
-            if futures[future][0] == "speed":
-                speed_writer.append(row | {"command": "python -m experiments.bench_planning"
-                                           + (" --speed-only" if args.speed_only else f" --budget {args.budget}")})
-            else:
-                writer.append(row)
-            print(f"{row['objective']}-{row['dim']} {row['method']} K={row['batch']} seed {row['seed']}: "
-                  f"{row['best_return']:.1f} in {row['wall_s']:.1f} s", flush=True)
-    rows = bench.sort_and_plot(writer.rows, DOMAINS, list(METHODS), out, "simulations")
+    writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
+    jobs = []
+    for name, dim in args.wanted:
+        for seed in range(args.seeds):
+            jobs += [(name, dim, label, options, seed, args.budget) for label, options in METHODS.items() if label in args.methods]
+            jobs += [(name, dim, "voot", {}, seed, 3 * args.budget, k) for k in BATCHED if f"voot K={k}" in args.methods]
+    jobs = [j for j in jobs if key({"objective": j[0], "dim": j[1], "method": j[2], "options": j[3], "seed": j[4],
+                                    "budget": j[5], "batch": j[6] if len(j) > 6 else 1}) not in done]
+    bench.run_all(one_run, jobs, args.jobs, writer, lambda r: f"{r['objective']}-{r['dim']} {r['method']} K={r['batch']} "
+                  f"seed {r['seed']}: {r['best_return']:.1f} in {r['wall_s']:.1f} s")
+    rows = bench.sort_and_plot([r for r in writer.rows if r["batch"] == 1], DOMAINS, list(METHODS), out, "simulations")
+    rows += [r for r in writer.rows if r["batch"] > 1]
     command = f"python -m experiments.bench_planning --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
-    write_section(Path(args.results), "planning", summarise(rows, speed_writer.rows, args.seeds, args.budget, command))
+    write_section(Path(args.results), "planning", summarise(rows, args.seeds, args.budget, command))
     print(f"wrote {args.results} and {out}/")
     return 0
 

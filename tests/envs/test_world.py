@@ -360,3 +360,23 @@ def test_remembered_edge_verdicts_give_the_same_answers_with_fewer_checks():
     moved = tmpl._replace(objects=tmpl.objects + np.array([0.0, 0.05, 0.0]))
     kept.roadmap.plan(start[:2], goals[:2], checks.Configs(*(a[:2] for a in moved)))
     assert len(kept.roadmap.verdicts) == 2
+
+
+def test_per_object_verdicts_and_the_halo_give_the_same_answers_with_fewer_checks():
+    """Edge verdicts kept per (carried configuration, object, pose) and the halo around blocked paths give
+    every query the answers of a fresh roadmap; a second layout that moves one object re-uses the others'
+    verdicts and checks less than the first."""
+    fresh, start, goals, tmpl = carrying_queries(seed=2, n=12)
+    kept = gtamp.GTAMP(fresh.spec, engine="mujoco", roadmap={"remember": 0, "per_object": 256, "halo": 2})
+    moved = tmpl._replace(objects=tmpl.objects.copy())
+    moved.objects[:, 3, 1] += 0.1
+    for layout in (tmpl, moved):
+        a, b = fresh.roadmap.plan(start, goals, layout), kept.roadmap.plan(start, goals, layout)
+        np.testing.assert_array_equal(a.feasible, b.feasible)
+        np.testing.assert_allclose(a.length[a.feasible], b.length[b.feasible], rtol=1e-9)
+        assert 0 < a.feasible.sum() < len(goals)
+    first = kept.roadmap.num_checks
+    again = gtamp.GTAMP(fresh.spec, engine="mujoco", roadmap={"remember": 0, "per_object": 256, "halo": 2})
+    again.roadmap.plan(start, goals, tmpl)
+    alone = again.roadmap.num_checks
+    assert first - alone < alone  # the moved layout cost less than the first one
