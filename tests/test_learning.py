@@ -177,5 +177,14 @@ def test_a_prior_serves_as_the_heuristic_of_sequence_search():
     states = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], 3, 0), problem.init_state())
     values = h(states, np.array([0, 1, 3]))
     assert values[2] == 0.0 and values[0] > values[1] > 0  # more operators left, more to come
-    res = sequence_search.search(problem, 60, seed=0, heuristic=h)
-    assert res.num_evaluations == 60 and np.isfinite(res.best_return)
+    asked = []
+
+    def counted(states, depth):
+        asked.append(len(depth))
+        return h(states, depth)
+
+    res = sequence_search.search(problem, 400, seed=0, heuristic=counted)
+    blind = sequence_search.search(problem, 400, seed=0, heuristic=lambda states, depth: np.zeros(len(depth)))
+    assert res.num_evaluations == 400 and np.isfinite(res.best_return)
+    assert sum(asked) > 0  # the search ranked its prefixes by ĥ, which promises more operators to come:
+    assert len(res.best_plan) > len(blind.best_plan) and res.best_return > blind.best_return  # it extends further

@@ -75,10 +75,21 @@ def test_omega_one_is_uniform():
 
 
 def test_first_ask_is_uniform_and_omega_zero_stays_local():
+    """With no point told, every coordinate is uniform; once points are told, ω = 0 proposes only inside
+    the best point's Voronoi cell (nearer the best point than every other), ask after ask."""
     space = Box([0.0] * 3, [1.0] * 3)
     opt = VOO(space, omega=0.0, capacity=CAPACITY)
     x = np.asarray(opt.ask(jax.random.key(0), opt.init(), 2000)[0])
-    assert stats.kstest(x[:, 0], "uniform").pvalue > 0.01
+    assert all(stats.kstest(x[:, i], "uniform").pvalue > 0.01 for i in range(3))
+    state = opt.tell(opt.init(), jnp.asarray(x[:8]), -jnp.sum((jnp.asarray(x[:8]) - 0.7) ** 2, -1))
+    for k in range(5):
+        told = np.asarray(state.points[: int(state.count)])
+        best = told[int(np.argmax(np.asarray(state.values[: int(state.count)])))]
+        y, state_after = opt.ask(jax.random.key(k + 1), state, 64)
+        y = np.asarray(y)
+        d = np.linalg.norm(y[:, None] - told[None], axis=-1)
+        assert np.all(np.linalg.norm(y - best, axis=-1) <= d.min(1) + 1e-6)  # in the best cell, every coordinate
+        state = opt.tell(state_after, jnp.asarray(y[:4]), -jnp.sum((jnp.asarray(y[:4]) - 0.7) ** 2, -1))
 
 
 def test_same_seed_same_result():

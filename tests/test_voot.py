@@ -92,20 +92,25 @@ def sequential(problem, budget, seed, cfg):
     return tree
 
 
-@pytest.mark.parametrize("overrides", [
-    {},
-    {"expansion": "chain", "widening": "seed"},
-    {"widening": "seed", "c": 0.5, "backup": "mean"},
-    {"proposer": "doo", "expansion": "chain", "w": 2.0},
-    {"proposer": "randdoo", "c": 0.2},
-    {"proposer": "uniform", "widening": "seed", "c": 0.1},
+@pytest.mark.parametrize("problem, overrides", [
+    ("griewank", {}),
+    ("griewank", {"expansion": "chain", "widening": "seed"}),
+    ("griewank", {"widening": "seed", "c": 0.5, "backup": "mean"}),
+    ("griewank", {"proposer": "doo", "expansion": "chain", "widening": "reevaluate", "w": 2.0}),
+    ("twostep", {"proposer": "randdoo", "c": 0.2}),
+    ("twostep", {**voot.PRESETS["pw-uct"], "delta": 0.3}),
 ])
-def test_batch_of_one_is_the_sequential_algorithm(overrides):
-    p = Synthetic("griewank", 3, horizon=3)
+def test_batch_of_one_is_the_sequential_algorithm(problem, overrides):
+    """The batched driver at K = 1 is the plain recursion, on problems where every part of it runs:
+    re-selection of known κ, several feasible κ at a node, the backups (uniform and randomised-DOO κ are
+    feasible often enough on TwoStep)."""
+    p = Synthetic("griewank", 3, horizon=3) if problem == "griewank" else TwoStep()
     cfg = dataclasses.replace(voot.VOOTConfig(batch=1), **overrides)
     res = voot.search(p, 80, seed=4, config=cfg)
     ref = sequential(p, 80, 4, cfg)
     t = res.tree
+    assert (t.edge_visits[: t.num_edges] > 1).any()
+    assert problem == "griewank" or (t.node_num_feasible[: t.num_nodes] >= 2).any()
     assert (t.num_nodes, t.num_edges) == (ref.num_nodes, ref.num_edges)
     np.testing.assert_allclose(t.edge_kappa[: t.num_edges], ref.edge_kappa[: ref.num_edges], rtol=1e-6)
     np.testing.assert_array_equal(t.edge_node[: t.num_edges], ref.edge_node[: ref.num_edges])
@@ -167,7 +172,7 @@ def test_a_fresh_node_continues_with_the_best_plans_kappa():
 def test_reaches_feasible_kappa_where_uniform_widening_does_not():
     p = Synthetic("griewank", 10, horizon=2)
     res = voot.search(p, 400, seed=0)
-    pwuct = voot.search(p, 400, seed=0, proposer="uniform")
+    pwuct = voot.search(p, 400, seed=0, config=voot.preset("pw-uct"))
     assert res.status in ("feasible", "goal") and res.best_return > 90.0  # bonus 100, Griewank-10 ≥ −50
     assert pwuct.status == "no feasible κ" and pwuct.best_return < 0
     assert np.all(np.diff(res.history) >= 0)
