@@ -76,11 +76,6 @@ class Tracking:
         xp = jnp if isinstance(last, jax.Array) else np
         return 0.5 + 0.3 * xp.sin(2 * np.pi * xp.roll(last, -1, axis=-1) + self.phase)
 
-    def optimal_kappa(self, last) -> np.ndarray:
-        """κ*(s) `[..., dim]` in the box."""
-        box = self.space(0)
-        return np.asarray(box.lo + self.optimum_unit(np.asarray(last)) * (box.hi - box.lo), np.float32)
-
     def _reward(self, last, kappa):
         box = self.space(0)
         opt = box.lo + self.optimum_unit(last) * (box.hi - box.lo)

@@ -113,10 +113,6 @@ def settings(sweep: dict) -> list[dict[str, Any]]:
     return out
 
 
-def _toml_value(v: Any) -> str:
-    return json.dumps(v) if isinstance(v, (str, bool)) or v is None else repr(v)
-
-
 def _resolve(raw: dict, setting: dict[str, Any]) -> dict:
     """`raw` without `[sweep]`, with the setting's values applied (the schema then names unknown keys)."""
     data = json.loads(json.dumps({k: v for k, v in raw.items() if k != "sweep"}))

@@ -132,14 +132,5 @@ class Box:
             return jnp.maximum(sq, 0.0)
         return self.sq_distance(x[:, None, :], p[None, :, :])
 
-    def validate_points(self, x: np.ndarray, name: str = "x") -> np.ndarray:
-        """Check that host array `x` is `[n, d]` and finite; return it as float64."""
-        arr = np.asarray(x, dtype=np.float64)
-        if arr.ndim != 2 or arr.shape[1] != self.dim:
-            raise ValueError(f"{name} must have shape [n, {self.dim}], got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} contains NaN or inf")
-        return arr
-
     def __repr__(self) -> str:
         return f"Box(dim={self.dim}, lo={self.lo.tolist()}, hi={self.hi.tolist()}, angle_dims={self.angle_dims})"
