@@ -9,6 +9,7 @@ decided exactly by the separating-axis test on rectangles (four axes a pair); th
 are half-planes. A whole motion segment is settled at once when a disk that holds the robot at every
 pose of it is apart from everything (`swept_apart`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,8 +43,14 @@ def footprints(scene: Scene, c: Configs) -> tuple[np.ndarray, np.ndarray, np.nda
     carry = x + np.einsum("bij,bj->bi", base_rot, c.carry[:, :2])
     centres = np.stack([x, grip, carry], 1)
     yaws = np.stack([yaw, grip_yaw, yaw + c.carry[:, 2]], 1)
-    halves = np.stack([np.broadcast_to(np.array(r.footprint) / 2, (b, 2)), np.broadcast_to([r.reach / 2, 0.02], (b, 2)),
-                       half_obj[np.maximum(c.held, 0)] if len(half_obj) else np.zeros((b, 2))], 1)
+    halves = np.stack(
+        [
+            np.broadcast_to(np.array(r.footprint) / 2, (b, 2)),
+            np.broadcast_to([r.reach / 2, 0.02], (b, 2)),
+            half_obj[np.maximum(c.held, 0)] if len(half_obj) else np.zeros((b, 2)),
+        ],
+        1,
+    )
     present = np.stack([np.ones(b, bool), np.ones(b, bool), held], 1)
     return centres, yaws, halves, present
 
@@ -53,8 +60,9 @@ def _obstacles(scene: Scene, c: Configs) -> tuple[np.ndarray, np.ndarray, np.nda
     floor `[B, O]` (the held object's body is parked below it)."""
     spec, b = scene.spec, len(c.robot)
     walls, n = spec.walls, len(spec.objects)
-    oc = np.concatenate([np.broadcast_to(np.array([w.center for w in walls]).reshape(-1, 2), (b, len(walls), 2)),
-                         c.objects[..., :2]], 1)
+    oc = np.concatenate(
+        [np.broadcast_to(np.array([w.center for w in walls]).reshape(-1, 2), (b, len(walls), 2)), c.objects[..., :2]], 1
+    )
     oy = np.concatenate([np.broadcast_to(np.array([w.yaw for w in walls]), (b, len(walls))), c.objects[..., 2]], 1)
     sizes = np.array([w.size[:2] for w in walls] + [o.size[:2] for o in spec.objects], np.float64).reshape(-1, 2) / 2
     on = np.concatenate([np.ones((b, len(walls)), bool), c.held[:, None] != np.arange(n)], 1)
@@ -68,10 +76,12 @@ def _apart(ca, ya, ha, cb, yb, hb) -> np.ndarray:
     ca_, sa_, cb_, sb_ = np.cos(ya), np.sin(ya), np.cos(yb), np.sin(yb)
     c, s = np.abs(cb_ * ca_ + sb_ * sa_), np.abs(sb_ * ca_ - cb_ * sa_)  # |cos|, |sin| of the angle between
     ax, ay, bx, by = ha[:, 0], ha[:, 1], hb[:, 0], hb[:, 1]
-    return ((np.abs(dx * ca_ + dy * sa_) > ax + bx * c + by * s + GAP)
-            | (np.abs(dy * ca_ - dx * sa_) > ay + bx * s + by * c + GAP)
-            | (np.abs(dx * cb_ + dy * sb_) > bx + ax * c + ay * s + GAP)
-            | (np.abs(dy * cb_ - dx * sb_) > by + ax * s + ay * c + GAP))
+    return (
+        (np.abs(dx * ca_ + dy * sa_) > ax + bx * c + by * s + GAP)
+        | (np.abs(dy * ca_ - dx * sa_) > ay + bx * s + by * c + GAP)
+        | (np.abs(dx * cb_ + dy * sb_) > bx + ax * c + ay * s + GAP)
+        | (np.abs(dy * cb_ - dx * sb_) > by + ax * s + ay * c + GAP)
+    )
 
 
 def separated(scene: Scene, c: Configs) -> np.ndarray:
@@ -90,7 +100,7 @@ def separated(scene: Scene, c: Configs) -> np.ndarray:
     oc, oy, sizes, on = _obstacles(scene, c)
     reach = np.linalg.norm(halves, axis=-1)[:, :, None] + np.linalg.norm(sizes, axis=-1)[None, None] + GAP
     d = centres[:, :, None] - oc[:, None]
-    near = (d[..., 0] ** 2 + d[..., 1] ** 2 < reach ** 2) & present[:, :, None] & on[:, None]  # [B, 3, O]
+    near = (d[..., 0] ** 2 + d[..., 1] ** 2 < reach**2) & present[:, :, None] & on[:, None]  # [B, 3, O]
     i, g, o = np.nonzero(near)
     touching = ~_apart(centres[i, g], yaws[i, g], halves[i, g], oc[i, o], oy[i, o], sizes[o])
     ok[i[touching]] = False

@@ -7,6 +7,7 @@ answer is checked end to end by the same operators, engine and roadmap. The seed
 regions stay reachable whatever the earlier packing — is checked after each region: every object still to
 be packed must have a motion to it with only walls and packed objects in the way.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -62,7 +63,7 @@ def _concrete(problem: GTAMP, plan: list[np.ndarray], keep: int) -> tuple[list[O
         op = problem.skeleton[t]
         obj = int(problem.resolve(op, World(*state))[0])
         ops.append(Operator(op.kind, (obj,), op.region))
-        kappa.append(np.asarray(plan[t])[:op.dim])
+        kappa.append(np.asarray(plan[t])[: op.dim])
         state = step.state
     return ops, kappa, _unbatched(World(*state))
 
@@ -72,16 +73,33 @@ def _reachable(base: GTAMP, world: World, objects: list[str]) -> dict[str, bool]
     out = {}
     for name in objects:
         try:
-            Fetching(base.spec, target=name, region=next(iter(base.spec.regions)), fetch=False, approach=APPROACH,
-                     movable=[i for i in range(len(base.spec.objects)) if not world.placed[i]], init=world, share=base)
+            Fetching(
+                base.spec,
+                target=name,
+                region=next(iter(base.spec.regions)),
+                fetch=False,
+                approach=APPROACH,
+                movable=[i for i in range(len(base.spec.objects)) if not world.placed[i]],
+                init=world,
+                share=base,
+            )
             out[name] = True
         except ValueError:
             out[name] = False
     return out
 
 
-def solve(spec: Spec, search: Search, budget: int, seed: int = 0, park: str | None = None, lookahead: bool = True,
-          retries: int = 2, engine: str = "mujoco", **options) -> Chained:
+def solve(
+    spec: Spec,
+    search: Search,
+    budget: int,
+    seed: int = 0,
+    park: str | None = None,
+    lookahead: bool = True,
+    retries: int = 2,
+    engine: str = "mujoco",
+    **options,
+) -> Chained:
     """Solve every subproblem of `spec` with `search(problem, budget, seed)` (`budget` simulations each,
     and up to `retries` fresh searches with other seeds when one ends without its goal); each subproblem
     keeps its best plan that reaches the goal.
@@ -94,7 +112,9 @@ def solve(spec: Spec, search: Search, budget: int, seed: int = 0, park: str | No
     park = park or next((r for r in spec.regions if r not in keys), next(iter(spec.regions)))
     if park not in spec.regions:
         raise ValueError(f"park: unknown region {park!r}; regions are {sorted(spec.regions)}")
-    engine_options = {k: options.pop(k) for k in list(options) if k not in ("rewards", "settle", "settle_tol", "estimate_motion")}
+    engine_options = {
+        k: options.pop(k) for k in list(options) if k not in ("rewards", "settle", "settle_tol", "estimate_motion")
+    }
     base = GTAMP(spec, engine=engine, **options, **engine_options)
     world = _unbatched(jax.tree.map(lambda a: np.asarray(a)[None], base.init_state()))
     skeleton, plan, rows, assumptions, history = [], [], [], [], []
@@ -142,7 +162,13 @@ def solve(spec: Spec, search: Search, budget: int, seed: int = 0, park: str | No
             if set(goal.objects) <= done:
                 later = [o for g in spec.task for o in g.objects if o not in done]
                 reach = _reachable(base, world, later)
-                assumptions.append({"after": goal.region, "holds": all(reach.values()), "unreachable": [o for o, ok in reach.items() if not ok]})
+                assumptions.append(
+                    {
+                        "after": goal.region,
+                        "holds": all(reach.values()),
+                        "unreachable": [o for o, ok in reach.items() if not ok],
+                    }
+                )
     status, best = "failed", -np.inf
     operations = []
     if skeleton:
@@ -158,9 +184,20 @@ def solve(spec: Spec, search: Search, budget: int, seed: int = 0, park: str | No
                 failure = "the chained plan does not replay to the goal as one problem"
     elif failure is None:
         failure = "the task needs no operation"
-    return Chained(status, skeleton, plan, operations, best, rows, assumptions,
-                   np.concatenate(history) if history else np.zeros(0), failure, wall, compile_s,
-                   time.perf_counter() - started)
+    return Chained(
+        status,
+        skeleton,
+        plan,
+        operations,
+        best,
+        rows,
+        assumptions,
+        np.concatenate(history) if history else np.zeros(0),
+        failure,
+        wall,
+        compile_s,
+        time.perf_counter() - started,
+    )
 
 
 def _best_goal_plan(problem: GTAMP, res) -> tuple[list[np.ndarray], float]:
@@ -185,8 +222,10 @@ def _why(problem: GTAMP, res) -> str:
     if depth == 0:
         return f"every κ of its first step, {words[0]}, was infeasible ({res.num_evaluations} tried)"
     step = words[min(depth, len(words) - 1)]
-    why = (f"no goal in {res.num_simulations} simulations; the deepest feasible prefix has {depth} of "
-           f"{problem.horizon} steps, and {step} failed after it")
+    why = (
+        f"no goal in {res.num_simulations} simulations; the deepest feasible prefix has {depth} of "
+        f"{problem.horizon} steps, and {step} failed after it"
+    )
     if getattr(problem, "num_no_room", 0):
         names = ", ".join(problem.spec.objects[o].name for o in problem.ahead)
         why += f" ({problem.num_no_room} placements fit but left no room for {names})"

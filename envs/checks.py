@@ -19,6 +19,7 @@ Both answer `feasible[b]`: no penetration deeper than `tol` (metres) outside the
 walls and the floor collide and the robot takes no part, `steps` MuJoCo steps from rest, and returns
 how far each configuration's object `obj[b]` moved — a placed object that slides or is pushed is unstable.
 """
+
 from __future__ import annotations
 
 import os
@@ -52,8 +53,13 @@ def configs(robot, objects, held=None, carry=None, touch=None) -> Configs:
     robot = np.asarray(robot, np.float64)
     b = robot.shape[0]
     fill = lambda v, shape: np.full(shape, -1, np.int64) if v is None else np.asarray(v)
-    return Configs(robot, np.asarray(objects, np.float64), fill(held, (b,)).astype(np.int64),
-                   np.zeros((b, 3)) if carry is None else np.asarray(carry, np.float64), fill(touch, (b,)).astype(np.int64))
+    return Configs(
+        robot,
+        np.asarray(objects, np.float64),
+        fill(held, (b,)).astype(np.int64),
+        np.zeros((b, 3)) if carry is None else np.asarray(carry, np.float64),
+        fill(touch, (b,)).astype(np.int64),
+    )
 
 
 class _Layout:
@@ -115,11 +121,19 @@ class NativeChecker:
         self.nthread = nthread or os.cpu_count() or 1
         s = mujoco.MjSpec.from_string(scene.xml)
         s.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-        names = [scene.model.geom(g).name for g in scene.robot_geoms], [scene.model.geom(g).name for g in scene.obstacle_geoms]
+        names = (
+            [scene.model.geom(g).name for g in scene.robot_geoms],
+            [scene.model.geom(g).name for g in scene.obstacle_geoms],
+        )
         for a in names[0]:
             for o in names[1]:
-                sensor = s.add_sensor(type=mujoco.mjtSensor.mjSENS_GEOMDIST, objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=a,
-                                      reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=o)
+                sensor = s.add_sensor(
+                    type=mujoco.mjtSensor.mjSENS_GEOMDIST,
+                    objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                    objname=a,
+                    reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                    refname=o,
+                )
                 sensor.cutoff = 0.01
         self.model = free_carry(s.compile())
         self.shape = (len(names[0]), len(names[1]))
@@ -177,8 +191,14 @@ class MJXChecker:
 
     name = "mjx"
 
-    def __init__(self, scene: Scene, tol: float = TOL, min_batch: int = 64, broadphase: int = 7,
-                 cache_dir: str | None = DEFAULT_CACHE):
+    def __init__(
+        self,
+        scene: Scene,
+        tol: float = TOL,
+        min_batch: int = 64,
+        broadphase: int = 7,
+        cache_dir: str | None = DEFAULT_CACHE,
+    ):
         import jax
         import jax.numpy as jnp
         from mujoco import mjx
@@ -204,13 +224,21 @@ class MJXChecker:
             data = mjx.make_data(mx)
 
             def one(qpos, half, pos, quat):
-                m = mx.replace(geom_size=mx.geom_size.at[g].set(half), geom_pos=mx.geom_pos.at[g].set(pos),
-                               geom_quat=mx.geom_quat.at[g].set(quat), geom_rbound=mx.geom_rbound.at[g].set(jnp.linalg.norm(half)),
-                               geom_aabb=mx.geom_aabb.at[g].set(jnp.concatenate([jnp.zeros(3), half])))
+                m = mx.replace(
+                    geom_size=mx.geom_size.at[g].set(half),
+                    geom_pos=mx.geom_pos.at[g].set(pos),
+                    geom_quat=mx.geom_quat.at[g].set(quat),
+                    geom_rbound=mx.geom_rbound.at[g].set(jnp.linalg.norm(half)),
+                    geom_aabb=mx.geom_aabb.at[g].set(jnp.concatenate([jnp.zeros(3), half])),
+                )
                 d = mjx.kinematics(m, data.replace(qpos=qpos))
                 # pairs whose bounding spheres meet: more than `max_pairs` of them and the cull may drop one
-                near = jnp.linalg.norm(d.geom_xpos[pairs[:, 0]] - d.geom_xpos[pairs[:, 1]], axis=-1) \
-                    - m.geom_rbound[pairs[:, 0]] - m.geom_rbound[pairs[:, 1]] < 0
+                near = (
+                    jnp.linalg.norm(d.geom_xpos[pairs[:, 0]] - d.geom_xpos[pairs[:, 1]], axis=-1)
+                    - m.geom_rbound[pairs[:, 0]]
+                    - m.geom_rbound[pairs[:, 1]]
+                    < 0
+                )
                 d = mjx.collision(m, d)
                 c = d._impl.contact
                 # each contact's (robot geom, obstacle) cell; contacts of other pairs cannot exist by the filter

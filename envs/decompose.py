@@ -19,6 +19,7 @@ three searches per object:
 volume holds no obstacle). Obstacles go to the `park` region and are kept out of the key regions still
 to be packed; objects already packed are never moved.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -63,8 +64,11 @@ def decompose(spec: Spec) -> list[Subproblem]:
             area = {o.name: o.size[0] * o.size[1] for o in spec.objects}
             names.sort(key=lambda n: -area[n])
         for i, name in enumerate(names):
-            out += [Subproblem("clear-reach", name, goal.region), Subproblem("clear-place", name, goal.region),
-                    Subproblem("pack", name, goal.region, tuple(names[i + 1:]))]
+            out += [
+                Subproblem("clear-reach", name, goal.region),
+                Subproblem("clear-place", name, goal.region),
+                Subproblem("pack", name, goal.region, tuple(names[i + 1 :])),
+            ]
     return out
 
 
@@ -110,44 +114,70 @@ def _movable(spec: Spec, world: World, obj: int) -> list[int]:
     return [i for i in range(len(spec.objects)) if not world.placed[i] and i != obj and i != int(world.held)]
 
 
-def _placing_path(base: GTAMP, world: World, obj: int, region: str, clear: Fetching,
-                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _placing_path(
+    base: GTAMP, world: World, obj: int, region: str, clear: Fetching, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """The shortest motion carrying `obj` from a pick pose (grasped from one of the `APPROACH` angles)
     to a placement in `region` that fits, planned with every movable object removed."""
     spec = base.spec
     r = spec.regions[region]
-    grid = np.stack(np.meshgrid(np.arange(r.lo[0], r.hi[0], 0.025), np.arange(r.lo[1], r.hi[1], 0.025),
-                                np.arange(4) * np.pi / 2 - np.pi / 2, indexing="ij"), -1).reshape(-1, 3)
+    grid = np.stack(
+        np.meshgrid(
+            np.arange(r.lo[0], r.hi[0], 0.025),
+            np.arange(r.lo[1], r.hi[1], 0.025),
+            np.arange(4) * np.pi / 2 - np.pi / 2,
+            indexing="ij",
+        ),
+        -1,
+    ).reshape(-1, 3)
     template = clear.without_movables(world.objects, len(grid))
     state = World(*(np.repeat(np.asarray(a)[None], len(grid), 0) for a in world))._replace(
-        objects=template.objects, held=np.full(len(grid), -1))
+        objects=template.objects, held=np.full(len(grid), -1)
+    )
     _, fits = operators.fit(spec, state, np.full(len(grid), obj), region, grid)
     if not fits.any():
-        raise Unsolvable(f"clear-place({spec.objects[obj].name}, {region}): no placement fits in {region} "
-                         f"beside the walls and packed objects ({len(grid)} poses tried)")
+        raise Unsolvable(
+            f"clear-place({spec.objects[obj].name}, {region}): no placement fits in {region} "
+            f"beside the walls and packed objects ({len(grid)} poses tried)"
+        )
     a = len(APPROACH)
     grasp = np.tile(np.asarray(FETCH_PICK), (a, 1))
     grasp[:, 4] = APPROACH
     s0 = World(*(np.repeat(np.asarray(v)[None], a, 0) for v in world))
     starts = operators.pick(spec, s0, np.full(a, obj), grasp).goal_base  # [A, 3]
     local = operators.to_base(starts, np.broadcast_to(np.asarray(world.objects[obj], np.float64), starts.shape))
-    kappa = rng.permutation(grid[fits])[:max(1, PLACE_CANDIDATES // a)]
+    kappa = rng.permutation(grid[fits])[: max(1, PLACE_CANDIDATES // a)]
     start = np.repeat(starts, len(kappa), 0)
     carry = np.repeat(local, len(kappa), 0)
     goals = operators.holding_at(np.tile(kappa, (a, 1)), carry)
     m = len(goals)
-    carrying = template._replace(robot=np.zeros((m, 6)), objects=template.objects[:1].repeat(m, 0), held=np.full(m, obj),
-                                 carry=carry, touch=np.full(m, -1))
+    carrying = template._replace(
+        robot=np.zeros((m, 6)),
+        objects=template.objects[:1].repeat(m, 0),
+        held=np.full(m, obj),
+        carry=carry,
+        touch=np.full(m, -1),
+    )
     motion = base.roadmap.plan(start, goals, carrying)
     if not motion.feasible.any():
-        raise Unsolvable(f"clear-place({spec.objects[obj].name}, {region}): no motion carries it into {region} "
-                         f"even with every movable object removed ({len(kappa)} placements × {a} grasps tried)")
+        raise Unsolvable(
+            f"clear-place({spec.objects[obj].name}, {region}): no motion carries it into {region} "
+            f"even with every movable object removed ({len(kappa)} placements × {a} grasps tried)"
+        )
     best = int(np.argmin(np.where(motion.feasible, motion.length, np.inf)))
     return motion.paths[best], carry[best]
 
 
-def subproblem(sub: Subproblem, world: World, base: GTAMP, park: str, done: set[str], lookahead: bool = True,
-               seed: int = 0, **options) -> GTAMP | None:
+def subproblem(
+    sub: Subproblem,
+    world: World,
+    base: GTAMP,
+    park: str,
+    done: set[str],
+    lookahead: bool = True,
+    seed: int = 0,
+    **options,
+) -> GTAMP | None:
     """The protocol problem of `sub` starting from `world` (one unbatched `World`), sharing `base`'s
     scene, checker and roadmap; `None` when a clearing subproblem finds its volume already clear.
     `done`: task objects packed so far. `lookahead=False` drops the pack's room test (the greedy
@@ -161,15 +191,31 @@ def subproblem(sub: Subproblem, world: World, base: GTAMP, park: str, done: set[
     keep = _open_regions(spec, done)
     movable = _movable(spec, world, obj)
     try:
-        reach = Fetching(spec, target=sub.obj, region=park, movable=movable, keep_clear=keep, fetch=False,
-                         approach=APPROACH, **common)
+        reach = Fetching(
+            spec,
+            target=sub.obj,
+            region=park,
+            movable=movable,
+            keep_clear=keep,
+            fetch=False,
+            approach=APPROACH,
+            **common,
+        )
     except ValueError as err:
         raise Unsolvable(f"{sub.name}: {err}") from None
     clear = reach
     if sub.kind == "clear-place":
         path, local = _placing_path(base, world, obj, sub.region, reach, np.random.default_rng(seed))
-        clear = Fetching(spec, target=sub.obj, region=park, movable=movable, keep_clear=keep, fetch=False,
-                         path=path, carried=(obj, local), **common)
+        clear = Fetching(
+            spec,
+            target=sub.obj,
+            region=park,
+            movable=movable,
+            keep_clear=keep,
+            fetch=False,
+            path=path,
+            carried=(obj, local),
+            **common,
+        )
     s0 = World(*(np.asarray(a)[None] for a in world))
     return clear if clear.obstacles_remaining(s0)[0] > 0 else None
-

@@ -7,6 +7,7 @@ path order (the target once the volume is clear). Rewards as the reference: a pl
 obstacle clear of the volume earns min(1 / path length, 2), any other place max(−path length, −2), a
 pick that follows a clearing place 1. Goal: the volume clear and the target in hand.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -34,9 +35,14 @@ def moved(spec: Spec, target: str, seed: int, shift: float = 0.2, turn: float = 
     redrawn until the start layout is valid (inside the workspace, overlapping nothing)."""
     rng = np.random.default_rng(seed)
     for _ in range(1000):
-        objects = tuple(o if o.name == target else dataclasses.replace(
-            o, pose=tuple(float(v) for v in np.asarray(o.pose) + rng.uniform(-1, 1, 3) * [shift, shift, turn]))
-            for o in spec.objects)
+        objects = tuple(
+            o
+            if o.name == target
+            else dataclasses.replace(
+                o, pose=tuple(float(v) for v in np.asarray(o.pose) + rng.uniform(-1, 1, 3) * [shift, shift, turn])
+            )
+            for o in spec.objects
+        )
         try:
             specs._check_layout(dataclasses.replace(spec, objects=objects))
         except ValueError:
@@ -56,6 +62,7 @@ def sweep(spec: Spec, path: np.ndarray, carried: tuple[int, np.ndarray] | None =
     pose = operators.to_world(path, np.broadcast_to(np.asarray(local, np.float64), path.shape))
     held = corners(pose[:, :2], pose[:, 2], np.broadcast_to(np.array(spec.objects[obj].size[:2]) / 2, (len(path), 2)))
     return np.concatenate([quads, held])
+
 
 __all__ = ["FETCH_PICK", "Fetching", "NEXT", "moved", "sweep"]
 
@@ -79,11 +86,24 @@ class Fetching(GTAMP):
     forbidden zone.
     """
 
-    def __init__(self, spec: Spec | str, target: str = "target", region: str = "floor", max_obstacles: int | None = None,
-                 engine: str = "mujoco", sweep_step: float = 0.1, movable: Sequence[int] | None = None,
-                 path: np.ndarray | None = None, carried: tuple[int, np.ndarray] | None = None,
-                 keep_clear: np.ndarray | None = None, fetch: bool = True, approach: Sequence[float] = (np.pi,),
-                 instance: int = 0, forbidden: Sequence[str] = (), **options):
+    def __init__(
+        self,
+        spec: Spec | str,
+        target: str = "target",
+        region: str = "floor",
+        max_obstacles: int | None = None,
+        engine: str = "mujoco",
+        sweep_step: float = 0.1,
+        movable: Sequence[int] | None = None,
+        path: np.ndarray | None = None,
+        carried: tuple[int, np.ndarray] | None = None,
+        keep_clear: np.ndarray | None = None,
+        fetch: bool = True,
+        approach: Sequence[float] = (np.pi,),
+        instance: int = 0,
+        forbidden: Sequence[str] = (),
+        **options,
+    ):
         spec = specs.load(spec) if isinstance(spec, str) else spec
         if instance:
             spec = moved(spec, target, instance)
@@ -94,15 +114,22 @@ class Fetching(GTAMP):
         for name in forbidden:
             if name not in spec.regions:
                 raise ValueError(f"forbidden: unknown region {name!r}; regions are {sorted(spec.regions)}")
-        self.forbidden = [corners(np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]), np.zeros(()),
-                                  np.array([(r.hi[0] - r.lo[0]) / 2, (r.hi[1] - r.lo[1]) / 2]))
-                          for r in (spec.regions[name] for name in forbidden)]
+        self.forbidden = [
+            corners(
+                np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]),
+                np.zeros(()),
+                np.array([(r.hi[0] - r.lo[0]) / 2, (r.hi[1] - r.lo[1]) / 2]),
+            )
+            for r in (spec.regions[name] for name in forbidden)
+        ]
         self.target, self.fetch = spec.index(target), bool(fetch)
         self.movable = np.zeros(len(spec.objects), bool)
         self.movable[list(movable) if movable is not None else range(len(spec.objects))] = True
         self.movable[self.target] = False
         n = int(self.movable.sum()) if max_obstacles is None else int(max_obstacles)
-        skeleton = [Operator(kind, (NEXT,), region if kind == "place" else None) for _ in range(n) for kind in ("pick", "place")]
+        skeleton = [
+            Operator(kind, (NEXT,), region if kind == "place" else None) for _ in range(n) for kind in ("pick", "place")
+        ]
         if self.fetch or not skeleton:
             skeleton.append(Operator("pick", (self.target,)))
         super().__init__(spec, engine=engine, skeleton=skeleton, **options)
@@ -115,27 +142,40 @@ class Fetching(GTAMP):
     def _fetch_path(self, approach: Sequence[float]) -> np.ndarray:
         """The shortest roadmap path to a pick pose of the target (base facing it from one of the
         `approach` angles) with every movable object out of the way."""
-        s0 = World(*(np.asarray(a)[None].astype(np.float64 if np.asarray(a).dtype.kind == "f" else np.asarray(a).dtype)
-                     for a in self.init_state()))
+        s0 = World(
+            *(
+                np.asarray(a)[None].astype(np.float64 if np.asarray(a).dtype.kind == "f" else np.asarray(a).dtype)
+                for a in self.init_state()
+            )
+        )
         k = np.tile(np.asarray(FETCH_PICK), (len(approach), 1))
         k[:, 4] = approach
-        goal = operators.pick(self.spec, World(*(np.repeat(a, len(approach), 0) for a in s0)),
-                              np.full(len(approach), self.target), k).goal_base
-        m = self.roadmap.plan(np.repeat(s0.robot, len(approach), 0), goal, self.without_movables(s0.objects, len(approach)))
+        goal = operators.pick(
+            self.spec, World(*(np.repeat(a, len(approach), 0) for a in s0)), np.full(len(approach), self.target), k
+        ).goal_base
+        m = self.roadmap.plan(
+            np.repeat(s0.robot, len(approach), 0), goal, self.without_movables(s0.objects, len(approach))
+        )
         if not m.feasible.any():
-            raise ValueError(f"{self.spec.name}: no path to {self.spec.objects[self.target].name!r} even with every "
-                             "movable object removed")
+            raise ValueError(
+                f"{self.spec.name}: no path to {self.spec.objects[self.target].name!r} even with every "
+                "movable object removed"
+            )
         return m.paths[int(np.argmin(np.where(m.feasible, m.length, np.inf)))]
 
     def without_movables(self, objects: np.ndarray, b: int) -> checks.Configs:
         """A bare-robot configuration template `[b]` with the movable objects (and the target) parked
         far outside the workspace."""
         n = len(self.spec.objects)
-        far = np.stack([np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1)
+        far = np.stack(
+            [np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1
+        )
         away = self.movable.copy()
         away[self.target] = True
         objs = np.where(away[:, None], far, np.asarray(objects, np.float64).reshape(n, 3))
-        return checks.Configs(np.zeros((b, 6)), np.repeat(objs[None], b, 0), np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
+        return checks.Configs(
+            np.zeros((b, 6)), np.repeat(objs[None], b, 0), np.full(b, -1), np.zeros((b, 3)), np.full(b, -1)
+        )
 
     def blocking(self, objects: np.ndarray) -> np.ndarray:
         """`[B, N]` the first path index whose footprint each object overlaps (a large number if none;
@@ -194,4 +234,7 @@ class Fetching(GTAMP):
 
     def describe(self) -> list[str]:
         name = lambda i: "next" if i == NEXT else self.spec.objects[i].name
-        return [f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})" for op in self.skeleton]
+        return [
+            f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})"
+            for op in self.skeleton
+        ]

@@ -8,6 +8,7 @@ roadmap. Rewards: `placed` per object newly in its key region, minus `length` pe
 (`envs.motion` cost); an infeasible κ scores `infeasible` and ends the branch. `screen` runs the same
 geometry and end configurations without the motions, for searches that screen candidates first.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -60,11 +61,24 @@ class GTAMP:
     `share`: another problem on the same spec whose scene, checker and roadmap this one reuses.
     """
 
-    def __init__(self, spec: Spec, engine: str = "mujoco", skeleton: Sequence[Operator] | None = None,
-                 rewards: Rewards = Rewards(), discount: float = 1.0, pick_kappa: Sequence[float] | None = None,
-                 estimate_motion: bool = False, roadmap: dict | None = None, settle: int = 0, settle_tol: float = 0.01,
-                 volume: np.ndarray | None = None, scene: Scene | None = None, init: World | None = None,
-                 share: "GTAMP | None" = None, **engine_options):
+    def __init__(
+        self,
+        spec: Spec,
+        engine: str = "mujoco",
+        skeleton: Sequence[Operator] | None = None,
+        rewards: Rewards = Rewards(),
+        discount: float = 1.0,
+        pick_kappa: Sequence[float] | None = None,
+        estimate_motion: bool = False,
+        roadmap: dict | None = None,
+        settle: int = 0,
+        settle_tol: float = 0.01,
+        volume: np.ndarray | None = None,
+        scene: Scene | None = None,
+        init: World | None = None,
+        share: "GTAMP | None" = None,
+        **engine_options,
+    ):
         self.volume = None if volume is None else np.asarray(volume, np.float64).reshape(-1, 4, 2)
         if settle < 0 or settle_tol <= 0:
             raise ValueError(f"settle must be >= 0 steps and settle_tol > 0 m, got {settle} and {settle_tol}")
@@ -89,7 +103,9 @@ class GTAMP:
             if not op.objects or any(not (0 <= o < len(spec.objects) or (o == -1 and chosen)) for o in op.objects):
                 raise ValueError(f"skeleton[{t}].objects: {op.objects} must name objects 0..{len(spec.objects) - 1}")
             if op.kind != "pick" and op.region not in spec.regions:
-                raise ValueError(f"skeleton[{t}].region: unknown region {op.region!r}; regions are {sorted(spec.regions)}")
+                raise ValueError(
+                    f"skeleton[{t}].region: unknown region {op.region!r}; regions are {sorted(spec.regions)}"
+                )
         self.horizon = len(self.skeleton)
         self.kappa_dim = max(op.dim for op in self.skeleton)
         self.estimate_motion = estimate_motion
@@ -112,17 +128,26 @@ class GTAMP:
         if self.init is not None:
             return World(*(jnp.asarray(a) for a in self.init))
         n = len(self.spec.objects)
-        return World(robot=jnp.asarray(self.spec.robot.start, jnp.float32), arm=jnp.zeros(3, jnp.float32),
-                     objects=jnp.asarray([o.pose for o in self.spec.objects], jnp.float32),
-                     held=jnp.asarray(-1, jnp.int32), carry=jnp.zeros(3, jnp.float32), placed=jnp.zeros(n, bool),
-                     cleared=jnp.asarray(False))
+        return World(
+            robot=jnp.asarray(self.spec.robot.start, jnp.float32),
+            arm=jnp.zeros(3, jnp.float32),
+            objects=jnp.asarray([o.pose for o in self.spec.objects], jnp.float32),
+            held=jnp.asarray(-1, jnp.int32),
+            carry=jnp.zeros(3, jnp.float32),
+            placed=jnp.zeros(n, bool),
+            cleared=jnp.asarray(False),
+        )
 
     def step(self, state: World, depth: jax.Array, kappa: jax.Array) -> Transition:
-        out_shape = Transition(jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.asarray(a).dtype), state),
-                               jax.ShapeDtypeStruct((), jnp.float32), jax.ShapeDtypeStruct((), jnp.bool_),
-                               jax.ShapeDtypeStruct((), jnp.bool_))
-        return jax.pure_callback(functools.partial(self._host, self.step_batch), out_shape, state, depth, kappa,
-                                 vmap_method="broadcast_all")
+        out_shape = Transition(
+            jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.asarray(a).dtype), state),
+            jax.ShapeDtypeStruct((), jnp.float32),
+            jax.ShapeDtypeStruct((), jnp.bool_),
+            jax.ShapeDtypeStruct((), jnp.bool_),
+        )
+        return jax.pure_callback(
+            functools.partial(self._host, self.step_batch), out_shape, state, depth, kappa, vmap_method="broadcast_all"
+        )
 
     def parts(self, depth: int) -> int:
         """How many parts the operator's κ has for `screen`: one per box of a k-place, else one."""
@@ -134,8 +159,14 @@ class GTAMP:
         configurations before any motion is planned — the reference's feasibility check: `step` can
         only find κ feasible when all of them pass, at a fraction of its cost, so searches may try
         several κ before committing one (`VOOTConfig.attempts`). Pure JAX on the outside, like `step`."""
-        return jax.pure_callback(functools.partial(self._host, self.screen_batch), jax.ShapeDtypeStruct((), jnp.int32),
-                                 state, depth, kappa, vmap_method="broadcast_all")
+        return jax.pure_callback(
+            functools.partial(self._host, self.screen_batch),
+            jax.ShapeDtypeStruct((), jnp.int32),
+            state,
+            depth,
+            kappa,
+            vmap_method="broadcast_all",
+        )
 
     def _host(self, batch_fn, state: World, depth: np.ndarray, kappa: np.ndarray):
         batched = np.ndim(depth) == 1
@@ -149,7 +180,9 @@ class GTAMP:
     @staticmethod
     def _work(state: World) -> World:
         """A batch of states on the host, floats in double precision for the geometry."""
-        return World(*(np.array(a, dtype=np.float64 if np.issubdtype(np.asarray(a).dtype, np.floating) else None) for a in state))
+        return World(
+            *(np.array(a, dtype=np.float64 if np.issubdtype(np.asarray(a).dtype, np.floating) else None) for a in state)
+        )
 
     def screen_batch(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> np.ndarray:
         """`screen` for a batch on the host: `[B]` int32."""
@@ -178,8 +211,10 @@ class GTAMP:
             feasible[rows], reward[rows] = ok, r
         goal = feasible & self.is_goal(nxt)
         if self.volume is not None and self.rewards.cleared:
-            reward += self.rewards.cleared * (self.clear_of_volume(nxt.objects, nxt.held).sum(-1)
-                                              - self.clear_of_volume(work.objects, work.held).sum(-1))
+            reward += self.rewards.cleared * (
+                self.clear_of_volume(nxt.objects, nxt.held).sum(-1)
+                - self.clear_of_volume(work.objects, work.held).sum(-1)
+            )
         reward = np.where(feasible, reward + self.rewards.goal * goal, self.rewards.infeasible)
         keep = lambda new, old: np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
         nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state)))
@@ -196,8 +231,10 @@ class GTAMP:
             moved, length = self._move(start, d, ok)
             ok &= moved
             lengths.append(length)
-        steps = [(kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
-                 for (kind, obj, _, d), length in zip(decided, lengths)]
+        steps = [
+            (kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
+            for (kind, obj, _, d), length in zip(decided, lengths)
+        ]
         s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before)))
         return self.after(op, before, s, ok), ok, self.score(steps, before, s)
 
@@ -217,7 +254,7 @@ class GTAMP:
                 obj = np.full(n, o)
                 s = self.arrive(s, obj)
                 s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (n, 1))), ok)
-                place = self._place(s, obj, op.region, k[:, 3 * j:3 * j + 3])
+                place = self._place(s, obj, op.region, k[:, 3 * j : 3 * j + 3])
                 s, ok = decide("place", obj, s, place, ok)
                 passed += ok
         else:
@@ -234,7 +271,9 @@ class GTAMP:
     def _place(self, s: World, obj: np.ndarray, region: str, k: np.ndarray) -> operators.Decided:
         """A place of `obj [B]` at κ `k [B, 3]`, feasible only where the domain admits the pose."""
         d = operators.place(self.spec, s, obj, region, self._key(obj, region), k)
-        return d._replace(ok=d.ok & self.admissible(np.maximum(obj, 0), d.after.objects[np.arange(len(obj)), np.maximum(obj, 0)]))
+        return d._replace(
+            ok=d.ok & self.admissible(np.maximum(obj, 0), d.after.objects[np.arange(len(obj)), np.maximum(obj, 0)])
+        )
 
     def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Whether object `obj[b]` may be set down at pose `target [B, 3]` (a domain's keep-out zones): `[B]`."""
@@ -248,7 +287,9 @@ class GTAMP:
         """The object `[B]` that `op` acts on in each state (a fixed one here; domains may choose by state)."""
         return np.full(len(s.held), op.objects[0])
 
-    def score(self, steps: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], before: World, after: World) -> np.ndarray:
+    def score(
+        self, steps: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], before: World, after: World
+    ) -> np.ndarray:
         """The reward of an operator from its steps `(kind, object, newly placed, motion length)` and the
         states before and after it."""
         return sum(self.rewards.placed * placed - self.rewards.length * length for _, _, placed, length in steps)
@@ -283,8 +324,13 @@ class GTAMP:
             ok[rows] = self.check(checks.Configs(*(a[rows] for a in d.config)))
         rows = np.flatnonzero(ok & (d.settle >= 0))
         if self.settle and len(rows):
-            rest = checks.Configs(d.config.robot[rows], d.after.objects[rows], np.full(len(rows), -1),
-                                  np.zeros((len(rows), 3)), np.full(len(rows), -1))
+            rest = checks.Configs(
+                d.config.robot[rows],
+                d.after.objects[rows],
+                np.full(len(rows), -1),
+                np.zeros((len(rows), 3)),
+                np.full(len(rows), -1),
+            )
             ok[rows] = self.check.settle(rest, d.settle[rows], self.settle) <= self.settle_tol
         after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
         return after, ok
@@ -313,7 +359,7 @@ class GTAMP:
         out = []
         for t, k in enumerate(plan):
             kappa = np.zeros((1, self.kappa_dim), np.float32)
-            kappa[0, :len(k)] = np.asarray(k)[:self.kappa_dim]
+            kappa[0, : len(k)] = np.asarray(k)[: self.kappa_dim]
             step = self.step_batch(World(*s), np.array([t]), kappa)
             out.append(step)
             if not step.feasible[0]:
@@ -331,19 +377,42 @@ class GTAMP:
         ws = self.spec.workspace
         size = max(ws.hi[0] - ws.lo[0], ws.hi[1] - ws.lo[1])
         robot = s.robot.astype(np.float64)
-        base = np.stack([(robot[:, 0] - ws.lo[0]) / size, (robot[:, 1] - ws.lo[1]) / size,
-                         np.cos(robot[:, 2]), np.sin(robot[:, 2])], -1)
+        base = np.stack(
+            [
+                (robot[:, 0] - ws.lo[0]) / size,
+                (robot[:, 1] - ws.lo[1]) / size,
+                np.cos(robot[:, 2]),
+                np.sin(robot[:, 2]),
+            ],
+            -1,
+        )
         local = operators.to_base(robot[:, None], s.objects.astype(np.float64))
-        centre = np.array([[(self.spec.regions[r].lo[i] + self.spec.regions[r].hi[i]) / 2 if r else 0.0 for i in (0, 1)]
-                           for r in self.key_region])
+        centre = np.array(
+            [
+                [(self.spec.regions[r].lo[i] + self.spec.regions[r].hi[i]) / 2 if r else 0.0 for i in (0, 1)]
+                for r in self.key_region
+            ]
+        )
         has = np.array([bool(r) for r in self.key_region])
         to_key = np.where(has[None, :, None], centre[None] - s.objects[..., :2], 0.0) / size
         held = np.arange(n)[None] == np.asarray(s.held).reshape(b, 1)
-        per = np.concatenate([np.clip(local[..., :2] / size, -2, 2), np.cos(local[..., 2:]), np.sin(local[..., 2:]),
-                              np.asarray(s.placed, np.float64)[..., None], held[..., None], np.clip(to_key, -2, 2)], -1)
+        per = np.concatenate(
+            [
+                np.clip(local[..., :2] / size, -2, 2),
+                np.cos(local[..., 2:]),
+                np.sin(local[..., 2:]),
+                np.asarray(s.placed, np.float64)[..., None],
+                held[..., None],
+                np.clip(to_key, -2, 2),
+            ],
+            -1,
+        )
         return np.concatenate([base, per.reshape(b, -1)], -1).astype(np.float32)
 
     def describe(self) -> list[str]:
         """The skeleton in words, one line per depth."""
         name = lambda i: self.spec.objects[i].name
-        return [f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})" for op in self.skeleton]
+        return [
+            f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})"
+            for op in self.skeleton
+        ]

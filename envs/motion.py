@@ -17,6 +17,7 @@ clear without the engine; the engine checks the rest. Shortest paths come from
 `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions that the spec connects,
 the path passes through their connecting region. Cost = metres driven + `turn` metres per radian turned.
 """
+
 from __future__ import annotations
 
 import collections
@@ -93,11 +94,25 @@ class Roadmap:
     pose, as every state below a placement in a tree does; a query starts from every verdict its layout's
     objects and walls already settle."""
 
-    def __init__(self, scene: Scene, check, step: float = 0.2, n_yaw: int = 8, resolution: float = 0.05,
-                 connect: int = 6, turn: float = TURN, broadphase: bool = True, remember: int = 64,
-                 pockets: bool = True, halo: int = 0, per_object: int = 0):
+    def __init__(
+        self,
+        scene: Scene,
+        check,
+        step: float = 0.2,
+        n_yaw: int = 8,
+        resolution: float = 0.05,
+        connect: int = 6,
+        turn: float = TURN,
+        broadphase: bool = True,
+        remember: int = 64,
+        pockets: bool = True,
+        halo: int = 0,
+        per_object: int = 0,
+    ):
         if remember < 0 or halo < 0 or per_object < 0:
-            raise ValueError(f"roadmap: remember, halo and per_object must be >= 0, got {remember}, {halo} and {per_object}")
+            raise ValueError(
+                f"roadmap: remember, halo and per_object must be >= 0, got {remember}, {halo} and {per_object}"
+            )
         self.scene, self.check, self.turn, self.connect = scene, check, turn, connect
         self.broadphase, self.pockets = broadphase, pockets
         self.remember, self.halo = int(remember), int(halo)
@@ -140,8 +155,10 @@ class Roadmap:
         self.edge_half = np.linalg.norm(self.nodes[self.dst, :2] - self.nodes[self.src, :2], axis=-1) / 2  # [E]
         ids = np.arange(1, len(self.src) + 1)  # stored + 1: a sparse matrix's absent entries read 0
         n = len(self.nodes)
-        self.edge_ids = csr_matrix((np.concatenate([ids, ids]), (np.concatenate([self.src, self.dst]),
-                                                                   np.concatenate([self.dst, self.src]))), shape=(n, n))
+        self.edge_ids = csr_matrix(
+            (np.concatenate([ids, ids]), (np.concatenate([self.src, self.dst]), np.concatenate([self.dst, self.src]))),
+            shape=(n, n),
+        )
         self.static_checks = self.num_checks
 
     @property
@@ -170,8 +187,13 @@ class Roadmap:
             alive = np.flatnonzero(clear & todo)
             if not len(alive):
                 break
-            ok = self._poses(self._configs(poses[alive][:, stage].reshape(-1, 3), template,
-                                           None if rows is None else np.repeat(rows[alive], len(stage))))
+            ok = self._poses(
+                self._configs(
+                    poses[alive][:, stage].reshape(-1, 3),
+                    template,
+                    None if rows is None else np.repeat(rows[alive], len(stage)),
+                )
+            )
             clear[alive] = ok.reshape(len(alive), len(stage)).all(-1)
         return clear
 
@@ -180,11 +202,21 @@ class Roadmap:
         if template is None:
             n = self.scene.num_objects
             robot = np.concatenate([flat, np.zeros((len(flat), 3))], -1)
-            c = Configs(robot, np.zeros((len(flat), n, 3)), np.full(len(flat), -1), np.zeros((len(flat), 3)),
-                        np.full(len(flat), -1))
+            c = Configs(
+                robot,
+                np.zeros((len(flat), n, 3)),
+                np.full(len(flat), -1),
+                np.zeros((len(flat), 3)),
+                np.full(len(flat), -1),
+            )
             return _park_all(c, self.scene)
-        return Configs(np.concatenate([flat, template.robot[r, 3:]], -1), template.objects[r], template.held[r],
-                       template.carry[r], template.touch[r])
+        return Configs(
+            np.concatenate([flat, template.robot[r, 3:]], -1),
+            template.objects[r],
+            template.held[r],
+            template.carry[r],
+            template.touch[r],
+        )
 
     def _poses(self, c: Configs) -> np.ndarray:
         """Verdicts of configurations `c`: the planar separation test, then the engine on the rest."""
@@ -193,7 +225,7 @@ class Roadmap:
         rest = np.flatnonzero(~ok)
         self.num_engine_checks += len(rest)
         for a in range(0, len(rest), CHUNK):
-            part = rest[a:a + CHUNK]
+            part = rest[a : a + CHUNK]
             ok[part] = self.check(Configs(*(f[part] for f in c)))
         return ok
 
@@ -224,8 +256,10 @@ class Roadmap:
         rest = [q for q in range(b) if not feasible[q]]
         groups: dict[bytes, list[int]] = {}
         for q in rest:
-            key = b"".join(np.ascontiguousarray(a[q]).tobytes() for a in (template.robot[:, 3:], template.objects,
-                                                                          template.held, template.carry, start))
+            key = b"".join(
+                np.ascontiguousarray(a[q]).tobytes()
+                for a in (template.robot[:, 3:], template.objects, template.held, template.carry, start)
+            )
             groups.setdefault(key, []).append(q)
         for group in groups.values():
             self._group(np.array(group), start, goal, template, vias, feasible, length, paths)
@@ -235,10 +269,11 @@ class Roadmap:
         """Lazy search for queries `group` that share a start and obstacles; fills the answers in place."""
         n, g, q0 = self.num_nodes, len(group), group[0]
         ends = np.concatenate([start[q0][None], goal[group]])
-        near = np.argsort(estimate(ends[:, None], self.nodes[None], self.turn), axis=1)[:, :self.connect]  # [1 + g, c]
+        near = np.argsort(estimate(ends[:, None], self.nodes[None], self.turn), axis=1)[:, : self.connect]  # [1 + g, c]
         seg_a, seg_b = np.repeat(ends, self.connect, axis=0), self.nodes[near.ravel()]
-        joined = self._clear(_segments(seg_a, seg_b, self.resolution), template,
-                             np.full(len(seg_a), q0)).reshape(1 + g, self.connect)
+        joined = self._clear(_segments(seg_a, seg_b, self.resolution), template, np.full(len(seg_a), q0)).reshape(
+            1 + g, self.connect
+        )
         cost = estimate(seg_a, seg_b, self.turn).reshape(1 + g, self.connect)
         if not joined[0].any():
             return
@@ -252,8 +287,14 @@ class Roadmap:
             if self.pockets and rounds in (FLOOD_ROUNDS + 1, LAZY_ROUNDS + 1):  # drop goals walled off from the start
                 cap = POCKET if rounds == FLOOD_ROUNDS + 1 else n
                 start_nodes = near[0][joined[0]]
-                todo = [i for i in todo if vias[group[i]] is not None or not self._walled_off(
-                    start_nodes, near[1 + i][joined[1 + i]], template, q0, blocked, verified, cap)]
+                todo = [
+                    i
+                    for i in todo
+                    if vias[group[i]] is not None
+                    or not self._walled_off(
+                        start_nodes, near[1 + i][joined[1 + i]], template, q0, blocked, verified, cap
+                    )
+                ]
                 if not todo:
                     break
             if rounds == LAZY_ROUNDS + 1:  # check the rest at once: the next search is exact
@@ -311,8 +352,16 @@ class Roadmap:
                 paths[q] = np.concatenate([start[q][None], self.nodes[routes[i][0]], goal[q][None]])
             todo = still
 
-    def _walled_off(self, a: np.ndarray, b: np.ndarray, template: Configs, q: int, blocked: np.ndarray,
-                    verified: np.ndarray, cap: int) -> bool:
+    def _walled_off(
+        self,
+        a: np.ndarray,
+        b: np.ndarray,
+        template: Configs,
+        q: int,
+        blocked: np.ndarray,
+        verified: np.ndarray,
+        cap: int,
+    ) -> bool:
         """Whether no clear path joins roadmap nodes `a` to nodes `b` among template row `q`'s obstacles:
         grows both sets' components over clear edges, the smaller one a layer at a time, checking the
         edges it reaches (`blocked` and `verified` updated in place). True once a component is closed
@@ -347,8 +396,10 @@ class Roadmap:
         every later query among the same ones (updated in place)."""
         if not self.remember:
             return np.zeros(self.num_edges, bool), np.zeros(self.num_edges, bool)
-        key = b"".join(np.ascontiguousarray(a[q]).tobytes() for a in (template.robot[:, 3:], template.objects,
-                                                                      template.held, template.carry, template.touch))
+        key = b"".join(
+            np.ascontiguousarray(a[q]).tobytes()
+            for a in (template.robot[:, 3:], template.objects, template.held, template.carry, template.touch)
+        )
         known = self.verdicts.pop(key, None)
         if known is None:
             known = (np.zeros(self.num_edges, bool), np.zeros(self.num_edges, bool))
@@ -362,7 +413,7 @@ class Roadmap:
         static roadmap settles them) and each object on the floor — its verdicts `[E]` int8 (0 unknown, 1
         clear, 2 blocked; updated in place), the edges near it `[E]` bool and the object layout to check it
         alone in."""
-        row = Configs(*(a[q:q + 1] for a in template))
+        row = Configs(*(a[q : q + 1] for a in template))
         (x0, y0), (x1, y1) = self.scene.spec.workspace.lo, self.scene.spec.workspace.hi
         carry = b"".join(np.ascontiguousarray(a).tobytes() for a in (row.robot[:, 3:], row.held, row.carry))
         far = _park_all(row, self.scene).objects[0]
@@ -415,11 +466,16 @@ class Roadmap:
         todo = [np.flatnonzero(near[edges] & (verdicts[edges] == 0)) for verdicts, near, _ in entries]
         count = [len(t) for t in todo]
         if sum(count):
-            single = Configs(np.repeat(row.robot, len(entries), 0), np.stack([e[2] for e in entries]),
-                             np.repeat(row.held, len(entries)), np.repeat(row.carry, len(entries), 0),
-                             np.full(len(entries), -1))
-            clear = self._clear(self.edge_poses[edges[np.concatenate(todo)]], single,
-                                np.repeat(np.arange(len(entries)), count))
+            single = Configs(
+                np.repeat(row.robot, len(entries), 0),
+                np.stack([e[2] for e in entries]),
+                np.repeat(row.held, len(entries)),
+                np.repeat(row.carry, len(entries), 0),
+                np.full(len(entries), -1),
+            )
+            clear = self._clear(
+                self.edge_poses[edges[np.concatenate(todo)]], single, np.repeat(np.arange(len(entries)), count)
+            )
             for (verdicts, _, _), part, ok in zip(entries, todo, np.split(clear, np.cumsum(count)[:-1]), strict=True):
                 verdicts[edges[part]] = np.where(ok, 1, 2)
         blocked = np.zeros(len(edges), bool)

@@ -17,6 +17,7 @@ objects stand on the floor and keep their height; the base moves in (x, y, yaw).
   stand upright on the floor). `room` uses it to ask whether a placement still leaves room for the
   objects that follow it.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,7 +28,19 @@ import numpy as np
 from envs.checks import Configs
 from envs.spec import Spec, corners, overlap
 
-__all__ = ["Operator", "PICK_BOX", "World", "pick", "fit", "holding_at", "room", "place", "place_box", "to_base", "to_world"]
+__all__ = [
+    "Operator",
+    "PICK_BOX",
+    "World",
+    "pick",
+    "fit",
+    "holding_at",
+    "room",
+    "place",
+    "place_box",
+    "to_base",
+    "to_world",
+]
 
 PICK_LO = np.array([-np.pi / 6, 0.0, 0.2, 0.0, -np.pi, -np.pi / 6])
 PICK_HI = np.array([np.pi / 6, 1.0, 0.8, 1.0, np.pi, np.pi / 6])
@@ -81,7 +94,9 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 def holding_at(target: np.ndarray, carry: np.ndarray) -> np.ndarray:
     """The base poses `[..., 3]` that hold an object carried at `carry` (base frame) at world pose `target`."""
     c, s = np.cos(carry[..., 2]), np.sin(carry[..., 2])
-    inverse = np.stack([-carry[..., 0] * c - carry[..., 1] * s, carry[..., 0] * s - carry[..., 1] * c, -carry[..., 2]], -1)
+    inverse = np.stack(
+        [-carry[..., 0] * c - carry[..., 1] * s, carry[..., 0] * s - carry[..., 1] * c, -carry[..., 2]], -1
+    )
     return to_world(target, inverse)
 
 
@@ -103,10 +118,13 @@ class Decided(NamedTuple):
     settle: np.ndarray  # [B] int: the object left standing (to settle), -1 for none
 
 
-def _ray_box(origin: np.ndarray, direction: np.ndarray, center: np.ndarray, yaw: np.ndarray,
-             half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _ray_box(
+    origin: np.ndarray, direction: np.ndarray, center: np.ndarray, yaw: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Entry and exit distances of 2-D rays through oriented rectangles (entry > exit: a miss)."""
-    local_o = to_base(np.concatenate([center, yaw[..., None]], -1), np.concatenate([origin, np.zeros_like(origin[..., :1])], -1))[..., :2]
+    local_o = to_base(
+        np.concatenate([center, yaw[..., None]], -1), np.concatenate([origin, np.zeros_like(origin[..., :1])], -1)
+    )[..., :2]
     c, s = np.cos(-yaw), np.sin(-yaw)
     d = np.stack([c * direction[..., 0] - s * direction[..., 1], s * direction[..., 0] + c * direction[..., 1]], -1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -127,17 +145,27 @@ def pick(spec: Spec, state: World, obj: np.ndarray, kappa: np.ndarray) -> Decide
     pose = state.objects[rows, obj]  # [B, 3]
     radius = 0.5 * np.hypot(size[:, 0], size[:, 1])
     rho = radius + dist * reach
-    base = np.stack([pose[:, 0] + (length / 2 + rho) * np.cos(phi), pose[:, 1] + (length / 2 + rho) * np.sin(phi),
-                     _wrap(phi + np.pi + psi)], -1)
+    base = np.stack(
+        [
+            pose[:, 0] + (length / 2 + rho) * np.cos(phi),
+            pose[:, 1] + (length / 2 + rho) * np.sin(phi),
+            _wrap(phi + np.pi + psi),
+        ],
+        -1,
+    )
     pivot = base[:, :2] + (length / 2) * np.stack([np.cos(base[:, 2]), np.sin(base[:, 2])], -1)
     heading = base[:, 2] + alpha
-    t_in, t_out = _ray_box(pivot, np.stack([np.cos(heading), np.sin(heading)], -1), pose[:, :2], pose[:, 2], size[:, :2] / 2)
+    t_in, t_out = _ray_box(
+        pivot, np.stack([np.cos(heading), np.sin(heading)], -1), pose[:, :2], pose[:, 2], size[:, :2] / 2
+    )
     grip = depth * size[:, :2].min(-1) / 2
     extension = np.maximum(t_in, 0.0) + grip
     ok = (t_in <= t_out) & (t_out > 0) & (extension <= reach) & (extension < t_out) & (state.held < 0)
     arm = np.stack([alpha, np.where(ok, extension, 0.0), height * size[:, 2]], -1)
     config = Configs(np.concatenate([base, arm], -1), state.objects, np.full(b, -1), np.zeros((b, 3)), obj)
-    motion = Configs(np.concatenate([base, np.zeros((b, 3))], -1), state.objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
+    motion = Configs(
+        np.concatenate([base, np.zeros((b, 3))], -1), state.objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1)
+    )
     after = state._replace(robot=base, arm=arm, held=obj.astype(state.held.dtype), carry=to_base(base, pose))
     return Decided(ok, config, base, motion, after, np.zeros(b, np.int64), np.full(b, -1))
 
@@ -158,13 +186,20 @@ def place(spec: Spec, state: World, obj: np.ndarray, region: str, key: np.ndarra
     placed = state.placed.copy()
     newly = ok & key & ~placed[rows, obj]
     placed[rows, obj] |= key
-    after = state._replace(robot=base, arm=np.zeros_like(state.arm), objects=objects, held=np.full_like(state.held, -1),
-                           carry=np.zeros_like(state.carry), placed=placed)
+    after = state._replace(
+        robot=base,
+        arm=np.zeros_like(state.arm),
+        objects=objects,
+        held=np.full_like(state.held, -1),
+        carry=np.zeros_like(state.carry),
+        placed=placed,
+    )
     return Decided(ok, carrying, base, motion, after, newly.astype(np.int64), obj)
 
 
-def fit(spec: Spec, state: World, obj: np.ndarray, region: str, kappa: np.ndarray,
-        margin: float = 0.0) -> tuple[World, np.ndarray]:
+def fit(
+    spec: Spec, state: World, obj: np.ndarray, region: str, kappa: np.ndarray, margin: float = 0.0
+) -> tuple[World, np.ndarray]:
     """Set object `obj [B]` down at κ `kappa [B, 3]` in `region` where it fits, grown by `margin` on every
     side, beside the walls and the other objects (the held one excepted): the next states and whether it
     fits `[B]`."""
@@ -174,21 +209,27 @@ def fit(spec: Spec, state: World, obj: np.ndarray, region: str, kappa: np.ndarra
     target = np.concatenate([kappa[:, :2], _wrap(kappa[:, 2:3])], -1)
     quad = corners(target[:, :2], target[:, 2], half[obj] + margin)  # [B, 4, 2]
     ok = spec.regions[region].contains(quad) & (state.held != obj)
-    others = corners(state.objects[..., :2], state.objects[..., 2], np.broadcast_to(half, state.objects.shape[:-1] + (2,)))
+    others = corners(
+        state.objects[..., :2], state.objects[..., 2], np.broadcast_to(half, state.objects.shape[:-1] + (2,))
+    )
     hit = overlap(quad[:, None], others)  # [B, N]
     n = np.arange(state.objects.shape[1])[None]
     ok &= ~(hit & (n != obj[:, None]) & (n != np.asarray(state.held)[:, None])).any(-1)
     if spec.walls:
-        walls = corners(np.array([w.center for w in spec.walls]), np.array([w.yaw for w in spec.walls]),
-                        np.array([w.size[:2] for w in spec.walls]) / 2)
+        walls = corners(
+            np.array([w.center for w in spec.walls]),
+            np.array([w.yaw for w in spec.walls]),
+            np.array([w.size[:2] for w in spec.walls]) / 2,
+        )
         ok &= ~overlap(quad[:, None], walls[None]).any(-1)
     objects = state.objects.copy()
     objects[rows, obj] = np.where(ok[:, None], target, objects[rows, obj])
     return state._replace(objects=objects), ok
 
 
-def room(spec: Spec, state: World, objects: tuple[int, ...], region: str, step: float = 0.025,
-         margin: float = 0.1) -> np.ndarray:
+def room(
+    spec: Spec, state: World, objects: tuple[int, ...], region: str, step: float = 0.025, margin: float = 0.1
+) -> np.ndarray:
     """Whether `objects` can still all be set down in `region` after `state` `[B]`, each with `margin`
     metres of clearance for the robot to place it: each in turn at the lowest-then-leftmost pose that
     fits (a grid of `step` metres, at 0 and 90 degrees) — the bottom-left rule of packing, a sufficient

@@ -16,6 +16,7 @@ A tree node places `per_node` boxes (k-place: a 3k-D κ of (x, y, yaw) per box);
 no room or no way in for a later box shows up as an infeasible κ later. Success: every box placed.
 Boxes not yet arrived wait outside the workspace, out of every check.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,8 +29,18 @@ from envs.gtamp import GTAMP, Rewards
 from envs.operators import Operator, World
 from envs.spec import Goal, Object, Region, Robot, Spec, Wall, corners, overlap
 
-__all__ = ["ARRIVAL", "BELT", "DOOR", "GAP", "PASSAGES", "PICK", "Packing", "packing_spec", "reference_sizes",
-           "reference_spec"]
+__all__ = [
+    "ARRIVAL",
+    "BELT",
+    "DOOR",
+    "GAP",
+    "PASSAGES",
+    "PICK",
+    "Packing",
+    "packing_spec",
+    "reference_sizes",
+    "reference_spec",
+]
 
 ARRIVAL = (1.0, 2.0, 0.0)  # tight layout: where each box comes off the conveyor
 PICK = (0.0, 0.5, 0.5, 0.2, 0.0, 0.0)  # tight layout's fixed grasp: the base east of the box, facing it
@@ -42,21 +53,33 @@ PR2 = Robot(start=BELT, footprint=(0.67, 0.67), height=1.0, reach=0.45)
 REFERENCE_ROADMAP = {"step": 0.25, "resolution": 0.1, "halo": 3, "per_object": 4096}
 
 
-def packing_spec(num_big: int = 2, num_small: int = 18, big=(0.6, 0.4, 0.3), small=(0.3, 0.3, 0.3),
-                 room=((4.2, 0.6), (6.6, 3.4))) -> Spec:
+def packing_spec(
+    num_big: int = 2, num_small: int = 18, big=(0.6, 0.4, 0.3), small=(0.3, 0.3, 0.3), room=((4.2, 0.6), (6.6, 3.4))
+) -> Spec:
     """The tight layout: a 7 × 4 m floor, the conveyor's end at `ARRIVAL`, and the loading `room`
     walled on its north, east and south sides."""
     (x0, y0), (x1, y1) = room
     t, h = 0.1, 0.5
-    walls = (Wall("room_north", ((x0 + x1) / 2, y1 + t / 2), (x1 - x0 + 2 * t, t, h)),
-             Wall("room_south", ((x0 + x1) / 2, y0 - t / 2), (x1 - x0 + 2 * t, t, h)),
-             Wall("room_east", (x1 + t / 2, (y0 + y1) / 2), (t, y1 - y0, h)))
+    walls = (
+        Wall("room_north", ((x0 + x1) / 2, y1 + t / 2), (x1 - x0 + 2 * t, t, h)),
+        Wall("room_south", ((x0 + x1) / 2, y0 - t / 2), (x1 - x0 + 2 * t, t, h)),
+        Wall("room_east", (x1 + t / 2, (y0 + y1) / 2), (t, y1 - y0, h)),
+    )
     sizes = [big] * num_big + [small] * num_small
-    objects = tuple(Object(f"box{i}", tuple(map(float, size)), (100.0 + 2.0 * i, 0.0, 0.0)) for i, size in enumerate(sizes))
+    objects = tuple(
+        Object(f"box{i}", tuple(map(float, size)), (100.0 + 2.0 * i, 0.0, 0.0)) for i, size in enumerate(sizes)
+    )
     regions = {"room": Region("room", (x0, y0), (x1, y1))}
-    return Spec(name="packing-tight", workspace=Region("workspace", (0.0, 0.0), (7.0, 4.0)), regions=regions,
-                task=(Goal("room", tuple(o.name for o in objects), True),), connecting=(), objects=objects,
-                walls=walls, robot=Robot(start=(1.6, 2.0, math.pi)))
+    return Spec(
+        name="packing-tight",
+        workspace=Region("workspace", (0.0, 0.0), (7.0, 4.0)),
+        regions=regions,
+        task=(Goal("room", tuple(o.name for o in objects), True),),
+        connecting=(),
+        objects=objects,
+        walls=walls,
+        robot=Robot(start=(1.6, 2.0, math.pi)),
+    )
 
 
 def reference_sizes(instance: int, num_big: int = 2, num_small: int = 18) -> list[tuple[float, float, float]]:
@@ -83,15 +106,27 @@ def reference_spec(instance: int = 0, num_big: int = 2, num_small: int = 18) -> 
     (dx, d0), (_, d1) = DOOR
     (gx, g0), (_, g1) = GAP
     y0, y1 = -7.5, 2.5
-    walls = (Wall("front_south", (dx, (y0 + d0) / 2), (t, d0 - y0, h)),
-             Wall("front_north", (dx, (d1 + y1) / 2), (t, y1 - d1, h)),
-             Wall("inner", (gx, (g1 + y1) / 2), (t, y1 - g1, h)))
-    objects = tuple(Object(f"box{i}", size, (100.0 + 2.0 * i, 0.0, 0.0))
-                    for i, size in enumerate(reference_sizes(instance, num_big, num_small)))
+    walls = (
+        Wall("front_south", (dx, (y0 + d0) / 2), (t, d0 - y0, h)),
+        Wall("front_north", (dx, (d1 + y1) / 2), (t, y1 - d1, h)),
+        Wall("inner", (gx, (g1 + y1) / 2), (t, y1 - g1, h)),
+    )
+    objects = tuple(
+        Object(f"box{i}", size, (100.0 + 2.0 * i, 0.0, 0.0))
+        for i, size in enumerate(reference_sizes(instance, num_big, num_small))
+    )
     regions = {"loading": Region("loading", (-7.4, -7.5), (-0.5, 3.0))}
-    return Spec(name=f"packing-{instance}", workspace=Region("workspace", (-7.4, y0), (2.0, y1)), regions=regions,
-                task=(Goal("loading", tuple(o.name for o in objects), True),), connecting=(), objects=objects,
-                walls=walls, robot=PR2, wall_height=h)
+    return Spec(
+        name=f"packing-{instance}",
+        workspace=Region("workspace", (-7.4, y0), (2.0, y1)),
+        regions=regions,
+        task=(Goal("loading", tuple(o.name for o in objects), True),),
+        connecting=(),
+        objects=objects,
+        walls=walls,
+        robot=PR2,
+        wall_height=h,
+    )
 
 
 class Packing(GTAMP):
@@ -102,8 +137,17 @@ class Packing(GTAMP):
     `instance` > 0 draws every box's length and width within ±15% of its fixed sizes, so that instances to
     learn on and to test on differ."""
 
-    def __init__(self, layout: Literal["reference", "tight"] = "reference", num_big: int = 2, num_small: int = 18,
-                 per_node: int = 3, decay: float = 0.1, engine: str = "mujoco", instance: int = 0, **options):
+    def __init__(
+        self,
+        layout: Literal["reference", "tight"] = "reference",
+        num_big: int = 2,
+        num_small: int = 18,
+        per_node: int = 3,
+        decay: float = 0.1,
+        engine: str = "mujoco",
+        instance: int = 0,
+        **options,
+    ):
         if layout not in ("reference", "tight"):
             raise ValueError(f"layout must be 'reference' or 'tight', got {layout!r}")
         if per_node < 1:
@@ -119,9 +163,19 @@ class Packing(GTAMP):
             spec = packing_spec(num_big, num_small)
             if instance:
                 rng = np.random.default_rng(instance)
-                spec = dataclasses.replace(spec, objects=tuple(dataclasses.replace(
-                    o, size=tuple(float(v) for v in np.round(np.asarray(o.size) * np.r_[rng.uniform(0.85, 1.15, 2), 1.0], 3)))
-                    for o in spec.objects))
+                spec = dataclasses.replace(
+                    spec,
+                    objects=tuple(
+                        dataclasses.replace(
+                            o,
+                            size=tuple(
+                                float(v)
+                                for v in np.round(np.asarray(o.size) * np.r_[rng.uniform(0.85, 1.15, 2), 1.0], 3)
+                            ),
+                        )
+                        for o in spec.objects
+                    ),
+                )
         n = len(spec.objects)
         region = next(iter(spec.regions))
         skeleton = [Operator("kplace", tuple(range(i, min(i + per_node, n))), region) for i in range(0, n, per_node)]
@@ -133,8 +187,11 @@ class Packing(GTAMP):
         super().__init__(spec, engine=engine, skeleton=skeleton, pick_kappa=pick, rewards=Rewards(), **options)
         size = np.array([o.size for o in spec.objects])
         reach = 0.5 * np.hypot(size[:, 0], size[:, 1]) + pick[3] * spec.robot.reach + spec.robot.footprint[0] / 2
-        self.arrival = (np.stack([BELT[0] + reach, np.full(n, BELT[1]), np.zeros(n)], -1) if layout == "reference"
-                        else np.broadcast_to(np.asarray(ARRIVAL), (n, 3)))
+        self.arrival = (
+            np.stack([BELT[0] + reach, np.full(n, BELT[1]), np.zeros(n)], -1)
+            if layout == "reference"
+            else np.broadcast_to(np.asarray(ARRIVAL), (n, 3))
+        )
 
     def arrive(self, s: World, obj: np.ndarray) -> World:
         """Box `obj[b]` comes off the conveyor (boxes already placed or held stay where they are); in the
@@ -158,8 +215,11 @@ class Packing(GTAMP):
         quad = corners(target[:, :2], target[:, 2], half)
         hit = np.zeros(len(obj), bool)
         for r in PASSAGES:
-            box = corners(np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]), np.zeros(()),
-                          np.array([(r.hi[0] - r.lo[0]) / 2, (r.hi[1] - r.lo[1]) / 2]))
+            box = corners(
+                np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]),
+                np.zeros(()),
+                np.array([(r.hi[0] - r.lo[0]) / 2, (r.hi[1] - r.lo[1]) / 2]),
+            )
             hit |= overlap(quad, box[None])
         return ~(hit & self.big[obj])
 

@@ -11,6 +11,7 @@ Only robot geoms (contype 1) collide, with walls and objects (conaffinity 1): a 
 and what it carries among objects that are already valid, so object–object, object–wall and
 static–static pairs are never computed.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -65,10 +66,12 @@ def _bounds(spec: Spec) -> list[tuple[str, tuple[float, float, float], tuple[flo
     """The workspace's four sides as planes facing inwards: (name, point, quaternion, half length)."""
     (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
     c, h = np.cos(np.pi / 4), spec.wall_height / 2
-    return [("bound_south", ((x0 + x1) / 2, y0, h), (c, -c, 0, 0), (x1 - x0) / 2),
-            ("bound_north", ((x0 + x1) / 2, y1, h), (c, c, 0, 0), (x1 - x0) / 2),
-            ("bound_west", (x0, (y0 + y1) / 2, h), (c, 0, c, 0), (y1 - y0) / 2),
-            ("bound_east", (x1, (y0 + y1) / 2, h), (c, 0, -c, 0), (y1 - y0) / 2)]
+    return [
+        ("bound_south", ((x0 + x1) / 2, y0, h), (c, -c, 0, 0), (x1 - x0) / 2),
+        ("bound_north", ((x0 + x1) / 2, y1, h), (c, c, 0, 0), (x1 - x0) / 2),
+        ("bound_west", (x0, (y0 + y1) / 2, h), (c, 0, c, 0), (y1 - y0) / 2),
+        ("bound_east", (x1, (y0 + y1) / 2, h), (c, 0, -c, 0), (y1 - y0) / 2),
+    ]
 
 
 def free_carry(model: mujoco.MjModel) -> mujoco.MjModel:
@@ -85,20 +88,52 @@ def build(spec: Spec) -> Scene:
     s.option.timestep = 0.005
     world = s.worldbody
     (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[(x1 - x0) / 2 + 1, (y1 - y0) / 2 + 1, 0.1],
-                   pos=[(x0 + x1) / 2, (y0 + y1) / 2, 0], contype=0, conaffinity=0, rgba=[0.85, 0.85, 0.8, 1])
+    world.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[(x1 - x0) / 2 + 1, (y1 - y0) / 2 + 1, 0.1],
+        pos=[(x0 + x1) / 2, (y0 + y1) / 2, 0],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.85, 0.85, 0.8, 1],
+    )
     for name, point, quat, half in _bounds(spec):  # planes: cheap to collide, and all beyond them is outside
-        world.add_geom(name=f"wall:{name}", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[half, spec.wall_height / 2, 0.1],
-                       pos=point, quat=quat, contype=0, conaffinity=1, rgba=[0.4, 0.4, 0.45, 0.3])
+        world.add_geom(
+            name=f"wall:{name}",
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[half, spec.wall_height / 2, 0.1],
+            pos=point,
+            quat=quat,
+            contype=0,
+            conaffinity=1,
+            rgba=[0.4, 0.4, 0.45, 0.3],
+        )
     for wall in spec.walls:
         (cx, cy), (sx, sy, sz), yaw, name = wall.center, wall.size, wall.yaw, wall.name
-        world.add_geom(name=f"wall:{name}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[sx / 2, sy / 2, sz / 2],
-                       pos=[cx, cy, sz / 2], quat=yaw_quat(yaw), contype=0, conaffinity=1, rgba=[0.4, 0.4, 0.45, 1])
+        world.add_geom(
+            name=f"wall:{name}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[sx / 2, sy / 2, sz / 2],
+            pos=[cx, cy, sz / 2],
+            quat=yaw_quat(yaw),
+            contype=0,
+            conaffinity=1,
+            rgba=[0.4, 0.4, 0.45, 1],
+        )
     for o in spec.objects:
-        body = world.add_body(name=f"object:{o.name}", pos=[o.pose[0], o.pose[1], o.size[2] / 2], quat=yaw_quat(o.pose[2]))
+        body = world.add_body(
+            name=f"object:{o.name}", pos=[o.pose[0], o.pose[1], o.size[2] / 2], quat=yaw_quat(o.pose[2])
+        )
         body.add_freejoint(name=f"object:{o.name}")
-        body.add_geom(name=f"object:{o.name}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[v / 2 for v in o.size],
-                      contype=0, conaffinity=1, mass=1.0, rgba=[0.8, 0.5, 0.2, 1])
+        body.add_geom(
+            name=f"object:{o.name}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[v / 2 for v in o.size],
+            contype=0,
+            conaffinity=1,
+            mass=1.0,
+            rgba=[0.8, 0.5, 0.2, 1],
+        )
 
     r = spec.robot
     length, width = r.footprint
@@ -107,24 +142,57 @@ def build(spec: Spec) -> Scene:
     base.add_joint(name="robot_x", type=slide, axis=[1, 0, 0])
     base.add_joint(name="robot_y", type=slide, axis=[0, 1, 0])
     base.add_joint(name="robot_yaw", type=hinge, axis=[0, 0, 1])
-    base.add_geom(name="robot:base", type=mujoco.mjtGeom.mjGEOM_BOX, size=[length / 2, width / 2, r.height / 2],
-                  pos=[0, 0, r.height / 2], contype=1, conaffinity=0, mass=10.0, rgba=[0.2, 0.4, 0.8, 1])
-    base.add_geom(name="robot:carry", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.01, 0.01, 0.01],
-                  pos=[0, 0, PARK_Z], contype=1, conaffinity=0, mass=0.01, rgba=[0.8, 0.5, 0.2, 0.6])
+    base.add_geom(
+        name="robot:base",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[length / 2, width / 2, r.height / 2],
+        pos=[0, 0, r.height / 2],
+        contype=1,
+        conaffinity=0,
+        mass=10.0,
+        rgba=[0.2, 0.4, 0.8, 1],
+    )
+    base.add_geom(
+        name="robot:carry",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.01, 0.01, 0.01],
+        pos=[0, 0, PARK_Z],
+        contype=1,
+        conaffinity=0,
+        mass=0.01,
+        rgba=[0.8, 0.5, 0.2, 0.6],
+    )
     arm = base.add_body(name="robot:arm", pos=[length / 2, 0, 0])
     arm.add_joint(name="arm_yaw", type=hinge, axis=[0, 0, 1])
     arm.add_joint(name="arm_extension", type=slide, axis=[1, 0, 0])
     arm.add_joint(name="arm_height", type=slide, axis=[0, 0, 1])
-    arm.add_geom(name="robot:gripper", type=mujoco.mjtGeom.mjGEOM_BOX, size=[r.reach / 2, 0.02, 0.02],
-                 pos=[-r.reach / 2, 0, 0], contype=1, conaffinity=0, mass=0.5, rgba=[0.1, 0.1, 0.1, 1])
+    arm.add_geom(
+        name="robot:gripper",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[r.reach / 2, 0.02, 0.02],
+        pos=[-r.reach / 2, 0, 0],
+        contype=1,
+        conaffinity=0,
+        mass=0.5,
+        rgba=[0.1, 0.1, 0.1, 1],
+    )
     model = s.compile()
     geom = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
     free_carry(model)
     joint = lambda n: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
     return Scene(
-        spec=spec, model=model, xml=s.to_xml(),
-        base_geom=geom("robot:base"), gripper_geom=geom("robot:gripper"), carry_geom=geom("robot:carry"),
-        wall_geoms=np.array([geom(f"wall:{w[0]}") for w in _bounds(spec)] + [geom(f"wall:{w.name}") for w in spec.walls]),
+        spec=spec,
+        model=model,
+        xml=s.to_xml(),
+        base_geom=geom("robot:base"),
+        gripper_geom=geom("robot:gripper"),
+        carry_geom=geom("robot:carry"),
+        wall_geoms=np.array(
+            [geom(f"wall:{w[0]}") for w in _bounds(spec)] + [geom(f"wall:{w.name}") for w in spec.walls]
+        ),
         object_geoms=np.array([geom(f"object:{o.name}") for o in spec.objects]),
-        robot_qpos=np.array([joint(n) for n in ("robot_x", "robot_y", "robot_yaw", "arm_yaw", "arm_extension", "arm_height")]),
-        object_qpos=np.array([joint(f"object:{o.name}") for o in spec.objects]))
+        robot_qpos=np.array(
+            [joint(n) for n in ("robot_x", "robot_y", "robot_yaw", "arm_yaw", "arm_extension", "arm_height")]
+        ),
+        object_qpos=np.array([joint(f"object:{o.name}") for o in spec.objects]),
+    )

@@ -1,6 +1,7 @@
 """A G-TAMP problem as data (seed §8): workspace, regions, the ordered task constraint, connecting
 regions, objects (task objects and movable obstacles), static walls and the robot. `load` validates on
 the way in and names the offending entry, so that a bad file fails before any scene is built."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -109,9 +110,11 @@ def corners(center: np.ndarray, yaw: np.ndarray, half: np.ndarray) -> np.ndarray
 
 def overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     """Separating-axis test of convex quads `a, b [..., 4, 2]`: True where they overlap by more than `tol`."""
+
     def axes(p):
         e = np.roll(p, -1, axis=-2) - p
         return np.stack([-e[..., 1], e[..., 0]], -1)[..., :2, :]
+
     a, b = np.broadcast_arrays(a, b)
     normals = np.concatenate([axes(a), axes(b)], axis=-2)
     normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
@@ -122,8 +125,11 @@ def overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> np.ndarray:
 
 
 def _pair(entry: Any, where: str, n: int = 2) -> tuple[float, ...]:
-    if not isinstance(entry, (list, tuple)) or len(entry) != n or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in entry):
+    if (
+        not isinstance(entry, (list, tuple))
+        or len(entry) != n
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in entry)
+    ):
         raise ValueError(f"{where}: expected a list of {n} finite numbers, got {entry!r}")
     return tuple(float(v) for v in entry)
 
@@ -154,43 +160,72 @@ def _positive(values: tuple[float, ...], where: str) -> tuple[float, ...]:
 
 def parse(raw: dict, name: str = "problem") -> Spec:
     """A validated `Spec` from the TOML tables; every error names its entry and what to change."""
-    _keys(raw, name, {"name", "workspace", "regions", "task", "connecting", "objects", "walls", "robot", "wall_height"},
-          {"workspace", "regions", "task", "objects", "robot"})
+    _keys(
+        raw,
+        name,
+        {"name", "workspace", "regions", "task", "connecting", "objects", "walls", "robot", "wall_height"},
+        {"workspace", "regions", "task", "objects", "robot"},
+    )
     workspace = _box(raw["workspace"], "workspace", "workspace")
     if not isinstance(raw["regions"], dict) or not raw["regions"]:
         raise ValueError("regions: expected a table of named regions, e.g. [regions.table] lo = [...] hi = [...]")
     regions = {k: _box(v, f"regions.{k}", k) for k, v in raw["regions"].items()}
     for r in regions.values():
-        if not (workspace.lo[0] <= r.lo[0] and workspace.lo[1] <= r.lo[1] and r.hi[0] <= workspace.hi[0] and r.hi[1] <= workspace.hi[1]):
-            raise ValueError(f"regions.{r.name}: {list(r.lo)}..{list(r.hi)} leaves the workspace {list(workspace.lo)}..{list(workspace.hi)}")
+        if not (
+            workspace.lo[0] <= r.lo[0]
+            and workspace.lo[1] <= r.lo[1]
+            and r.hi[0] <= workspace.hi[0]
+            and r.hi[1] <= workspace.hi[1]
+        ):
+            raise ValueError(
+                f"regions.{r.name}: {list(r.lo)}..{list(r.hi)} leaves the workspace {list(workspace.lo)}..{list(workspace.hi)}"
+            )
 
     objects, seen = [], set()
     if not isinstance(raw["objects"], list) or not raw["objects"]:
-        raise ValueError("objects: expected an array of tables, [[objects]] name = ... size = [x, y, z] pose = [x, y, yaw]")
+        raise ValueError(
+            "objects: expected an array of tables, [[objects]] name = ... size = [x, y, z] pose = [x, y, yaw]"
+        )
     for i, o in enumerate(raw["objects"]):
         where = f"objects[{i}]"
         _keys(o, where, {"name", "size", "pose"}, {"name", "size", "pose"})
         if not isinstance(o["name"], str) or not o["name"] or o["name"] in seen:
             raise ValueError(f"{where}.name: {o['name']!r} must be a unique non-empty string")
         seen.add(o["name"])
-        objects.append(Object(o["name"], _positive(_pair(o["size"], f"{where}.size", 3), f"{where}.size"),
-                              _pair(o["pose"], f"{where}.pose", 3)))
+        objects.append(
+            Object(
+                o["name"],
+                _positive(_pair(o["size"], f"{where}.size", 3), f"{where}.size"),
+                _pair(o["pose"], f"{where}.pose", 3),
+            )
+        )
 
     walls = []
     for i, w in enumerate(raw.get("walls", [])):
         where = f"walls[{i}]"
         _keys(w, where, {"name", "center", "size", "yaw"}, {"center", "size"})
-        walls.append(Wall(str(w.get("name", f"wall{i}")), _pair(w["center"], f"{where}.center"),
-                          _positive(_pair(w["size"], f"{where}.size", 3), f"{where}.size"), float(w.get("yaw", 0.0))))
+        walls.append(
+            Wall(
+                str(w.get("name", f"wall{i}")),
+                _pair(w["center"], f"{where}.center"),
+                _positive(_pair(w["size"], f"{where}.size", 3), f"{where}.size"),
+                float(w.get("yaw", 0.0)),
+            )
+        )
 
     rob = raw["robot"]
     _keys(rob, "robot", {"start", "footprint", "height", "reach"}, {"start"})
-    robot = Robot(_pair(rob["start"], "robot.start", 3),
-                  _positive(_pair(rob.get("footprint", Robot.footprint), "robot.footprint"), "robot.footprint"),
-                  float(rob.get("height", Robot.height)), float(rob.get("reach", Robot.reach)))
+    robot = Robot(
+        _pair(rob["start"], "robot.start", 3),
+        _positive(_pair(rob.get("footprint", Robot.footprint), "robot.footprint"), "robot.footprint"),
+        float(rob.get("height", Robot.height)),
+        float(rob.get("reach", Robot.reach)),
+    )
     if not 0 < robot.reach <= robot.footprint[0]:
-        raise ValueError(f"robot.reach: {robot.reach} must be in (0, footprint length {robot.footprint[0]}] "
-                         "(the retracted gripper stays inside the base)")
+        raise ValueError(
+            f"robot.reach: {robot.reach} must be in (0, footprint length {robot.footprint[0]}] "
+            "(the retracted gripper stays inside the base)"
+        )
 
     task, named = [], set()
     if not isinstance(raw["task"], list) or not raw["task"]:
@@ -210,8 +245,10 @@ def parse(raw: dict, name: str = "problem") -> Spec:
             named.add(o)
             size = objects[[b.name for b in objects].index(o)].size
             if not _fits(size[:2], regions[g["region"]]):
-                raise ValueError(f"{where}.objects: {o!r} ({size[0]} x {size[1]}) is larger than region "
-                                 f"{g['region']!r} at every turn; enlarge the region or shrink the object")
+                raise ValueError(
+                    f"{where}.objects: {o!r} ({size[0]} x {size[1]}) is larger than region "
+                    f"{g['region']!r} at every turn; enlarge the region or shrink the object"
+                )
         task.append(Goal(g["region"], tuple(g["objects"]), bool(g.get("ordered", True))))
 
     connecting = []
@@ -221,10 +258,21 @@ def parse(raw: dict, name: str = "problem") -> Spec:
         pair = c["between"]
         if not isinstance(pair, list) or len(pair) != 2 or any(p not in regions for p in pair):
             raise ValueError(f"{where}.between: expected two region names from {sorted(regions)}, got {pair!r}")
-        connecting.append(Connecting((pair[0], pair[1]), _box({"lo": c["lo"], "hi": c["hi"]}, where, f"connect:{pair[0]}-{pair[1]}")))
+        connecting.append(
+            Connecting((pair[0], pair[1]), _box({"lo": c["lo"], "hi": c["hi"]}, where, f"connect:{pair[0]}-{pair[1]}"))
+        )
 
-    spec = Spec(str(raw.get("name", name)), workspace, regions, tuple(task), tuple(connecting), tuple(objects),
-                tuple(walls), robot, float(raw.get("wall_height", Spec.wall_height)))
+    spec = Spec(
+        str(raw.get("name", name)),
+        workspace,
+        regions,
+        tuple(task),
+        tuple(connecting),
+        tuple(objects),
+        tuple(walls),
+        robot,
+        float(raw.get("wall_height", Spec.wall_height)),
+    )
     _check_layout(spec)
     return spec
 
@@ -248,8 +296,11 @@ def _check_layout(spec: Spec) -> None:
     for n, q in zip(names, quads):
         if not ws.contains(q[None])[0]:
             raise ValueError(f"{n}: the start pose leaves the workspace {list(ws.lo)}..{list(ws.hi)}")
-    walls = corners(np.array([w.center for w in spec.walls]).reshape(-1, 2), np.array([w.yaw for w in spec.walls]),
-                    np.array([w.size[:2] for w in spec.walls]).reshape(-1, 2) / 2)
+    walls = corners(
+        np.array([w.center for w in spec.walls]).reshape(-1, 2),
+        np.array([w.yaw for w in spec.walls]),
+        np.array([w.size[:2] for w in spec.walls]).reshape(-1, 2) / 2,
+    )
     for i, (n, q) in enumerate(zip(names, quads)):
         for j in range(i + 1, len(names)):
             if overlap(q, quads[j]):

@@ -11,6 +11,7 @@ method (DOO, SOO) evaluates; so that DOOT cannot win by that accident, their opt
 fixed, seeded `shift` (a fraction of the half-width per dimension, 0.25 by default; 0 restores the
 reference's functions exactly). Values, and so the thresholds, are unchanged by the shift.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,9 +28,15 @@ from gtamp_jax.spaces import Box
 __all__ = ["Synthetic", "SyntheticState", "THRESHOLDS"]
 
 THRESHOLDS = {
-    ("rastrigin", 3): -10.0, ("rastrigin", 10): -40.0, ("rastrigin", 20): -100.0,
-    ("griewank", 3): -2.0, ("griewank", 10): -50.0, ("griewank", 20): -50.0,
-    ("shekel", 3): 0.05, ("shekel", 10): 0.05, ("shekel", 20): 0.05,
+    ("rastrigin", 3): -10.0,
+    ("rastrigin", 10): -40.0,
+    ("rastrigin", 20): -100.0,
+    ("griewank", 3): -2.0,
+    ("griewank", 10): -50.0,
+    ("griewank", 20): -50.0,
+    ("shekel", 3): 0.05,
+    ("shekel", 10): 0.05,
+    ("shekel", 20): 0.05,
 }
 INFEASIBLE_PENALTY = 2.0
 CENTRED = ("griewank", "rastrigin")

@@ -12,6 +12,7 @@ the infeasible penalty are `envs.synthetic`'s. Because every state's optimum is 
 Q is known in closed form: Q*(s, κ) = r(s, κ) + (H − t − 1) · (max f + bonus) for a feasible κ (the
 rest of the way taken optimally) and r(s, κ) for an infeasible one.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -46,8 +47,10 @@ class Tracking:
 
     def __post_init__(self):
         if self.objective not in ("griewank", "rastrigin") or (self.objective, self.dim) not in THRESHOLDS:
-            raise ValueError(f"Tracking: objective must be griewank or rastrigin in 3, 10 or 20 dimensions, "
-                             f"got {self.objective}-{self.dim}")
+            raise ValueError(
+                f"Tracking: objective must be griewank or rastrigin in 3, 10 or 20 dimensions, "
+                f"got {self.objective}-{self.dim}"
+            )
         if not isinstance(self.horizon, int) or self.horizon < 1:
             raise ValueError(f"Tracking: horizon must be an integer >= 1, got {self.horizon!r}")
 
@@ -68,7 +71,11 @@ class Tracking:
         return objectives.get(self.objective, self.dim).space
 
     def init_state(self) -> TrackingState:
-        start = np.full(self.dim, 0.5) if self.instance == 0 else np.random.default_rng(self.instance).uniform(size=self.dim)
+        start = (
+            np.full(self.dim, 0.5)
+            if self.instance == 0
+            else np.random.default_rng(self.instance).uniform(size=self.dim)
+        )
         return TrackingState(jnp.zeros((), jnp.int32), jnp.asarray(start, jnp.float32))
 
     def optimum_unit(self, last):
@@ -79,7 +86,9 @@ class Tracking:
     def _reward(self, last, kappa):
         box = self.space(0)
         opt = box.lo + self.optimum_unit(last) * (box.hi - box.lo)
-        value = objectives.get(self.objective, self.dim).fn((kappa - opt).reshape(-1, self.dim)).reshape(kappa.shape[:-1])
+        value = (
+            objectives.get(self.objective, self.dim).fn((kappa - opt).reshape(-1, self.dim)).reshape(kappa.shape[:-1])
+        )
         feasible = value >= THRESHOLDS[(self.objective, self.dim)]
         return jnp.where(feasible, value + 100.0, value - INFEASIBLE_PENALTY), feasible
 

@@ -1,5 +1,6 @@
 """What the planning benchmark scripts share: their command line, resumable results files, a worker
 pool of separate JAX processes, and the mean ± CI table of one number per domain and method."""
+
 from __future__ import annotations
 
 import argparse
@@ -11,8 +12,13 @@ from typing import Callable
 from experiments import plots, results
 
 
-def arguments(doc: str, out: str, domains: list[tuple[str, int]], argv: list[str] | None,
-              extra: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.Namespace:
+def arguments(
+    doc: str,
+    out: str,
+    domains: list[tuple[str, int]],
+    argv: list[str] | None,
+    extra: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     if extra is not None:
         extra(parser)
@@ -41,8 +47,9 @@ def pool(jobs: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
-def run_all(fn: Callable[..., dict], jobs: list[tuple], workers: int, writer: results.Writer,
-            say: Callable[[dict], str]) -> None:
+def run_all(
+    fn: Callable[..., dict], jobs: list[tuple], workers: int, writer: results.Writer, say: Callable[[dict], str]
+) -> None:
     """`fn(*job)` for every job in `workers` processes, each row appended to `writer` (and `say`-ed) as it finishes."""
     with pool(workers) as ex:
         futures = [ex.submit(fn, *job) for job in jobs]
@@ -52,19 +59,29 @@ def run_all(fn: Callable[..., dict], jobs: list[tuple], workers: int, writer: re
             print(say(row), flush=True)
 
 
-def sort_and_plot(rows: list[dict], domains: list[tuple[str, int]], methods: list[str], out: Path,
-                  xlabel: str) -> list[dict]:
+def sort_and_plot(
+    rows: list[dict], domains: list[tuple[str, int]], methods: list[str], out: Path, xlabel: str
+) -> list[dict]:
     """`rows` in domain, method and seed order, after writing each domain's best-so-far PNG to `out`."""
-    rows = sorted(rows, key=lambda r: (domains.index((r["objective"], r["dim"])), methods.index(r["method"]), r["seed"]))
+    rows = sorted(
+        rows, key=lambda r: (domains.index((r["objective"], r["dim"])), methods.index(r["method"]), r["seed"])
+    )
     for name, dim in domains:
         mine = [r for r in rows if r["objective"] == name and r["dim"] == dim]
         if mine:
-            plots.best_so_far(mine, out / f"{name}{dim}.png", title=f"{name}-{dim}, horizon 20",
-                              xlabel=xlabel, ylabel="best return so far")
+            plots.best_so_far(
+                mine,
+                out / f"{name}{dim}.png",
+                title=f"{name}-{dim}, horizon 20",
+                xlabel=xlabel,
+                ylabel="best return so far",
+            )
     return rows
 
 
-def table(rows: list[dict], domains: list[tuple[str, int]], methods: list[str], cell: Callable[[list[dict]], str]) -> list[str]:
+def table(
+    rows: list[dict], domains: list[tuple[str, int]], methods: list[str], cell: Callable[[list[dict]], str]
+) -> list[str]:
     """Markdown lines: one row per domain, one column per method, `cell(runs)` in each (— if none)."""
     by: dict = {}
     for r in rows:

@@ -8,6 +8,7 @@ curves per cell, and the tables of the `blackbox` section of `benchmarks/RESULTS
 the NumPy reference sampler side by side, one 1000-evaluation VOO run on Griewank-20, and one ask
 of 1024 proposals against 5000 evaluated points in 20-D (compile reported apart).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,8 +39,13 @@ METHODS = {
     "cmaes": ("cmaes", {}),
 }
 # The original implementation's VOO (ω = 0.001, centered uniform), measured at these budgets.
-TARGETS = {("griewank", 10): -0.29, ("griewank", 20): -1.00, ("rastrigin", 20): -96.0,
-           ("rosenbrock", 3): -0.25, ("rosenbrock", 10): -3.3}
+TARGETS = {
+    ("griewank", 10): -0.29,
+    ("griewank", 20): -1.00,
+    ("rastrigin", 20): -96.0,
+    ("rosenbrock", 3): -0.25,
+    ("rosenbrock", 10): -3.3,
+}
 REFERENCE_CELLS = (("griewank", 10), ("griewank", 20), ("rastrigin", 20), ("rosenbrock", 3), ("rosenbrock", 10))
 
 
@@ -77,9 +83,11 @@ def timing() -> dict:
         jax.block_until_ready(opt.ask(jax.random.fold_in(key, i), state, 1024))
         times.append(time.perf_counter() - t0)
     return {
-        "run_wall_s": float(np.median([r.wall_s for r in runs])), "run_compile_s": first.compile_s,
+        "run_wall_s": float(np.median([r.wall_s for r in runs])),
+        "run_compile_s": first.compile_s,
         "plain_wall_s": float(np.median([r.wall_s for r in plain])),
-        "ask_ms": 1e3 * float(np.median(times)), "ask_compile_s": ask_compile,
+        "ask_ms": 1e3 * float(np.median(times)),
+        "ask_compile_s": ask_compile,
     }
 
 
@@ -115,8 +123,13 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
             mean, half = results.mean_ci([r["best_y"] for r in mine])
             line.append(f"{results.fmt(mean)} ± {results.fmt(half)}")
         out.append("| " + " | ".join(line) + " |")
-    out += ["", "Wall seconds per run after compile (compile seconds, once per cell, in brackets):", "",
-            "| cell | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    out += [
+        "",
+        "Wall seconds per run after compile (compile seconds, once per cell, in brackets):",
+        "",
+        "| cell | " + " | ".join(methods) + " |",
+        "|---|" + "---|" * len(methods),
+    ]
     for name, dim, budget in cells:
         line = [f"{name}-{dim}"]
         for m in methods:
@@ -126,10 +139,15 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
                 continue
             line.append(f"{np.mean([r['wall_s'] for r in mine]):.3f} ({np.sum([r['compile_s'] for r in mine]):.1f})")
         out.append("| " + " | ".join(line) + " |")
-    out += ["", "Against the original implementation's VOO (ω = 0.001, centered uniform). `numpy reference` is "
-            "that sampler re-run here, one candidate at a time, with its seconds per run beside ours:", "",
-            "| cell | budget | original's result | voo | voo no model | voo ω=0.001 | voo-optimistic | numpy reference | "
-            "reference s/run | voo ω=0.001 s/run | speed-up |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    out += [
+        "",
+        "Against the original implementation's VOO (ω = 0.001, centered uniform). `numpy reference` is "
+        "that sampler re-run here, one candidate at a time, with its seconds per run beside ours:",
+        "",
+        "| cell | budget | original's result | voo | voo no model | voo ω=0.001 | voo-optimistic | numpy reference | "
+        "reference s/run | voo ω=0.001 s/run | speed-up |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for (name, dim), target in TARGETS.items():
         budget = budget_of(name, dim)
         cols = []
@@ -141,15 +159,25 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         if ref:
             mean, half = results.mean_ci([r["best_y"] for r in ref])
             ref_s = np.mean([r["wall_s"] for r in ref])
-            cols += [f"{results.fmt(mean)} ± {results.fmt(half)}", f"{ref_s:.2f}", f"{ours:.3f}", f"{ref_s / ours:.0f}×"]
+            cols += [
+                f"{results.fmt(mean)} ± {results.fmt(half)}",
+                f"{ref_s:.2f}",
+                f"{ours:.3f}",
+                f"{ref_s / ours:.0f}×",
+            ]
         else:
             cols += ["not run", "—", f"{ours:.3f}", "—"]
         out.append(f"| {name}-{dim} | {budget} | {target} | " + " | ".join(cols) + " |")
-    out += ["", "Speed targets (VOO defaults, JAX objective):", "",
-            "| what | steady state | compile | target |", "|---|---|---|---|",
-            f"| 1000-evaluation run, Griewank-20 | {speed['run_wall_s']:.3f} s | {speed['run_compile_s']:.2f} s | < 0.3 s |",
-            f"| the same without the model (`quadratic = 0`), same run | {speed['plain_wall_s']:.3f} s | — | — |",
-            f"| one ask of 1024 proposals, 20-D, 5000 points | {speed['ask_ms']:.1f} ms | {speed['ask_compile_s']:.2f} s | < 50 ms |"]
+    out += [
+        "",
+        "Speed targets (VOO defaults, JAX objective):",
+        "",
+        "| what | steady state | compile | target |",
+        "|---|---|---|---|",
+        f"| 1000-evaluation run, Griewank-20 | {speed['run_wall_s']:.3f} s | {speed['run_compile_s']:.2f} s | < 0.3 s |",
+        f"| the same without the model (`quadratic = 0`), same run | {speed['plain_wall_s']:.3f} s | — | — |",
+        f"| one ask of 1024 proposals, 20-D, 5000 points | {speed['ask_ms']:.1f} ms | {speed['ask_compile_s']:.2f} s | < 50 ms |",
+    ]
     return "\n".join(out)
 
 
@@ -192,13 +220,27 @@ def main(argv: list[str] | None = None) -> int:
                         continue
                     res = maximize(obj.fn, obj.space, budget, method=method, seed=seed, **options)
                     keep = np.unique(np.linspace(0, budget - 1, 50).astype(int))
-                    writer.append({"objective": name, "dim": dim, "budget": budget, "method": label, "seed": seed,
-                                   "best_y": res.best_y, "wall_s": res.wall_s, "compile_s": res.compile_s,
-                                   "curve_at": keep.tolist(), "history": res.history[keep].tolist(),
-                                   "num_nonfinite": res.num_nonfinite})
+                    writer.append(
+                        {
+                            "objective": name,
+                            "dim": dim,
+                            "budget": budget,
+                            "method": label,
+                            "seed": seed,
+                            "best_y": res.best_y,
+                            "wall_s": res.wall_s,
+                            "compile_s": res.compile_s,
+                            "curve_at": keep.tolist(),
+                            "history": res.history[keep].tolist(),
+                            "num_nonfinite": res.num_nonfinite,
+                        }
+                    )
                     print(f"{name}-{dim} {label} seed {seed}: {res.best_y:.4g} in {res.wall_s:.3f} s", flush=True)
-            plots.best_so_far([r for r in writer.rows if r["objective"] == name and r["dim"] == dim],
-                              out / f"{name}{dim}.png", title=f"{name}-{dim}, budget {budget}")
+            plots.best_so_far(
+                [r for r in writer.rows if r["objective"] == name and r["dim"] == dim],
+                out / f"{name}{dim}.png",
+                title=f"{name}-{dim}, budget {budget}",
+            )
     reference = results.Writer(out / "reference.jsonl")
     finished = {}
     if args.resume and (out / "reference.jsonl").exists():
@@ -216,7 +258,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"reference {name}-{dim} seed {seed}: {best:.4g} in {wall:.2f} s", flush=True)
     speed = timing()
     command = f"python -m experiments.bench_blackbox --seeds {args.seeds}"
-    write_section(Path(args.results), "blackbox", summarise(writer.rows, reference.rows, speed, args.seeds, command.strip()))
+    write_section(
+        Path(args.results), "blackbox", summarise(writer.rows, reference.rows, speed, args.seeds, command.strip())
+    )
     print(f"wrote {args.results} and {out}/")
     return 0
 

@@ -20,6 +20,7 @@ The paper's settings for every method: one simulation at a time, its discount, U
 has a pick node between 3-box nodes, so a packing node is two of its depths: discount and decay 0.99²),
 root switching after 10 feasible κ, up to 50 screened candidates per new κ.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,14 +42,29 @@ DOMAINS = {
     "packing": (ProblemConfig(domain="packing", discount=0.99**2), 0.99**2),
     "fetching": (ProblemConfig(domain="fetching", spec=HOUSE, forbidden=["east"], discount=0.9), 0.99),
     "packing-tight": (ProblemConfig(domain="packing", layout="tight", discount=0.99**2), 0.99**2),
-    "fetching-corridor": (ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml", discount=0.9), 0.99),
+    "fetching-corridor": (
+        ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml", discount=0.9),
+        0.99,
+    ),
 }
-PAPER = {"batch": 1, "c": 0.0, "backup": "max", "widening": "reevaluate", "w": 5.0, "n_switch": 10, "attempts": 50,
-         "graft": False, "widen_last": False}
+PAPER = {
+    "batch": 1,
+    "c": 0.0,
+    "backup": "max",
+    "widening": "reevaluate",
+    "w": 5.0,
+    "n_switch": 10,
+    "attempts": 50,
+    "graft": False,
+    "widen_last": False,
+}
 GRIDS = {  # the paper's methods and the settings tuned for each
     "voot": [{"proposer": "voo", "omega": w} for w in (0.1, 0.3, 0.5)],
-    "pw-uct": [{"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": d, "c": c}
-               for d in (0.1, 0.3) for c in (0.1, 1.0)],
+    "pw-uct": [
+        {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": d, "c": c}
+        for d in (0.1, 0.3)
+        for c in (0.1, 1.0)
+    ],
     "randdoot": [{"proposer": "randdoo", "lam": lam} for lam in (0.1, 0.5)],
     "uniform": [{"proposer": "uniform"}],
 }
@@ -71,7 +87,9 @@ def problem_for(domain: str, seed: int):
     """A packing instance is drawn per seed (the reference sets the seed before building the problem); the
     fetching house is fixed."""
     cfg = DOMAINS[domain][0]
-    return dataclasses.replace(cfg, instance=seed if cfg.domain == "packing" and cfg.layout == "reference" else 0).make()
+    return dataclasses.replace(
+        cfg, instance=seed if cfg.domain == "packing" and cfg.layout == "reference" else 0
+    ).make()
 
 
 def one_run(stage: str, domain: str, method: str, setting: dict, seed: int, budget: int, batch: int = 1) -> dict:
@@ -82,17 +100,41 @@ def one_run(stage: str, domain: str, method: str, setting: dict, seed: int, budg
     res = voot.search(problem, budget, seed=seed, **opts)
     at, hist = curve(res.history)
     seconds = res.seconds if res.seconds is not None else np.zeros(len(res.history))
-    return {"stage": stage, "domain": domain, "method": method, "setting": setting, "options": opts, "seed": seed,
-            "budget": budget, "batch": batch, "best_return": res.best_return, "status": res.status,
-            "plan_length": len(res.best_plan), "first_goal": res.first_goal,
-            **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at), "curve_at": at,
-            "history": hist, "seconds": seconds[np.asarray(at) - 1].tolist(), **cost(res),
-            "num_screened": res.num_screened, **results.provenance(), "versions": results.versions()}
+    return {
+        "stage": stage,
+        "domain": domain,
+        "method": method,
+        "setting": setting,
+        "options": opts,
+        "seed": seed,
+        "budget": budget,
+        "batch": batch,
+        "best_return": res.best_return,
+        "status": res.status,
+        "plan_length": len(res.best_plan),
+        "best_plan": [k.tolist() for k in res.best_plan],
+        "first_goal": res.first_goal,
+        **_domain_counts(problem, res.best_plan),
+        **count_curve(problem, res, at),
+        "curve_at": at,
+        "history": hist,
+        "seconds": seconds[np.asarray(at) - 1].tolist(),
+        **cost(res),
+        "num_screened": res.num_screened,
+        **results.provenance(),
+        "versions": results.versions(),
+    }
 
 
 def key(row: dict) -> tuple:
-    return (row["stage"], row["domain"], row["method"], json.dumps(row["options"], sort_keys=True), row["seed"],
-            row["budget"])
+    return (
+        row["stage"],
+        row["domain"],
+        row["method"],
+        json.dumps(row["options"], sort_keys=True),
+        row["seed"],
+        row["budget"],
+    )
 
 
 def _cell(values) -> str:
@@ -107,8 +149,11 @@ def chosen(rows: list[dict], domain: str, method: str) -> dict:
     the grid when nothing was tuned)."""
     scores = {}
     for setting in GRIDS[method]:
-        mine = [r["best_return"] for r in rows if r["stage"] == "tune" and r["domain"] == domain
-                and r["method"] == method and r["setting"] == setting]
+        mine = [
+            r["best_return"]
+            for r in rows
+            if r["stage"] == "tune" and r["domain"] == domain and r["method"] == method and r["setting"] == setting
+        ]
         if mine:
             scores[json.dumps(setting, sort_keys=True)] = np.mean(mine)
     return json.loads(max(scores, key=scores.get)) if scores else GRIDS[method][0]
@@ -123,26 +168,47 @@ def at_seconds(row: dict, seconds: float) -> float:
 
 def summarise(rows: list[dict], command: str) -> str:
     counted = {"packing": "objects_placed", "packing-tight": "objects_placed"}
-    out = [f"Commands: {command}. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           "Rows from commits " + ", ".join(sorted({r['commit'] for r in rows})) + " on "
-           + ", ".join(sorted({r['date'] for r in rows})) + ". Tuning seeds start at 100, evaluation seeds at 0; "
-           "mean ± 95% CI over the evaluation seeds.", "",
-           "Settings chosen on the tuning seeds (mean best return per setting):", "",
-           "| domain | method | setting | tuning seeds | mean best return |", "|---|---|---|---|---|"]
+    out = [
+        f"Commands: {command}. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        "Rows from commits "
+        + ", ".join(sorted({r["commit"] for r in rows}))
+        + " on "
+        + ", ".join(sorted({r["date"] for r in rows}))
+        + ". Tuning seeds start at 100, evaluation seeds at 0; "
+        "mean ± 95% CI over the evaluation seeds.",
+        "",
+        "Settings chosen on the tuning seeds (mean best return per setting):",
+        "",
+        "| domain | method | setting | tuning seeds | mean best return |",
+        "|---|---|---|---|---|",
+    ]
     for domain in DOMAINS:
         for method in GRIDS:
             pick = chosen(rows, domain, method)
             for setting in GRIDS[method]:
-                mine = [r for r in rows if r["stage"] == "tune" and r["domain"] == domain and r["method"] == method
-                        and r["setting"] == setting]
+                mine = [
+                    r
+                    for r in rows
+                    if r["stage"] == "tune"
+                    and r["domain"] == domain
+                    and r["method"] == method
+                    and r["setting"] == setting
+                ]
                 if mine:
                     mark = " (chosen)" if setting == pick else ""
-                    out.append(f"| {domain} | {method} | {json.dumps(setting)}{mark} | {len(mine)} | "
-                               f"{results.fmt(np.mean([r['best_return'] for r in mine]))} |")
-    out += ["", "Success: the goal reached (every box placed, the volume clear); for packing also the reference's own "
-            "success count, fewer than 10 of 20 boxes left.", "",
-            "| domain | method | seeds | best return | success | placed / remaining | first goal (simulations) "
-            "| new κ per simulation | seconds per run |", "|---|---|---|---|---|---|---|---|---|"]
+                    out.append(
+                        f"| {domain} | {method} | {json.dumps(setting)}{mark} | {len(mine)} | "
+                        f"{results.fmt(np.mean([r['best_return'] for r in mine]))} |"
+                    )
+    out += [
+        "",
+        "Success: the goal reached (every box placed, the volume clear); for packing also the reference's own "
+        "success count, fewer than 10 of 20 boxes left.",
+        "",
+        "| domain | method | seeds | best return | success | placed / remaining | first goal (simulations) "
+        "| new κ per simulation | seconds per run |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for domain in DOMAINS:
         for method in [*GRIDS, OURS]:
             mine = [r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == method]
@@ -154,29 +220,69 @@ def summarise(rows: list[dict], command: str) -> str:
             success = f"{np.mean([r['status'] == 'goal' for r in mine]):.0%}"
             if count == "objects_placed":
                 success += f" ({np.mean([r[count] > 10 for r in mine]):.0%} < 10 left)"
-            out.append(f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | {_cell([r['best_return'] for r in mine])} "
-                       f"| {success} | {_cell([r[count] for r in mine])} "
-                       f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | {np.mean([r['wall_s'] for r in mine]):.1f} |")
+            out.append(
+                f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | {_cell([r['best_return'] for r in mine])} "
+                f"| {success} | {_cell([r[count] for r in mine])} "
+                f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | {np.mean([r['wall_s'] for r in mine]):.1f} |"
+            )
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
-        out += ["", f"`{OURS}` batched: K simulations per iteration; the K = 1 column is the evaluation run, the others "
-                "are read at the K = 1 run's seconds (equal wall time) and at its simulations.", "",
-                "| domain | K | seeds | best return, equal wall time | best return, equal simulations | simulations in that time "
-                "| evaluations/s |", "|---|---|---|---|---|---|---|"]
+        out += [
+            "",
+            f"`{OURS}` batched: K simulations per iteration; the K = 1 column is the evaluation run, the others "
+            "are read at the K = 1 run's seconds (equal wall time) and at its simulations.",
+            "",
+            "| domain | K | seeds | best return, equal wall time | best return, equal simulations | simulations in that time "
+            "| evaluations/s |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for domain in DOMAINS:
-            base = {r["seed"]: r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == OURS}
+            base = {
+                r["seed"]: r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == OURS
+            }
             for k in sorted({r["batch"] for r in batched if r["domain"] == domain}):
                 mine = [r for r in batched if r["domain"] == domain and r["batch"] == k and r["seed"] in base]
                 if not mine:
                     continue
                 wall = [at_seconds(r, base[r["seed"]]["wall_s"]) for r in mine]
-                sims = [float(np.asarray(r["history"])[np.searchsorted(r["curve_at"], base[r["seed"]]["num_simulations"])
-                                                       .clip(0, len(r["history"]) - 1)]) for r in mine]
-                reached = [r["curve_at"][max(int(np.sum(np.asarray(r["seconds"]) <= base[r["seed"]]["wall_s"])) - 1, 0)]
-                           for r in mine]
-                out.append(f"| {domain} | {k} | {len(mine)} | {_cell(wall)} | {_cell(sims)} | {np.mean(reached):.0f} "
-                           f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |")
+                sims = [
+                    float(
+                        np.asarray(r["history"])[
+                            np.searchsorted(r["curve_at"], base[r["seed"]]["num_simulations"]).clip(
+                                0, len(r["history"]) - 1
+                            )
+                        ]
+                    )
+                    for r in mine
+                ]
+                reached = [
+                    r["curve_at"][max(int(np.sum(np.asarray(r["seconds"]) <= base[r["seed"]]["wall_s"])) - 1, 0)]
+                    for r in mine
+                ]
+                out.append(
+                    f"| {domain} | {k} | {len(mine)} | {_cell(wall)} | {_cell(sims)} | {np.mean(reached):.0f} "
+                    f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
+                )
     return "\n".join(out)
+
+
+def render(rows: list[dict], domain: str, out: Path) -> None:
+    """`OUT/plan-DOMAIN.png`: the instance and the best plan of the best evaluation run, drawn top-down."""
+    from experiments.render import top_down
+
+    mine = [r for r in rows if r["domain"] == domain and r["stage"] == "eval" and "best_plan" in r]
+    if not mine:
+        return
+    best = max(mine, key=lambda r: (r["status"] == "goal", r["best_return"]))
+    problem = problem_for(domain, best["seed"])
+    problem.trace = []
+    steps = problem.replay([np.asarray(k, np.float32) for k in best["best_plan"]])
+    top_down(
+        problem,
+        steps,
+        out / f"plan-{domain}.png",
+        title=f"{domain}: {best['method']}, seed {best['seed']}, return {best['best_return']:.2f} ({best['status']})",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -202,25 +308,61 @@ def main(argv: list[str] | None = None) -> int:
     for domain in args.domains:
         for method in args.methods:
             if args.stage == "tune" and method in GRIDS and len(GRIDS[method]) > 1:
-                jobs += [("tune", domain, method, s, TUNE_SEED + i, budget[domain]) for s in GRIDS[method]
-                         for i in range(args.tune_seeds)]
+                jobs += [
+                    ("tune", domain, method, s, TUNE_SEED + i, budget[domain])
+                    for s in GRIDS[method]
+                    for i in range(args.tune_seeds)
+                ]
             elif args.stage == "eval":
                 setting = {} if method == OURS else chosen(writer.rows, domain, method)
                 jobs += [("eval", domain, method, setting, seed, budget[domain]) for seed in range(args.seeds)]
             elif args.stage == "batched" and method == OURS:
-                jobs += [("batched", domain, OURS, {}, seed, 3 * budget[domain], k) for k in (8, 32) for seed in range(args.seeds)]
-    jobs = [j for j in jobs if key({"stage": j[0], "domain": j[1], "method": j[2], "seed": j[4], "budget": j[5],
-                                    "options": options(j[1], j[2], j[3], j[6] if len(j) > 6 else 1)}) not in done]
-    bench.run_all(one_run, jobs, args.jobs, writer, lambda r: f"{r['stage']} {r['domain']} {r['method']} {r['setting']} "
-                  f"K={r['batch']} seed {r['seed']}: {r['best_return']:.2f} ({r['status']}) in {r['wall_s']:.1f} s")
+                jobs += [
+                    ("batched", domain, OURS, {}, seed, 3 * budget[domain], k)
+                    for k in (8, 32)
+                    for seed in range(args.seeds)
+                ]
+    jobs = [
+        j
+        for j in jobs
+        if key(
+            {
+                "stage": j[0],
+                "domain": j[1],
+                "method": j[2],
+                "seed": j[4],
+                "budget": j[5],
+                "options": options(j[1], j[2], j[3], j[6] if len(j) > 6 else 1),
+            }
+        )
+        not in done
+    ]
+    bench.run_all(
+        one_run,
+        jobs,
+        args.jobs,
+        writer,
+        lambda r: (
+            f"{r['stage']} {r['domain']} {r['method']} {r['setting']} "
+            f"K={r['batch']} seed {r['seed']}: {r['best_return']:.2f} ({r['status']}) in {r['wall_s']:.1f} s"
+        ),
+    )
     rows = writer.rows
     for domain in DOMAINS:
         mine = [r for r in rows if r["domain"] == domain and r["stage"] == "eval"]
         if mine:
-            plots.best_so_far(mine, out / f"{domain}.png", title=domain, xlabel="simulations", ylabel="best return so far")
+            plots.best_so_far(
+                mine, out / f"{domain}.png", title=domain, xlabel="simulations", ylabel="best return so far"
+            )
             count_plots(mine, out, domain, prefix=f"{domain}_")
-    command = f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} " \
-              f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}" + (" --resume" if args.resume else "") + "`"
+    command = (
+        f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} "
+        f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}"
+        + (" --resume" if args.resume else "")
+        + "`"
+    )
+    for domain in DOMAINS:
+        render(rows, domain, out)
     log = out / "commands.txt"
     commands = list(dict.fromkeys([*(log.read_text().splitlines() if log.exists() else []), command]))
     log.parent.mkdir(parents=True, exist_ok=True)

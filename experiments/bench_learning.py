@@ -14,6 +14,7 @@ with error δ (a deterministic perturbation of at most δ × the best one-step r
 its empirical rate — the slope of log regret against log simulations over the second half of the
 budget. Writes `OUT/*.jsonl`, PNGs and the `learning` section of `benchmarks/RESULTS.md`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -66,8 +67,17 @@ class NoisyQ:
 
 
 def _row(part: str, label: str, instance: int, res, problem, extra: dict) -> dict:
-    row = {"part": part, "method": label, "instance": instance, "budget": len(res.history), "best_return": res.best_return,
-           "first_goal": res.first_goal, "wall_s": res.wall_s, "compile_s": res.compile_s, **extra}
+    row = {
+        "part": part,
+        "method": label,
+        "instance": instance,
+        "budget": len(res.history),
+        "best_return": res.best_return,
+        "first_goal": res.first_goal,
+        "wall_s": res.wall_s,
+        "compile_s": res.compile_s,
+        **extra,
+    }
     if res.first_goal is not None:
         row["first_goal_s"] = float(res.wall_s * res.first_goal / len(res.history))
     history = np.where(np.isfinite(res.history), res.history, np.nan)
@@ -126,32 +136,51 @@ def _cell(values) -> str:
 
 
 def summarise(held: list[dict], asked: list[dict], command: str) -> str:
-    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           "VOO proposals; mean ± 95% CI over instances. \"first plan\": simulations (and search seconds) to the "
-           "first complete plan, over the runs that found one (their count in brackets). Tracking: "
-           f"`envs/tracking.py`, Griewank-3, horizon 5 (optimal return 500), batch {BATCH}; fetching: "
-           "fetch_corridor with moved obstacles; packing: 1 + 5 boxes of drawn sizes, 3 to a node; both batch 8."]
+    out = [
+        f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        'VOO proposals; mean ± 95% CI over instances. "first plan": simulations (and search seconds) to the '
+        "first complete plan, over the runs that found one (their count in brackets). Tracking: "
+        f"`envs/tracking.py`, Griewank-3, horizon 5 (optimal return 500), batch {BATCH}; fetching: "
+        "fetch_corridor with moved obstacles; packing: 1 + 5 boxes of drawn sizes, 3 to a node; both batch 8."
+    ]
     for domain in dict.fromkeys(r["domain"] for r in held):
         mine_d = [r for r in held if r["domain"] == domain]
-        out += ["", f"### Learned π_θ and Q_α on held-out {domain} instances ({mine_d[0]['budget']} simulations)", "",
-                "| method | p | q | runs | first plan: simulations (found) | first plan: s | return at budget | wall s / run |",
-                "|---|---|---|---|---|---|---|---|"]
+        out += [
+            "",
+            f"### Learned π_θ and Q_α on held-out {domain} instances ({mine_d[0]['budget']} simulations)",
+            "",
+            "| method | p | q | runs | first plan: simulations (found) | first plan: s | return at budget | wall s / run |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for label in dict.fromkeys(r["method"] for r in mine_d):
             mine = [r for r in mine_d if r["method"] == label]
             found = [r for r in mine if r["first_goal"] is not None]
-            first = f"{np.mean([r['first_goal'] for r in found]):.0f} ({len(found)}/{len(mine)})" if found else f"– (0/{len(mine)})"
+            first = (
+                f"{np.mean([r['first_goal'] for r in found]):.0f} ({len(found)}/{len(mine)})"
+                if found
+                else f"– (0/{len(mine)})"
+            )
             secs = f"{np.mean([r['first_goal_s'] for r in found]):.2f}" if found else "–"
-            out.append(f"| {label} | {mine[0]['p']:g} | {mine[0]['q']:g} | {len(mine)} | {first} | {secs} "
-                       f"| {_cell([r['best_return'] for r in mine])} | {np.mean([r['wall_s'] for r in mine]):.1f} |")
+            out.append(
+                f"| {label} | {mine[0]['p']:g} | {mine[0]['q']:g} | {len(mine)} | {first} | {secs} "
+                f"| {_cell([r['best_return'] for r in mine])} | {np.mean([r['wall_s'] for r in mine]):.1f} |"
+            )
     for kind, weight in (("policy", "p"), ("q", "q")):
-        out += ["", f"### Question {1 if kind == 'policy' else 2}: {'a policy' if kind == 'policy' else 'a Q'} with error δ, "
-                f"mixed at {weight}", "",
-                f"| δ | {weight} | runs | regret at budget | empirical rate (slope of log regret) |", "|---|---|---|---|---|"]
+        out += [
+            "",
+            f"### Question {1 if kind == 'policy' else 2}: {'a policy' if kind == 'policy' else 'a Q'} with error δ, "
+            f"mixed at {weight}",
+            "",
+            f"| δ | {weight} | runs | regret at budget | empirical rate (slope of log regret) |",
+            "|---|---|---|---|---|",
+        ]
         for label in dict.fromkeys(r["method"] for r in asked if r["part"] == kind):
             mine = [r for r in asked if r["part"] == kind and r["method"] == label]
             delta = "– (no guide)" if mine[0]["weight"] == 1.0 else f"{mine[0]['delta']:g}"
-            out.append(f"| {delta} | {mine[0]['weight']:g} | {len(mine)} | {_cell([r['regret'] for r in mine])} "
-                       f"| {rate(mine):.2f} |")
+            out.append(
+                f"| {delta} | {mine[0]['weight']:g} | {len(mine)} | {_cell([r['regret'] for r in mine])} "
+                f"| {rate(mine):.2f} |"
+            )
     return "\n".join(out)
 
 
@@ -169,39 +198,86 @@ def main(argv: list[str] | None = None) -> int:
     for domain in args.domains:
         for name in ("sampler.npz", "q.npz"):
             if not (Path(args.checkpoints) / domain / name).is_file():
-                parser.error(f"no {domain}/{name} in {args.checkpoints}: run `gtamp train configs/learning/{domain}.toml` first")
+                parser.error(
+                    f"no {domain}/{name} in {args.checkpoints}: run `gtamp train configs/learning/{domain}.toml` first"
+                )
     out = Path(args.out)
-    held, done = bench.resumable(out / "heldout.jsonl", lambda r: (r["domain"], r["method"], r["instance"]), args.resume)
+    held, done = bench.resumable(
+        out / "heldout.jsonl", lambda r: (r["domain"], r["method"], r["instance"]), args.resume
+    )
     jobs, orders = [], {}
     for domain in args.domains:
         instances = DOMAINS[domain][-1]
-        methods = [("none", 1.0, 1.0)] + [(f"π p={p:g}", p, 1.0) for p in P_GRID] + [(f"Q q={q:g}", 1.0, q) for q in Q_GRID]
+        methods = (
+            [("none", 1.0, 1.0)] + [(f"π p={p:g}", p, 1.0) for p in P_GRID] + [(f"Q q={q:g}", 1.0, q) for q in Q_GRID]
+        )
         methods += [(f"π+Q p={p:g} q={q:g}", p, q) for p in P_GRID for q in Q_GRID]
         orders[domain] = {m[0]: i for i, m in enumerate(methods)}
-        jobs += [(domain, label, 1001 + i, args.checkpoints, p, q) for label, p, q in methods
-                 for i in range(instances) if (domain, label, 1001 + i) not in done]
-    bench.run_all(heldout_run, jobs, args.jobs, held,
-                  lambda r: f"{r['domain']} {r['method']} #{r['instance']}: {r['best_return']:.2f} (first plan {r['first_goal']})")
-    asked, done = bench.resumable(out / "questions.jsonl", lambda r: (r["part"], r["method"], r["instance"]), args.resume)
-    grid = {"policy": [(0.0, 1.0)] + [(d, p) for d in DELTAS_PI for p in P_QUESTION],  # (0, 1): VOO alone
-            "q": [(0.0, 1.0)] + [(d, q) for d in DELTAS_Q for q in Q_QUESTION]}  # (0, 1): Monte-Carlo values alone
+        jobs += [
+            (domain, label, 1001 + i, args.checkpoints, p, q)
+            for label, p, q in methods
+            for i in range(instances)
+            if (domain, label, 1001 + i) not in done
+        ]
+    bench.run_all(
+        heldout_run,
+        jobs,
+        args.jobs,
+        held,
+        lambda r: (
+            f"{r['domain']} {r['method']} #{r['instance']}: {r['best_return']:.2f} (first plan {r['first_goal']})"
+        ),
+    )
+    asked, done = bench.resumable(
+        out / "questions.jsonl", lambda r: (r["part"], r["method"], r["instance"]), args.resume
+    )
+    grid = {
+        "policy": [(0.0, 1.0)] + [(d, p) for d in DELTAS_PI for p in P_QUESTION],  # (0, 1): VOO alone
+        "q": [(0.0, 1.0)] + [(d, q) for d in DELTAS_Q for q in Q_QUESTION],
+    }  # (0, 1): Monte-Carlo values alone
     jobs = [(kind, d, w, s, args.budget) for kind, pairs in grid.items() for d, w in pairs for s in range(args.seeds)]
-    labels = {(kind, d, w): f"δ={d:g}, {'p' if kind == 'policy' else 'q'}={w:g}" for kind, pairs in grid.items() for d, w in pairs}
+    labels = {
+        (kind, d, w): f"δ={d:g}, {'p' if kind == 'policy' else 'q'}={w:g}"
+        for kind, pairs in grid.items()
+        for d, w in pairs
+    }
     jobs = [j for j in jobs if (j[0], labels[j[:3]], j[3]) not in done]
-    bench.run_all(question_run, jobs, args.jobs, asked, lambda r: f"{r['part']} {r['method']} #{r['instance']}: {r['regret']:.1f}")
+    bench.run_all(
+        question_run, jobs, args.jobs, asked, lambda r: f"{r['part']} {r['method']} #{r['instance']}: {r['regret']:.1f}"
+    )
     domains = list(DOMAINS)
-    held_rows = sorted((r for r in held.rows if r["domain"] in orders),
-                       key=lambda r: (domains.index(r["domain"]), orders[r["domain"]][r["method"]], r["instance"]))
-    asked_rows = sorted(asked.rows, key=lambda r: (r["part"], r["weight"] < 1.0, r["delta"], r["weight"], r["instance"]))
+    held_rows = sorted(
+        (r for r in held.rows if r["domain"] in orders),
+        key=lambda r: (domains.index(r["domain"]), orders[r["domain"]][r["method"]], r["instance"]),
+    )
+    asked_rows = sorted(
+        asked.rows, key=lambda r: (r["part"], r["weight"] < 1.0, r["delta"], r["weight"], r["instance"])
+    )
     for domain in orders:
-        shown = [r for r in held_rows if r["domain"] == domain and r["method"] in ("none", "π p=0.3", "Q q=0.5", "π+Q p=0.3 q=0.5")]
-        plots.best_so_far(shown, out / f"heldout_{domain}.png", f"learned guides, held-out {domain} instances", "simulations",
-                          "regret" if domain == "tracking" else "best return so far")
+        shown = [
+            r
+            for r in held_rows
+            if r["domain"] == domain and r["method"] in ("none", "π p=0.3", "Q q=0.5", "π+Q p=0.3 q=0.5")
+        ]
+        plots.best_so_far(
+            shown,
+            out / f"heldout_{domain}.png",
+            f"learned guides, held-out {domain} instances",
+            "simulations",
+            "regret" if domain == "tracking" else "best return so far",
+        )
     for kind in ("policy", "q"):
-        plots.best_so_far([r for r in asked_rows if r["part"] == kind], out / f"question_{kind}.png",
-                          f"{'policy' if kind == 'policy' else 'Q'} with error δ", "simulations", "regret")
-    command = (f"python -m experiments.bench_learning --checkpoints {args.checkpoints} --domains {' '.join(args.domains)} "
-               f"--seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}")
+        plots.best_so_far(
+            [r for r in asked_rows if r["part"] == kind],
+            out / f"question_{kind}.png",
+            f"{'policy' if kind == 'policy' else 'Q'} with error δ",
+            "simulations",
+            "regret",
+        )
+    command = (
+        f"python -m experiments.bench_learning --checkpoints {args.checkpoints} --domains {' '.join(args.domains)} "
+        f"--seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
+    )
     write_section(Path(args.results), "learning", summarise(held_rows, asked_rows, command))
     print(f"wrote {args.results} and {out}/")
     return 0

@@ -14,6 +14,7 @@ answers must agree (same best return); the tables give wall seconds after compil
 configurations checked and those the engine saw.
 Writes `OUT/motion.json` and the `motion` section of `benchmarks/RESULTS.md`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,31 +33,57 @@ from experiments.bench_blackbox import write_section
 from gtamp_jax import voot
 
 
-def measure(engine: str, broadphase: bool, budget: int, seed: int, domain: str = "packing", remember: int = 64,
-            pockets: bool = True) -> dict:
+def measure(
+    engine: str,
+    broadphase: bool,
+    budget: int,
+    seed: int,
+    domain: str = "packing",
+    remember: int = 64,
+    pockets: bool = True,
+) -> dict:
     roadmap = {"broadphase": broadphase, "remember": remember, "pockets": pockets}
-    problem = (Packing("tight", engine=engine, roadmap=roadmap) if domain == "packing" else
-               Fetching("configs/problems/fetch_corridor.toml", engine=engine, roadmap=roadmap))
+    problem = (
+        Packing("tight", engine=engine, roadmap=roadmap)
+        if domain == "packing"
+        else Fetching("configs/problems/fetch_corridor.toml", engine=engine, roadmap=roadmap)
+    )
     rm = problem.roadmap
     static_engine = rm.num_engine_checks
     t0 = time.perf_counter()
     res = voot.search(problem, budget, seed=seed, batch=8)
     wall = time.perf_counter() - t0
-    return {"domain": domain, "engine": engine, "broadphase": broadphase, "remember": remember, "pockets": pockets, "budget": budget,
-            "seed": seed, "best_return": res.best_return, "wall_s": wall, "compile_s": res.compile_s,
-            "search_s": wall - res.compile_s, "checks": rm.num_checks - rm.static_checks,
-            "engine_checks": rm.num_engine_checks - static_engine, "static_checks": rm.static_checks}
+    return {
+        "domain": domain,
+        "engine": engine,
+        "broadphase": broadphase,
+        "remember": remember,
+        "pockets": pockets,
+        "budget": budget,
+        "seed": seed,
+        "best_return": res.best_return,
+        "wall_s": wall,
+        "compile_s": res.compile_s,
+        "search_s": wall - res.compile_s,
+        "checks": rm.num_checks - rm.static_checks,
+        "engine_checks": rm.num_engine_checks - static_engine,
+        "static_checks": rm.static_checks,
+    }
 
 
 def _row(r: dict, setting: str) -> str:
-    return (f"| {r['engine']} | {r['budget']} | {setting} | {r['best_return']:.4f} | {r['search_s']:.1f} "
-            f"| {r['compile_s']:.1f} | {r['checks']:,} | {r['engine_checks']:,} |")
+    return (
+        f"| {r['engine']} | {r['budget']} | {setting} | {r['best_return']:.4f} | {r['search_s']:.1f} "
+        f"| {r['compile_s']:.1f} | {r['checks']:,} | {r['engine_checks']:,} |"
+    )
 
 
 def _ratio(name: str, fast: dict, slow: dict) -> str:
-    return (f"{name}: {slow['search_s'] / fast['search_s']:.1f}× faster search, "
-            f"{slow['engine_checks'] / max(fast['engine_checks'], 1):.0f}× fewer engine checks, "
-            f"same best return: {fast['best_return'] == slow['best_return']}.")
+    return (
+        f"{name}: {slow['search_s'] / fast['search_s']:.1f}× faster search, "
+        f"{slow['engine_checks'] / max(fast['engine_checks'], 1):.0f}× fewer engine checks, "
+        f"same best return: {fast['best_return'] == slow['best_return']}."
+    )
 
 
 def summarise(rows: list[dict], command: str) -> str:
@@ -64,14 +91,21 @@ def summarise(rows: list[dict], command: str) -> str:
     rows = [r for r in rows if r.get("part") != "pockets"]
     packing = [r for r in rows if r["domain"] == "packing"]
     fetching = [r for r in rows if r["domain"] == "fetching"]
-    head = ["| engine | simulations | {} | best return | search s | compile s | checks | engine checks |",
-            "|---|---|---|---|---|---|---|---|"]
-    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, "
-           f"mujoco {mujoco.__version__}. One VOOT search (batch 8) per row; checks count configurations during "
-           "the search (the roadmap's static build apart), engine checks those the broad phase left to the "
-           "engine. Search seconds exclude compiles.", "",
-           f"Broad phase on packing (seed {packing[0]['seed']}, remembered verdicts on):", "",
-           head[0].format("broad phase"), head[1]]
+    head = [
+        "| engine | simulations | {} | best return | search s | compile s | checks | engine checks |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    out = [
+        f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, "
+        f"mujoco {mujoco.__version__}. One VOOT search (batch 8) per row; checks count configurations during "
+        "the search (the roadmap's static build apart), engine checks those the broad phase left to the "
+        "engine. Search seconds exclude compiles.",
+        "",
+        f"Broad phase on packing (seed {packing[0]['seed']}, remembered verdicts on):",
+        "",
+        head[0].format("broad phase"),
+        head[1],
+    ]
     out += [_row(r, "on" if r["broadphase"] else "off") for r in packing]
     for engine in dict.fromkeys(r["engine"] for r in packing):
         on = [r for r in packing if r["engine"] == engine and r["broadphase"]]
@@ -79,17 +113,26 @@ def summarise(rows: list[dict], command: str) -> str:
         if on and off:
             out += ["", _ratio(engine, on[0], off[0])]
     if fetching:
-        out += ["", f"Remembered edge verdicts on fetching (seed {fetching[0]['seed']}, broad phase on):", "",
-                head[0].format("layouts remembered"), head[1]]
+        out += [
+            "",
+            f"Remembered edge verdicts on fetching (seed {fetching[0]['seed']}, broad phase on):",
+            "",
+            head[0].format("layouts remembered"),
+            head[1],
+        ]
         out += [_row(r, str(r["remember"])) for r in fetching]
         kept = [r for r in fetching if r["remember"]]
         fresh = [r for r in fetching if not r["remember"]]
         if kept and fresh:
             out += ["", _ratio("remembered verdicts", kept[0], fresh[0])]
     if pocket:
-        out += ["", "The pocket test (seed 0, native, broad phase on, 64 layouts remembered):", "",
-                "| domain | simulations | pocket test | best return | search s | compile s | checks | engine checks |",
-                "|---|---|---|---|---|---|---|---|"]
+        out += [
+            "",
+            "The pocket test (seed 0, native, broad phase on, 64 layouts remembered):",
+            "",
+            "| domain | simulations | pocket test | best return | search s | compile s | checks | engine checks |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         out += [_row(dict(r, engine=r["domain"]), "on" if r["pockets"] else "off") for r in pocket]
         for domain in dict.fromkeys(r["domain"] for r in pocket):
             on = [r for r in pocket if r["domain"] == domain and r["pockets"]]
@@ -113,29 +156,46 @@ def main(argv: list[str] | None = None) -> int:
     for engine, budget, order in (("mujoco", args.budget, (True, False)), ("mjx", args.mjx_budget, (False, True))):
         for broadphase in order:
             row = measure(engine, broadphase, budget, args.seed)
-            print(f"{engine} broad phase {'on' if broadphase else 'off'}: return {row['best_return']:.4f}, "
-                  f"{row['search_s']:.1f} s search, {row['engine_checks']:,} engine checks", flush=True)
+            print(
+                f"{engine} broad phase {'on' if broadphase else 'off'}: return {row['best_return']:.4f}, "
+                f"{row['search_s']:.1f} s search, {row['engine_checks']:,} engine checks",
+                flush=True,
+            )
             rows.append(row)
     for remember in (64, 0):
         row = measure("mujoco", True, args.fetching_budget, 0, domain="fetching", remember=remember)
-        print(f"fetching, {remember} layouts remembered: return {row['best_return']:.4f}, {row['search_s']:.1f} s search, "
-              f"{row['checks']:,} checks", flush=True)
+        print(
+            f"fetching, {remember} layouts remembered: return {row['best_return']:.4f}, {row['search_s']:.1f} s search, "
+            f"{row['checks']:,} checks",
+            flush=True,
+        )
         rows.append(row)
     for domain, budget in (("packing", args.pocket_budget), ("fetching", args.fetching_budget)):
-        for pockets in ((True, False) if domain == "packing" else (False, True)):
+        for pockets in (True, False) if domain == "packing" else (False, True):
             row = dict(measure("mujoco", True, budget, 0, domain=domain, pockets=pockets), part="pockets")
-            print(f"{domain}, pocket test {'on' if pockets else 'off'}: return {row['best_return']:.4f}, "
-                  f"{row['search_s']:.1f} s search, {row['checks']:,} checks", flush=True)
+            print(
+                f"{domain}, pocket test {'on' if pockets else 'off'}: return {row['best_return']:.4f}, "
+                f"{row['search_s']:.1f} s search, {row['checks']:,} checks",
+                flush=True,
+            )
             rows.append(row)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".motion.json.tmp"
     tmp.write_text(json.dumps(rows, indent=1))
     tmp.replace(out / "motion.json")
-    command = (f"python -m experiments.bench_motion --budget {args.budget} --mjx-budget {args.mjx_budget} --seed {args.seed} "
-               f"--fetching-budget {args.fetching_budget} --pocket-budget {args.pocket_budget}")
-    order = lambda r: ("part" in r, r["domain"] != "packing", r["engine"] != "mujoco", not r["broadphase"], -r["remember"],
-                       not r["pockets"])
+    command = (
+        f"python -m experiments.bench_motion --budget {args.budget} --mjx-budget {args.mjx_budget} --seed {args.seed} "
+        f"--fetching-budget {args.fetching_budget} --pocket-budget {args.pocket_budget}"
+    )
+    order = lambda r: (
+        "part" in r,
+        r["domain"] != "packing",
+        r["engine"] != "mujoco",
+        not r["broadphase"],
+        -r["remember"],
+        not r["pockets"],
+    )
     write_section(Path(args.results), "motion", summarise(sorted(rows, key=order), command))
     print(f"wrote {args.results} and {out}/")
     return 0

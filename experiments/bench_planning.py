@@ -11,6 +11,7 @@ beside the budget's, the share of simulations that evaluated a new κ, the origi
 Griewank-10 returns beside ours at its checkpoints, and batched VOOT (K = 8, 32, three times the budget)
 read at the K = 1 run's seconds and at its simulations.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,17 +28,35 @@ from experiments.planning import cost, curve
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
 REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver, uncapped
-METHODS = {"voot": {}, "voot (reference)": REFERENCE, "voot capped": {**REFERENCE, "max_width": 64},
-           "doot": {"proposer": "doo"}}
-METHODS |= {f"pw-uct δ={d} c={c}": {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": d, "c": c,
-                                    "graft": False, "widen_last": False}  # voot.PRESETS["pw-uct"] at (δ, c)
-            for d in (0.3, 0.8) for c in (0.1, 1.0)}
+METHODS = {
+    "voot": {},
+    "voot (reference)": REFERENCE,
+    "voot capped": {**REFERENCE, "max_width": 64},
+    "doot": {"proposer": "doo"},
+}
+METHODS |= {
+    f"pw-uct δ={d} c={c}": {
+        "proposer": "uniform",
+        "widening": "seed",
+        "alpha": 1.0,
+        "delta": d,
+        "c": c,
+        "graft": False,
+        "widen_last": False,
+    }  # voot.PRESETS["pw-uct"] at (δ, c)
+    for d in (0.3, 0.8)
+    for c in (0.1, 1.0)
+}
 BATCHED = (8, 32)  # `voot` with K lanes, run for three times the budget and read at the K = 1 run's seconds too
 CHECKPOINTS = (500, 1000, 2000, 5000, 10000)
 # The original code with its own settings on Griewank-10 (best return at each checkpoint), from
 # benchmarks/original/planning.json.
-ORIGINAL = {k: tuple(v) for k, v in json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "original"
-                                                 / "planning.json").read_text())["griewank-10"].items()}
+ORIGINAL = {
+    k: tuple(v)
+    for k, v in json.loads(
+        (Path(__file__).resolve().parents[1] / "benchmarks" / "original" / "planning.json").read_text()
+    )["griewank-10"].items()
+}
 
 
 def one_run(name: str, dim: int, label: str, options: dict, seed: int, budget: int, batch: int = 1) -> dict:
@@ -46,16 +65,36 @@ def one_run(name: str, dim: int, label: str, options: dict, seed: int, budget: i
 
     res = voot.search(Synthetic(name, dim), budget, seed=seed, batch=batch, **options)
     at, hist = curve(res.history)
-    return {"objective": name, "dim": dim, "method": label, "options": options, "seed": seed, "budget": budget,
-            "batch": batch, "best_return": res.best_return, "status": res.status, "plan_length": len(res.best_plan),
-            "at_checkpoints": [float(res.history[c - 1]) for c in CHECKPOINTS if c <= len(res.history)],
-            "curve_at": at, "history": hist, "seconds": res.seconds[np.asarray(at) - 1].tolist(), **cost(res),
-            **results.provenance()}
+    return {
+        "objective": name,
+        "dim": dim,
+        "method": label,
+        "options": options,
+        "seed": seed,
+        "budget": budget,
+        "batch": batch,
+        "best_return": res.best_return,
+        "status": res.status,
+        "plan_length": len(res.best_plan),
+        "at_checkpoints": [float(res.history[c - 1]) for c in CHECKPOINTS if c <= len(res.history)],
+        "curve_at": at,
+        "history": hist,
+        "seconds": res.seconds[np.asarray(at) - 1].tolist(),
+        **cost(res),
+        **results.provenance(),
+    }
 
 
 def key(row: dict) -> tuple:
-    return (row["objective"], row["dim"], row["method"], json.dumps(row.get("options", {}), sort_keys=True),
-            row["seed"], row["budget"], row.get("batch", 1))
+    return (
+        row["objective"],
+        row["dim"],
+        row["method"],
+        json.dumps(row.get("options", {}), sort_keys=True),
+        row["seed"],
+        row["budget"],
+        row.get("batch", 1),
+    )
 
 
 def at_seconds(row: dict, seconds: float) -> float:
@@ -93,18 +132,39 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         "",
     ]
     out += bench.table(base, domains, methods, lambda runs: _cell([r["best_return"] for r in runs]) + f" ({len(runs)})")
-    out += ["", "Best return at 2000 simulations → at the budget, and the share of simulations that evaluated a new κ "
-            "(over the whole budget; lowest tenth):", ""]
-    out += bench.table(base, domains, methods, lambda runs: (
-        f"{results.fmt(np.mean([r['at_checkpoints'][min(2, len(r['at_checkpoints']) - 1)] for r in runs]))} → {results.fmt(np.mean([r['best_return'] for r in runs]))}; "
-        f"{np.mean([r['fresh_share'] for r in runs]):.0%} ({min(min(r['fresh_share_tenths']) for r in runs):.0%})"))
+    out += [
+        "",
+        "Best return at 2000 simulations → at the budget, and the share of simulations that evaluated a new κ "
+        "(over the whole budget; lowest tenth):",
+        "",
+    ]
+    out += bench.table(
+        base,
+        domains,
+        methods,
+        lambda runs: (
+            f"{results.fmt(np.mean([r['at_checkpoints'][min(2, len(r['at_checkpoints']) - 1)] for r in runs]))} → {results.fmt(np.mean([r['best_return'] for r in runs]))}; "
+            f"{np.mean([r['fresh_share'] for r in runs]):.0%} ({min(min(r['fresh_share_tenths']) for r in runs):.0%})"
+        ),
+    )
     out += ["", "Wall seconds per run after compile, and evaluations per second:", ""]
-    out += bench.table(base, domains, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.2f} s, "
-                       f"{np.mean([r['evaluations_per_s'] for r in runs]):.0f}/s")
+    out += bench.table(
+        base,
+        domains,
+        methods,
+        lambda runs: (
+            f"{np.mean([r['wall_s'] for r in runs]):.2f} s, {np.mean([r['evaluations_per_s'] for r in runs]):.0f}/s"
+        ),
+    )
     marks = [c for c in CHECKPOINTS if c <= budget]
-    out += ["", "Griewank-10 against the original code run with its own settings (`benchmarks/original/planning.json`; "
-            "best return at each number of simulations):", "",
-            "| method | " + " | ".join(str(c) for c in marks) + " |", "|---|" + "---|" * len(marks)]
+    out += [
+        "",
+        "Griewank-10 against the original code run with its own settings (`benchmarks/original/planning.json`; "
+        "best return at each number of simulations):",
+        "",
+        "| method | " + " | ".join(str(c) for c in marks) + " |",
+        "|---|" + "---|" * len(marks),
+    ]
     for label, values in ORIGINAL.items():
         out.append(f"| original {label} | " + " | ".join(str(v) for v in values[: len(marks)]) + " |")
     for m in methods:
@@ -114,38 +174,80 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
             out.append(f"| {m} | " + " | ".join(cols) + " |")
     batched = [r for r in rows if r["batch"] > 1]
     if batched:
-        out += ["", f"`voot` with K lanes a iteration, run for {3 * budget} simulations and read at the K = 1 run's search "
-                "seconds (equal wall time) and at its simulations (equal simulations); evaluations per second beside "
-                "K = 1's:", "", "| domain | K | seeds | K = 1 | equal wall time | equal simulations | evaluations/s (K = 1) |",
-                "|---|---|---|---|---|---|---|"]
+        out += [
+            "",
+            f"`voot` with K lanes a iteration, run for {3 * budget} simulations and read at the K = 1 run's search "
+            "seconds (equal wall time) and at its simulations (equal simulations); evaluations per second beside "
+            "K = 1's:",
+            "",
+            "| domain | K | seeds | K = 1 | equal wall time | equal simulations | evaluations/s (K = 1) |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for name, dim in domains:
             ones = {r["seed"]: r for r in by.get((name, dim, "voot"), [])}
             for k in BATCHED:
-                mine = [r for r in batched if (r["objective"], r["dim"], r["batch"]) == (name, dim, k) and r["seed"] in ones]
+                mine = [
+                    r for r in batched if (r["objective"], r["dim"], r["batch"]) == (name, dim, k) and r["seed"] in ones
+                ]
                 if not mine:
                     continue
                 wall = [at_seconds(r, ones[r["seed"]]["wall_s"]) for r in mine]
                 sims = [r["at_checkpoints"][len(marks) - 1] for r in mine]
-                out.append(f"| {name}-{dim} | {k} | {len(mine)} | {_cell([ones[r['seed']]['best_return'] for r in mine])} "
-                           f"| {_cell(wall)} | {_cell(sims)} | {np.mean([r['evaluations_per_s'] for r in mine]):.0f} "
-                           f"({np.mean([ones[r['seed']]['evaluations_per_s'] for r in mine]):.0f}) |")
+                out.append(
+                    f"| {name}-{dim} | {k} | {len(mine)} | {_cell([ones[r['seed']]['best_return'] for r in mine])} "
+                    f"| {_cell(wall)} | {_cell(sims)} | {np.mean([r['evaluations_per_s'] for r in mine]):.0f} "
+                    f"({np.mean([ones[r['seed']]['evaluations_per_s'] for r in mine]):.0f}) |"
+                )
     return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = bench.arguments(__doc__, "benchmarks/planning", DOMAINS, argv, lambda p: p.add_argument(
-        "--methods", nargs="*", default=[*METHODS, *(f"voot K={k}" for k in BATCHED)]))
+    args = bench.arguments(
+        __doc__,
+        "benchmarks/planning",
+        DOMAINS,
+        argv,
+        lambda p: p.add_argument("--methods", nargs="*", default=[*METHODS, *(f"voot K={k}" for k in BATCHED)]),
+    )
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     jobs = []
     for name, dim in args.wanted:
         for seed in range(args.seeds):
-            jobs += [(name, dim, label, options, seed, args.budget) for label, options in METHODS.items() if label in args.methods]
-            jobs += [(name, dim, "voot", {}, seed, 3 * args.budget, k) for k in BATCHED if f"voot K={k}" in args.methods]
-    jobs = [j for j in jobs if key({"objective": j[0], "dim": j[1], "method": j[2], "options": j[3], "seed": j[4],
-                                    "budget": j[5], "batch": j[6] if len(j) > 6 else 1}) not in done]
-    bench.run_all(one_run, jobs, args.jobs, writer, lambda r: f"{r['objective']}-{r['dim']} {r['method']} K={r['batch']} "
-                  f"seed {r['seed']}: {r['best_return']:.1f} in {r['wall_s']:.1f} s")
+            jobs += [
+                (name, dim, label, options, seed, args.budget)
+                for label, options in METHODS.items()
+                if label in args.methods
+            ]
+            jobs += [
+                (name, dim, "voot", {}, seed, 3 * args.budget, k) for k in BATCHED if f"voot K={k}" in args.methods
+            ]
+    jobs = [
+        j
+        for j in jobs
+        if key(
+            {
+                "objective": j[0],
+                "dim": j[1],
+                "method": j[2],
+                "options": j[3],
+                "seed": j[4],
+                "budget": j[5],
+                "batch": j[6] if len(j) > 6 else 1,
+            }
+        )
+        not in done
+    ]
+    bench.run_all(
+        one_run,
+        jobs,
+        args.jobs,
+        writer,
+        lambda r: (
+            f"{r['objective']}-{r['dim']} {r['method']} K={r['batch']} "
+            f"seed {r['seed']}: {r['best_return']:.1f} in {r['wall_s']:.1f} s"
+        ),
+    )
     rows = bench.sort_and_plot([r for r in writer.rows if r["batch"] == 1], DOMAINS, list(METHODS), out, "simulations")
     rows += [r for r in writer.rows if r["batch"] > 1]
     command = f"python -m experiments.bench_planning --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"

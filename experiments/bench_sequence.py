@@ -8,6 +8,7 @@ evaluations: a simulation that selects a dead end evaluates nothing) and are plo
 evaluations they spent. Each finished run is appended to `OUT/runs.jsonl` at once (`--resume` re-runs
 only what is missing). Writes one PNG per domain and the `sequence` section of benchmarks/RESULTS.md.
 """
+
 from __future__ import annotations
 
 import os
@@ -26,8 +27,18 @@ METHODS = {
     "sequence": ("sequence", {}),
     "best-first": ("sequence", {"use_radius": False}),
     "voot": ("voot", {}),
-    "pw-uct δ=0.5 c=0.1": ("voot", {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": 0.5, "c": 0.1,
-                                    "graft": False, "widen_last": False}),
+    "pw-uct δ=0.5 c=0.1": (
+        "voot",
+        {
+            "proposer": "uniform",
+            "widening": "seed",
+            "alpha": 1.0,
+            "delta": 0.5,
+            "c": 0.1,
+            "graft": False,
+            "widen_last": False,
+        },
+    ),
 }
 
 
@@ -43,9 +54,20 @@ def one_run(name: str, dim: int, label: str, seed: int, budget: int) -> dict:
     # best return once `m` evaluations were spent: the last simulation whose evaluations are ≤ m
     upto = np.searchsorted(spent, marks, side="right") - 1
     curve = np.where(upto >= 0, res.history[np.maximum(upto, 0)], -np.inf)
-    return {"objective": name, "dim": dim, "method": label, "seed": seed, "budget": budget,
-            "best_return": res.best_return, "num_evaluations": int(spent[-1]), "status": res.status,
-            "curve_at": marks.tolist(), "history": curve.tolist(), "wall_s": res.wall_s, "compile_s": res.compile_s}
+    return {
+        "objective": name,
+        "dim": dim,
+        "method": label,
+        "seed": seed,
+        "budget": budget,
+        "best_return": res.best_return,
+        "num_evaluations": int(spent[-1]),
+        "status": res.status,
+        "curve_at": marks.tolist(),
+        "history": curve.tolist(),
+        "wall_s": res.wall_s,
+        "compile_s": res.compile_s,
+    }
 
 
 def pruning_demo() -> dict:
@@ -65,19 +87,28 @@ def pruning_demo() -> dict:
 
     good, worse = Synthetic("griewank", 3, horizon=5), Worse("griewank", 3, horizon=5)
     res = sequence_search.search([worse, good], 2000, seed=0)
-    return {"pruned": res.pruned, "evaluations_per_skeleton": res.evaluations_per_skeleton,
-            "best_return": res.best_return, "skeleton": res.skeleton}
+    return {
+        "pruned": res.pruned,
+        "evaluations_per_skeleton": res.evaluations_per_skeleton,
+        "best_return": res.best_return,
+        "skeleton": res.skeleton,
+    }
 
 
 def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: str) -> str:
     methods = list(METHODS)
-    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           f"Synthetic domains of the planning benchmark (horizon 20, reference scoring); seeds per domain: "
-           + ", ".join(f"{n}-{d} {len({r['seed'] for r in rows if (r['objective'], r['dim']) == (n, d)})}" for n, d in DOMAINS)
-           + ". "
-           f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
-           f"distance, ĥ = (bonus + maximum) per depth left. VOOT / PW-UCT: {budget} simulations, evaluations "
-           "spent in brackets. Mean ± 95% CI of the best return.", ""]
+    out = [
+        f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        f"Synthetic domains of the planning benchmark (horizon 20, reference scoring); seeds per domain: "
+        + ", ".join(
+            f"{n}-{d} {len({r['seed'] for r in rows if (r['objective'], r['dim']) == (n, d)})}" for n, d in DOMAINS
+        )
+        + ". "
+        f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
+        f"distance, ĥ = (bonus + maximum) per depth left. VOOT / PW-UCT: {budget} simulations, evaluations "
+        "spent in brackets. Mean ± 95% CI of the best return.",
+        "",
+    ]
 
     def best(runs):
         mean, half = results.mean_ci([r["best_return"] for r in runs])
@@ -87,13 +118,19 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
     out += ["", "Wall seconds per run after compile:", ""]
     out += bench.table(rows, DOMAINS, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.1f}")
     (pruned,) = demo["pruned"] or [None]
-    out += ["", "Skeleton switching: two skeletons of Griewank-3, horizon 5, the second with every reward 150 "
-            "lower (and its ĥ lowered to match), 2000 evaluations in one queue: "
-            + (f"skeleton {pruned['skeleton']} pruned after {pruned['evaluations']} evaluations (best bound "
-               f"{pruned['best_bound']:.1f} < best complete return {pruned['incumbent']:.1f}); "
-               if pruned else "nothing pruned; ")
-            + f"evaluations per skeleton {demo['evaluations_per_skeleton']}, best return {demo['best_return']:.1f} "
-              f"from skeleton {demo['skeleton']}."]
+    out += [
+        "",
+        "Skeleton switching: two skeletons of Griewank-3, horizon 5, the second with every reward 150 "
+        "lower (and its ĥ lowered to match), 2000 evaluations in one queue: "
+        + (
+            f"skeleton {pruned['skeleton']} pruned after {pruned['evaluations']} evaluations (best bound "
+            f"{pruned['best_bound']:.1f} < best complete return {pruned['incumbent']:.1f}); "
+            if pruned
+            else "nothing pruned; "
+        )
+        + f"evaluations per skeleton {demo['evaluations_per_skeleton']}, best return {demo['best_return']:.1f} "
+        f"from skeleton {demo['skeleton']}.",
+    ]
     return "\n".join(out)
 
 
@@ -102,14 +139,19 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     key = lambda r: (r["objective"], r["dim"], r["method"], r["seed"])  # noqa: E731
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
-    jobs = [(n, d, m, s) for n, d in args.wanted for m in METHODS for s in range(args.seeds) if (n, d, m, s) not in done]
+    jobs = [
+        (n, d, m, s) for n, d in args.wanted for m in METHODS for s in range(args.seeds) if (n, d, m, s) not in done
+    ]
     with bench.pool(args.jobs) as workers:
         demo_future = workers.submit(pruning_demo)
         for future in as_completed([workers.submit(one_run, *job, args.budget) for job in jobs]):
             row = future.result()
             writer.append(row)
-            print(f"{row['objective']}-{row['dim']} {row['method']} seed {row['seed']}: {row['best_return']:.1f} "
-                  f"({row['num_evaluations']} evaluations) in {row['wall_s']:.1f} s", flush=True)
+            print(
+                f"{row['objective']}-{row['dim']} {row['method']} seed {row['seed']}: {row['best_return']:.1f} "
+                f"({row['num_evaluations']} evaluations) in {row['wall_s']:.1f} s",
+                flush=True,
+            )
         demo = demo_future.result()
     rows = bench.sort_and_plot(writer.rows, DOMAINS, list(METHODS), out, "evaluations")
     command = f"python -m experiments.bench_sequence --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"

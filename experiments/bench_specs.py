@@ -9,6 +9,7 @@ every config × method × seed in its own worker process, appending each finishe
 and the `specs` section of `benchmarks/RESULTS.md`: success over seeds, operations in the plan, return,
 wall and compile seconds per run, and the subproblem that failed most often.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,13 +40,16 @@ def one_run(name: str, label: str, seed: int) -> dict:
 
 
 def summarise(rows: list[dict], command: str) -> str:
-    out = [f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-           "Each subproblem is searched by VOOT's driver (batch 8) with VOO proposals (`voot`) or uniform ones "
-           "(`uniform`); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
-           "Up to 2 fresh searches of a subproblem that ends without its goal. Operations and return over the "
-           "solved runs (mean ± 95% CI); search seconds exclude compiles, total seconds are end to end.", "",
-           "| config | method | sims / search | solved | operations | return | search s / run | compile s / run | total s / run | most frequent failure |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        "Each subproblem is searched by VOOT's driver (batch 8) with VOO proposals (`voot`) or uniform ones "
+        "(`uniform`); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
+        "Up to 2 fresh searches of a subproblem that ends without its goal. Operations and return over the "
+        "solved runs (mean ± 95% CI); search seconds exclude compiles, total seconds are end to end.",
+        "",
+        "| config | method | sims / search | solved | operations | return | search s / run | compile s / run | total s / run | most frequent failure |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name in CONFIGS:
         for method in dict.fromkeys(r["method"] for r in rows if r["config_name"] == name):
             mine = [r for r in rows if r["config_name"] == name and r["method"] == method]
@@ -57,9 +61,11 @@ def summarise(rows: list[dict], command: str) -> str:
                 mean, half = results.mean_ci([r["best_return"] for r in solved])
                 ret = f"{results.fmt(mean)} ± {results.fmt(half)}"
             worst = f"{fails.most_common(1)[0][0]} ({fails.most_common(1)[0][1]})" if fails else "–"
-            out.append(f"| {name} | {method} | {mine[0]['budget']} | {len(solved)}/{len(mine)} | {ops} | {ret} "
-                       f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
-                       f"| {np.mean([r['total_s'] for r in mine]):.1f} | {worst} |")
+            out.append(
+                f"| {name} | {method} | {mine[0]['budget']} | {len(solved)}/{len(mine)} | {ops} | {ret} "
+                f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
+                f"| {np.mean([r['total_s'] for r in mine]):.1f} | {worst} |"
+            )
     return "\n".join(out)
 
 
@@ -72,16 +78,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
     out = Path(args.out)
-    writer, done = bench.resumable(out / "runs.jsonl", lambda r: (r["config_name"], r["method"], r["seed"]), args.resume)
+    writer, done = bench.resumable(
+        out / "runs.jsonl", lambda r: (r["config_name"], r["method"], r["seed"]), args.resume
+    )
     jobs = [(c, m, s) for c in CONFIGS for m in ("voot", "uniform") for s in range(args.seeds) if (c, m, s) not in done]
-    bench.run_all(one_run, jobs, args.jobs, writer, lambda row: f"{row['config_name']} {row['method']} seed {row['seed']}: "
-                  f"{row['status']} {row['num_operations']} ops in {row['wall_s']:.1f} s")
+    bench.run_all(
+        one_run,
+        jobs,
+        args.jobs,
+        writer,
+        lambda row: (
+            f"{row['config_name']} {row['method']} seed {row['seed']}: "
+            f"{row['status']} {row['num_operations']} ops in {row['wall_s']:.1f} s"
+        ),
+    )
     rows = sorted(writer.rows, key=lambda r: (CONFIGS.index(r["config_name"]), r["method"], r["seed"]))
     for name in CONFIGS:
         mine = [r for r in rows if r["config_name"] == name]
         if mine:
-            plots.best_so_far(mine, out / f"{name}.png", title=name, xlabel="simulations over all subproblems",
-                              ylabel="task objects packed")
+            plots.best_so_far(
+                mine,
+                out / f"{name}.png",
+                title=name,
+                xlabel="simulations over all subproblems",
+                ylabel="task objects packed",
+            )
     command = f"python -m experiments.bench_specs --seeds {args.seeds} --jobs {args.jobs}"
     write_section(Path(args.results), "specs", summarise(rows, command))
     print(f"wrote {args.results} and {out}/")

@@ -14,6 +14,7 @@ buckets against exact sizes for a run of varied batch sizes, and the persistent 
 verdict and motion) through `GTAMP.step_batch`. Writes `OUT/world.json` and the `world` section of
 `benchmarks/RESULTS.md`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,9 +55,13 @@ def workloads(problem: gtamp.GTAMP, n: int, seed: int = 0) -> dict[str, Configs]
     first = problem.task_objects[0]
     trial = rng.uniform(lo, hi, (256, 6))
     one = operators.World(*(a[:256] for a in s0))
-    out = problem.step_batch(one, np.zeros(256, int) + _depth_of_pick(problem, first), np.pad(trial, ((0, 0), (0, problem.kappa_dim - 6))).astype(np.float32))
+    out = problem.step_batch(
+        one,
+        np.zeros(256, int) + _depth_of_pick(problem, first),
+        np.pad(trial, ((0, 0), (0, problem.kappa_dim - 6))).astype(np.float32),
+    )
     k = int(np.flatnonzero(out.feasible)[0])
-    held = operators.World(*(np.repeat(a[k:k + 1], n, 0) for a in out.state))
+    held = operators.World(*(np.repeat(a[k : k + 1], n, 0) for a in out.state))
     region = problem.key[int(first)]
     plo, phi = operators.place_box(sp, region)
     places = operators.place(sp, held, np.full(n, first), region, np.ones(n, bool), rng.uniform(plo, phi, (n, 3)))
@@ -64,8 +69,13 @@ def workloads(problem: gtamp.GTAMP, n: int, seed: int = 0) -> dict[str, Configs]
     edges = rng.integers(0, rm.num_edges, max(1, n // rm.points))
     poses = rm.edge_poses[edges].reshape(-1, 3)[:n]
     m = len(poses)
-    carrying = Configs(np.concatenate([poses, np.repeat(held.arm[:1], m, 0)], -1), np.repeat(held.objects[:1], m, 0),
-                       np.repeat(held.held[:1], m), np.repeat(held.carry[:1], m, 0), np.full(m, -1))
+    carrying = Configs(
+        np.concatenate([poses, np.repeat(held.arm[:1], m, 0)], -1),
+        np.repeat(held.objects[:1], m, 0),
+        np.repeat(held.held[:1], m),
+        np.repeat(held.carry[:1], m, 0),
+        np.full(m, -1),
+    )
     return {"pick": picks.config, "place": places.config, "motion edge": carrying}
 
 
@@ -112,6 +122,7 @@ def raw_native(scene, c: Configs, threads: int, seconds: float) -> float:
 def all_pairs(scene):
     """The same scene with every geom colliding with every other (the unfiltered model)."""
     import copy
+
     wide = copy.copy(scene)
     s = mujoco.MjSpec.from_string(scene.xml)
     for g in s.geoms:
@@ -123,6 +134,7 @@ def all_pairs(scene):
 
 def contact_slots(scene) -> int:
     from mujoco import mjx
+
     return int(mjx.make_data(mjx.put_model(scene.model))._impl.contact.dist.shape[0])
 
 
@@ -141,7 +153,9 @@ def cache_effect(problem_path: str) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as cache:
         out = []
         for _ in range(2):
-            res = subprocess.run([sys.executable, "-c", _COLD, problem_path, cache], capture_output=True, text=True, check=True)
+            res = subprocess.run(
+                [sys.executable, "-c", _COLD, problem_path, cache], capture_output=True, text=True, check=True
+            )
             out.append(float(res.stdout.strip().splitlines()[-1]))
     return out[0], out[1]
 
@@ -168,22 +182,28 @@ def bucket_effect(problem_path: str, sizes: list[int]) -> tuple[float, float, in
     process without the persistent cache."""
     times = []
     for how in ("bucketed", "exact"):
-        res = subprocess.run([sys.executable, "-c", _BUCKETS, problem_path, how, json.dumps(sizes)], capture_output=True,
-                             text=True, check=True, env={**os.environ, "GTAMP_JAX_CACHE": ""})
+        res = subprocess.run(
+            [sys.executable, "-c", _BUCKETS, problem_path, how, json.dumps(sizes)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "GTAMP_JAX_CACHE": ""},
+        )
         times.append(float(res.stdout.strip().splitlines()[-1]))
     shapes = len({1 << (s - 1).bit_length() for s in sizes}), len(set(sizes))
     return times[0], times[1], shapes[0], shapes[1]
 
 
-def operator_rate(problem: gtamp.GTAMP, depth: int, state: operators.World, n: int, seconds: float, rng,
-                  warm: int = 5) -> tuple[float, float]:
+def operator_rate(
+    problem: gtamp.GTAMP, depth: int, state: operators.World, n: int, seconds: float, rng, warm: int = 5
+) -> tuple[float, float]:
     """(first-call seconds, operator evaluations per second) of `step_batch` at `depth` on batches of `n`."""
     box = problem.space(depth)
     states = operators.World(*(np.repeat(a[:1], n, 0) for a in state))
 
     def call():
         k = np.zeros((n, problem.kappa_dim), np.float32)
-        k[:, :box.dim] = rng.uniform(box.lo, box.hi, (n, box.dim))
+        k[:, : box.dim] = rng.uniform(box.lo, box.hi, (n, box.dim))
         problem.step_batch(states, np.full(n, depth), k)
 
     t0 = time.perf_counter()
@@ -207,13 +227,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     sp = spec.load(args.problem)
     rng = np.random.default_rng(0)
-    report: dict = {"problem": args.problem, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-                    "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__}}
+    report: dict = {
+        "problem": args.problem,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__},
+    }
     native = gtamp.GTAMP(sp, engine="mujoco")
     t0 = time.perf_counter()
     mjx = gtamp.GTAMP(sp, engine="mjx", scene=native.scene, min_batch=1)
-    report["roadmap"] = {"nodes": native.roadmap.num_nodes, "edges": native.roadmap.num_edges,
-                         "static checks": native.roadmap.static_checks, "mjx build s": time.perf_counter() - t0}
+    report["roadmap"] = {
+        "nodes": native.roadmap.num_nodes,
+        "edges": native.roadmap.num_edges,
+        "static checks": native.roadmap.static_checks,
+        "mjx build s": time.perf_counter() - t0,
+    }
     scene = native.scene
     report["geoms"] = int(scene.model.ngeom)
     work = workloads(native, 4096)
@@ -224,14 +251,21 @@ def main(argv: list[str] | None = None) -> int:
             for b in BATCHES:
                 first, r = rate(ch, c, b, args.seconds)
                 per_edge = native.roadmap.points if kind == "motion edge" else 1
-                report["checks"].append({"kind": kind, "engine": name, "batch": b, "first_s": first, "rate": r, "per": per_edge})
+                report["checks"].append(
+                    {"kind": kind, "engine": name, "batch": b, "first_s": first, "rate": r, "per": per_edge}
+                )
                 print(f"{kind:12s} {name:7s} B={b:5d} first {first:7.2f} s  {r:10.0f} checks/s", flush=True)
     report["raw"] = {t: raw_native(scene, work["pick"], t, args.seconds) for t in (1, 2)}
     print("raw", report["raw"], flush=True)
     wide = all_pairs(scene)
     wide_check = checks.MJXChecker(wide, min_batch=1, broadphase=0)
     first, r = rate(wide_check, work["pick"], 1024, args.seconds)
-    report["mjx all pairs"] = {"first_s": first, "rate": r, "slots": contact_slots(wide), "filtered slots": contact_slots(scene)}
+    report["mjx all pairs"] = {
+        "first_s": first,
+        "rate": r,
+        "slots": contact_slots(wide),
+        "filtered slots": contact_slots(scene),
+    }
     report["native all pairs"] = rate(checks.NativeChecker(wide), work["pick"], 1024, args.seconds)[1]
     print("all pairs", report["mjx all pairs"], report["native all pairs"], flush=True)
     report["broadphase"] = {}
@@ -241,7 +275,9 @@ def main(argv: list[str] | None = None) -> int:
         report["broadphase"][k] = {"rate": r, "fallbacks": ch.num_fallbacks}
     print("broadphase", report["broadphase"], flush=True)
     sizes = [int(s) for s in rng.integers(20, 1000, 8)]  # what a search meets: varied batch sizes
-    report["buckets"] = dict(zip(("bucketed_s", "exact_s", "bucketed_shapes", "exact_shapes"), bucket_effect(args.problem, sizes)))
+    report["buckets"] = dict(
+        zip(("bucketed_s", "exact_s", "bucketed_shapes", "exact_shapes"), bucket_effect(args.problem, sizes))
+    )
     print("buckets", report["buckets"], flush=True)
     report["cache"] = dict(zip(("cold_s", "warm_s"), cache_effect(args.problem)))
     print("cache", report["cache"], flush=True)
@@ -265,40 +301,56 @@ def main(argv: list[str] | None = None) -> int:
 
 def summarise(r: dict, command: str) -> str:
     raw2 = r["raw"][2]
-    lines = [f"Command: `{command}`. Machine: {r['machine']}, jax {r['versions']['jax']}, mujoco {r['versions']['mujoco']}. "
-             f"Scene: `{r['problem']}`, {r['geoms']} geoms; roadmap {r['roadmap']['nodes']} nodes, {r['roadmap']['edges']} edges "
-             f"({r['roadmap']['static checks']} static checks to build). Steady-state checks per second after a first call, "
-             "whose seconds (compile, for MJX, with JAX's persistent cache warm from earlier runs; cold and warm are "
-             "compared below) are in brackets. A motion edge is "
-             f"{r['checks'][-1]['per']} poses; its rate counts poses.", "",
-             "| configurations | engine | batch 1 | batch 64 | batch 1024 | × raw 2-thread limit (B=1024) |", "|---|---|---|---|---|---|"]
+    lines = [
+        f"Command: `{command}`. Machine: {r['machine']}, jax {r['versions']['jax']}, mujoco {r['versions']['mujoco']}. "
+        f"Scene: `{r['problem']}`, {r['geoms']} geoms; roadmap {r['roadmap']['nodes']} nodes, {r['roadmap']['edges']} edges "
+        f"({r['roadmap']['static checks']} static checks to build). Steady-state checks per second after a first call, "
+        "whose seconds (compile, for MJX, with JAX's persistent cache warm from earlier runs; cold and warm are "
+        "compared below) are in brackets. A motion edge is "
+        f"{r['checks'][-1]['per']} poses; its rate counts poses.",
+        "",
+        "| configurations | engine | batch 1 | batch 64 | batch 1024 | × raw 2-thread limit (B=1024) |",
+        "|---|---|---|---|---|---|",
+    ]
     by = {(c["kind"], c["engine"], c["batch"]): c for c in r["checks"]}
     for kind in dict.fromkeys(c["kind"] for c in r["checks"]):
         for engine in ("mujoco", "mjx"):
             cells = [f"{by[(kind, engine, b)]['rate']:,.0f} ({by[(kind, engine, b)]['first_s']:.2f})" for b in BATCHES]
-            lines.append(f"| {kind} | {engine} | " + " | ".join(cells) + f" | {by[(kind, engine, 1024)]['rate'] / raw2:.2f} |")
+            lines.append(
+                f"| {kind} | {engine} | " + " | ".join(cells) + f" | {by[(kind, engine, 1024)]['rate'] / raw2:.2f} |"
+            )
     nat = {k: by[(k, "mujoco", 1024)]["rate"] for k in dict.fromkeys(c["kind"] for c in r["checks"])}
     mjx = {k: by[(k, "mjx", 1024)]["rate"] for k in nat}
     slow = ", ".join(f"{k} {nat[k] / mjx[k]:.0f}×" for k in nat)
     a, bk, ca, bp = r["mjx all pairs"], r["buckets"], r["cache"], r["broadphase"]
-    lines += ["", f"Raw native `mj_kinematics` + `mj_collision` (contacts on, Python loop): {r['raw'][1]:,.0f} checks/s on 1 thread, "
-              f"{raw2:,.0f} on 2. Native at batch 1024 is {nat['pick'] / raw2:.2f}× the 2-thread limit on picks. MJX is slower than "
-              f"native at batch 1024 by: {slow}.", "",
-              "What the MJX measures buy (pick configurations, batch 1024 unless said; each row changes one "
-              "thing from the default, which has all of them; the workspace's sides are planes throughout):", "",
-              "| measure | without | with |", "|---|---|---|",
-              f"| robot-only pairs (contype/conaffinity), no cull | all pairs: {a['rate']:,.0f} checks/s, {a['slots']} contact slots | "
-              f"{bp[0]['rate']:,.0f} checks/s, {a['filtered slots']} contact slots |",
-              f"| MJX's bounding-sphere cull, k nearest box pairs, exact by fallback | off: {bp[0]['rate']:,.0f} checks/s | "
-              f"k = 7 (default): {bp[7]['rate']:,.0f} checks/s ({bp[7]['fallbacks']} fallbacks); k = 4: {bp[4]['rate']:,.0f} "
-              f"({bp[4]['fallbacks']} fallbacks, each a call of the uncut kernel) |",
-              f"| power-of-two batch buckets (8 calls of sizes 20–1000) | exact sizes: {bk['exact_s']:.1f} s, {bk['exact_shapes']} compiles | "
-              f"{bk['bucketed_s']:.1f} s, {bk['bucketed_shapes']} compiles |",
-              f"| persistent compilation cache (first call, fresh process, batch 64) | cold: {ca['cold_s']:.1f} s | warm: {ca['warm_s']:.1f} s |",
-              "", f"Native with all pairs: {r['native all pairs']:,.0f} checks/s (its distance sensors are per robot-geom pair either way).", "",
-              "Whole operator evaluations (geometry, verdict, roadmap motion; default checker settings), batch 64 of "
-              "random pick κ at the start state, after 5 warm-up calls (the first call's seconds apart):", "",
-              "| engine | evaluations/s | first call s |", "|---|---|---|"]
+    lines += [
+        "",
+        f"Raw native `mj_kinematics` + `mj_collision` (contacts on, Python loop): {r['raw'][1]:,.0f} checks/s on 1 thread, "
+        f"{raw2:,.0f} on 2. Native at batch 1024 is {nat['pick'] / raw2:.2f}× the 2-thread limit on picks. MJX is slower than "
+        f"native at batch 1024 by: {slow}.",
+        "",
+        "What the MJX measures buy (pick configurations, batch 1024 unless said; each row changes one "
+        "thing from the default, which has all of them; the workspace's sides are planes throughout):",
+        "",
+        "| measure | without | with |",
+        "|---|---|---|",
+        f"| robot-only pairs (contype/conaffinity), no cull | all pairs: {a['rate']:,.0f} checks/s, {a['slots']} contact slots | "
+        f"{bp[0]['rate']:,.0f} checks/s, {a['filtered slots']} contact slots |",
+        f"| MJX's bounding-sphere cull, k nearest box pairs, exact by fallback | off: {bp[0]['rate']:,.0f} checks/s | "
+        f"k = 7 (default): {bp[7]['rate']:,.0f} checks/s ({bp[7]['fallbacks']} fallbacks); k = 4: {bp[4]['rate']:,.0f} "
+        f"({bp[4]['fallbacks']} fallbacks, each a call of the uncut kernel) |",
+        f"| power-of-two batch buckets (8 calls of sizes 20–1000) | exact sizes: {bk['exact_s']:.1f} s, {bk['exact_shapes']} compiles | "
+        f"{bk['bucketed_s']:.1f} s, {bk['bucketed_shapes']} compiles |",
+        f"| persistent compilation cache (first call, fresh process, batch 64) | cold: {ca['cold_s']:.1f} s | warm: {ca['warm_s']:.1f} s |",
+        "",
+        f"Native with all pairs: {r['native all pairs']:,.0f} checks/s (its distance sensors are per robot-geom pair either way).",
+        "",
+        "Whole operator evaluations (geometry, verdict, roadmap motion; default checker settings), batch 64 of "
+        "random pick κ at the start state, after 5 warm-up calls (the first call's seconds apart):",
+        "",
+        "| engine | evaluations/s | first call s |",
+        "|---|---|---|",
+    ]
     lines += [f"| {o['engine']} | {o['rate']:,.0f} | {o['first_s']:.2f} |" for o in r["operators"]]
     return "\n".join(lines)
 

@@ -1,4 +1,5 @@
 """Black-box experiments: methods × seeds on one objective, written as JSONL + PNG + a table."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -22,7 +23,9 @@ class ObjectiveConfig:
 
     def validate(self, prefix: str) -> None:
         if self.name not in objectives.names():
-            raise ConfigError(f"{prefix}.name: unknown objective {self.name!r}; allowed: {', '.join(objectives.names())}")
+            raise ConfigError(
+                f"{prefix}.name: unknown objective {self.name!r}; allowed: {', '.join(objectives.names())}"
+            )
         if self.dim < 1 or (self.name == "rosenbrock" and self.dim < 2):
             raise ConfigError(f"{prefix}.dim: must be >= {2 if self.name == 'rosenbrock' else 1}, got {self.dim}")
 
@@ -66,7 +69,7 @@ class BlackboxConfig:
             raise ConfigError("methods: give at least one [[methods]] table")
         labels = [m.name for m in self.methods]
         if len(set(labels)) != len(labels):
-            raise ConfigError(f"methods: labels must be distinct, got {labels}; set label = \"...\"")
+            raise ConfigError(f'methods: labels must be distinct, got {labels}; set label = "..."')
         if not self.name or "/" in self.name:
             raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
 
@@ -79,8 +82,9 @@ def run(cfg: BlackboxConfig, raw: dict, show_progress: bool = True) -> Path:
     if cfg.seeds_in_parallel:
         for m in tqdm(cfg.methods, desc=cfg.name, unit="method", disable=not show_progress, leave=False):
             started = time.time()
-            runs = maximize_seeds(obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method,
-                                  batch_size=cfg.batch_size, **m.options)
+            runs = maximize_seeds(
+                obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method, batch_size=cfg.batch_size, **m.options
+            )
             for seed, res in enumerate(runs):
                 writer.append(row(cfg, m, seed, raw, res, started))
     else:
@@ -105,10 +109,20 @@ def one_run(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict) -> dict:
 
 def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started: float) -> dict:
     return {
-        "config": raw, "seed": seed, "method": m.name, "objective": cfg.objective.name, "dim": cfg.objective.dim,
-        "budget": cfg.budget, "best_y": res.best_y, "best_x": res.best_x.tolist(),
-        "history": res.history.tolist(), "n_evals": res.n_evals, "num_nonfinite": res.num_nonfinite,
-        "wall_s": res.wall_s, "compile_s": res.compile_s, "started_at": started,
+        "config": raw,
+        "seed": seed,
+        "method": m.name,
+        "objective": cfg.objective.name,
+        "dim": cfg.objective.dim,
+        "budget": cfg.budget,
+        "best_y": res.best_y,
+        "best_x": res.best_x.tolist(),
+        "history": res.history.tolist(),
+        "n_evals": res.n_evals,
+        "num_nonfinite": res.num_nonfinite,
+        "wall_s": res.wall_s,
+        "compile_s": res.compile_s,
+        "started_at": started,
         "versions": results.versions(),
     }
 
@@ -121,5 +135,7 @@ def summary_table(rows: list[dict]) -> str:
         mean, half = results.mean_ci([r["best_y"] for r in mine])
         wall = np.mean([r["wall_s"] for r in mine])
         comp = np.sum([r["compile_s"] for r in mine])
-        lines.append(f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {wall:.3f} | {comp:.2f} |")
+        lines.append(
+            f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {wall:.3f} | {comp:.2f} |"
+        )
     return "\n".join(lines)

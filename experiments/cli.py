@@ -1,12 +1,13 @@
 """`gtamp`: run experiment configs and benchmarks from the shell.
 
-    gtamp run CONFIG.toml [key=value ...]   one experiment; prints a summary table
-    gtamp train CONFIG.toml [key=value ...] trees → dataset → learned sampler and Q checkpoints
-    gtamp sweep CONFIG.toml [--ray [ADDR]]  its [sweep] table: settings × methods × seeds, resumable
-    gtamp report RESULTS_DIR                tables and plots of any results folder
-    gtamp render RESULTS.jsonl [--row N]    a G-TAMP plan drawn top-down (and a MuJoCo frame)
-    gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
+gtamp run CONFIG.toml [key=value ...]   one experiment; prints a summary table
+gtamp train CONFIG.toml [key=value ...] trees → dataset → learned sampler and Q checkpoints
+gtamp sweep CONFIG.toml [--ray [ADDR]]  its [sweep] table: settings × methods × seeds, resumable
+gtamp report RESULTS_DIR                tables and plots of any results folder
+gtamp render RESULTS.jsonl [--row N]    a G-TAMP plan drawn top-down (and a MuJoCo frame)
+gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,7 +35,7 @@ def _train(args: argparse.Namespace) -> int:
 
     raw = apply_overrides(read(args.config), args.overrides)
     if raw.get("kind") != "train":
-        raise ConfigError(f"kind: a train config has kind = \"train\", got {raw.get('kind')!r}")
+        raise ConfigError(f'kind: a train config has kind = "train", got {raw.get("kind")!r}')
     learning.run(from_dict(learning.TrainRunConfig, raw), raw, show_progress=not args.quiet)
     return 0
 
@@ -72,15 +73,21 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(fn=_run)
     tr = sub.add_parser("train", help="collect search trees and train the learned sampler and Q model")
-    tr.add_argument("config", help="TOML config of kind \"train\", e.g. configs/learning/tracking.toml")
+    tr.add_argument("config", help='TOML config of kind "train", e.g. configs/learning/tracking.toml')
     tr.add_argument("overrides", nargs="*", help="dotted overrides, e.g. collect.budget=200")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     tr.set_defaults(fn=_train)
     sw = sub.add_parser("sweep", help="run (or finish) a config's [sweep]")
     sw.add_argument("config", help="TOML config with a [sweep] table, e.g. configs/sweeps/voo_omega.toml")
     sw.add_argument("overrides", nargs="*", help="dotted overrides applied before the sweep")
-    sw.add_argument("--ray", nargs="?", const="", default=False, metavar="ADDRESS",
-                    help="run as Ray tasks on the cluster at ADDRESS (a local Ray instance without one)")
+    sw.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=False,
+        metavar="ADDRESS",
+        help="run as Ray tasks on the cluster at ADDRESS (a local Ray instance without one)",
+    )
     sw.add_argument("--quiet", action="store_true", help="no line per finished run")
     sw.set_defaults(fn=_sweep)
     rep = sub.add_parser("report", help="aggregate a results folder into tables and plots")
@@ -97,7 +104,11 @@ def main(argv: list[str] | None = None) -> int:
     bench.add_argument("--out", default="benchmarks/blackbox")
     bench.set_defaults(fn=_bench)
     args, extra = parser.parse_known_args(argv)
-    if extra and args.command in ("run", "sweep", "train") and all("=" in item and not item.startswith("-") for item in extra):
+    if (
+        extra
+        and args.command in ("run", "sweep", "train")
+        and all("=" in item and not item.startswith("-") for item in extra)
+    ):
         args.overrides += extra
     elif extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")

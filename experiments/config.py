@@ -3,6 +3,7 @@
 An unknown key, a wrong type or a bad value raises `ConfigError` naming the dotted key and what is
 allowed; the command line prints that one line and exits non-zero.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -155,4 +156,3 @@ def read(path: str | Path) -> dict:
         return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"config: {path} is not valid TOML ({err})") from None
-

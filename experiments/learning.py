@@ -5,6 +5,7 @@ Writes `OUTPUT_DIR/NAME/data.npz` (the dataset with its config), one checkpoint 
 (`sampler.npz`, `q.npz`) and `train.json` (losses per epoch), and prints a table of the validation
 losses before and after training. Training and validation instances must not overlap.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,17 +55,21 @@ class TrainRunConfig:
         c = self.collect
         if not c.data:
             if self.problem.domain not in INSTANCED:
-                raise ConfigError(f"problem.domain: {self.problem.domain!r} has no instances to train and validate on; "
-                                  f"use one of {', '.join(INSTANCED)} or give collect.data")
+                raise ConfigError(
+                    f"problem.domain: {self.problem.domain!r} has no instances to train and validate on; "
+                    f"use one of {', '.join(INSTANCED)} or give collect.data"
+                )
             if c.budget < 1:
                 raise ConfigError(f"collect.budget: must be >= 1, got {c.budget}")
             if not c.train_instances or not c.val_instances:
                 raise ConfigError("collect: give train_instances and val_instances (seeds of problem instances)")
             if shared := sorted(set(c.train_instances) & set(c.val_instances)):
-                raise ConfigError(f"collect: instances {shared} are in both train_instances and val_instances; "
-                                  "training and validation instances must not overlap")
+                raise ConfigError(
+                    f"collect: instances {shared} are in both train_instances and val_instances; "
+                    "training and validation instances must not overlap"
+                )
         if self.model.kind != "sampler":
-            raise ConfigError("model.kind: say which models to train with models = [\"sampler\", \"q\"] instead")
+            raise ConfigError('model.kind: say which models to train with models = ["sampler", "q"] instead')
 
 
 def collect(cfg: TrainRunConfig, show_progress: bool = True):
@@ -84,8 +89,12 @@ def collect(cfg: TrainRunConfig, show_progress: bool = True):
         problem = dataclasses.replace(cfg.problem, instance=i).make()
         res = voot.search(problem, c.budget, seed=i, **c.options)
         parts.append(dataset.from_tree(problem, res.tree, res.states, instance=i))
-    meta = {"problem": dataclasses.asdict(cfg.problem), "collect": dataclasses.asdict(c),
-            "train_instances": list(c.train_instances), "val_instances": list(c.val_instances)}
+    meta = {
+        "problem": dataclasses.asdict(cfg.problem),
+        "collect": dataclasses.asdict(c),
+        "train_instances": list(c.train_instances),
+        "val_instances": list(c.val_instances),
+    }
     return dataset.concat(parts), meta
 
 
@@ -105,14 +114,18 @@ def run(cfg: TrainRunConfig, raw: dict, show_progress: bool = True) -> Path:
     report = {"config": raw, "versions": results.versions(), "models": {}}
     for kind in cfg.models:
         try:
-            ckpt = fit(dataclasses.replace(cfg.model, kind=kind), train, val, used, problem.horizon, progress=show_progress)
+            ckpt = fit(
+                dataclasses.replace(cfg.model, kind=kind), train, val, used, problem.horizon, progress=show_progress
+            )
         except ValueError as err:
             raise ConfigError(f"model ({kind}): {err}") from None
         ckpt.meta["data"] = meta
         save_checkpoint(out / f"{kind}.npz", ckpt)
         m = ckpt.meta
         report["models"][kind] = m
-        lines.append(f"| {kind} | {m['rows'][0]} / {m['rows'][1]} | {m['initial_val']:.4g} | {m['best_val']:.4g} | {m['best_epoch']} |")
+        lines.append(
+            f"| {kind} | {m['rows'][0]} / {m['rows'][1]} | {m['initial_val']:.4g} | {m['best_val']:.4g} | {m['best_epoch']} |"
+        )
     (out / "train.json").write_text(json.dumps(report, default=str))
     print("\n".join(lines))
     for kind in cfg.models:

@@ -1,4 +1,5 @@
 """Planning experiments: tree-search methods × seeds on one problem, written as JSONL + PNG + a table."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -58,8 +59,9 @@ class ProblemConfig:
         if self.forbidden and self.domain != "fetching":
             raise ConfigError(f"{prefix}.forbidden: only the fetching domain has forbidden regions")
         if self.instance and self.domain not in ("tracking", "packing", "fetching"):
-            raise ConfigError(f"{prefix}.instance: the {self.domain} domain has no instances; only tracking, packing "
-                              "and fetching do")
+            raise ConfigError(
+                f"{prefix}.instance: the {self.domain} domain has no instances; only tracking, packing and fetching do"
+            )
         if self.domain in ("gtamp", "packing", "fetching", "spec"):
             if self.engine not in ("mujoco", "mjx"):
                 raise ConfigError(f"{prefix}.engine: must be 'mujoco' or 'mjx', got {self.engine!r}")
@@ -68,7 +70,9 @@ class ProblemConfig:
         if self.domain == "packing":
             for key in ("num_big", "num_small", "per_node"):
                 if getattr(self, key) < (1 if key == "per_node" else 0):
-                    raise ConfigError(f"{prefix}.{key}: must be >= {1 if key == 'per_node' else 0}, got {getattr(self, key)}")
+                    raise ConfigError(
+                        f"{prefix}.{key}: must be >= {1 if key == 'per_node' else 0}, got {getattr(self, key)}"
+                    )
             if self.num_big + self.num_small < 1:
                 raise ConfigError(f"{prefix}: num_big + num_small must be >= 1")
             return
@@ -76,7 +80,9 @@ class ProblemConfig:
             from envs import spec
 
             if not self.spec:
-                raise ConfigError(f"{prefix}.spec: give the problem file, e.g. spec = \"configs/problems/two_rooms.toml\"")
+                raise ConfigError(
+                    f'{prefix}.spec: give the problem file, e.g. spec = "configs/problems/two_rooms.toml"'
+                )
             try:
                 loaded = spec.load(self.spec)
             except (ValueError, FileNotFoundError) as err:
@@ -84,12 +90,17 @@ class ProblemConfig:
             if self.domain == "fetching" and self.target not in [o.name for o in loaded.objects]:
                 raise ConfigError(f"{prefix}.target: no object {self.target!r} in {self.spec}")
             if self.domain == "fetching" and (unknown := [r for r in self.forbidden if r not in loaded.regions]):
-                raise ConfigError(f"{prefix}.forbidden: no region {unknown[0]!r} in {self.spec}; regions are "
-                                  f"{sorted(loaded.regions)}")
-            if self.domain == "spec" and (isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0):
+                raise ConfigError(
+                    f"{prefix}.forbidden: no region {unknown[0]!r} in {self.spec}; regions are {sorted(loaded.regions)}"
+                )
+            if self.domain == "spec" and (
+                isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0
+            ):
                 raise ConfigError(f"{prefix}.retries: must be an integer >= 0, got {self.retries!r}")
             if self.domain == "spec" and self.park and self.park not in loaded.regions:
-                raise ConfigError(f"{prefix}.park: no region {self.park!r} in {self.spec}; regions are {sorted(loaded.regions)}")
+                raise ConfigError(
+                    f"{prefix}.park: no region {self.park!r} in {self.spec}; regions are {sorted(loaded.regions)}"
+                )
             return
         try:
             self.make()
@@ -97,7 +108,9 @@ class ProblemConfig:
             raise ConfigError(f"{prefix}: {err}") from None
 
     def make(self):
-        world = dict(engine=self.engine, discount=self.discount, settle=self.settle, estimate_motion=self.estimate_motion)
+        world = dict(
+            engine=self.engine, discount=self.discount, settle=self.settle, estimate_motion=self.estimate_motion
+        )
         if self.domain == "gtamp":
             from envs import gtamp, spec
 
@@ -106,8 +119,9 @@ class ProblemConfig:
             from envs import chain, spec
 
             world.pop("discount")
-            return chain.Solver(spec.load(self.spec), park=self.park or None, lookahead=self.lookahead,
-                                retries=self.retries, **world)
+            return chain.Solver(
+                spec.load(self.spec), park=self.park or None, lookahead=self.lookahead, retries=self.retries, **world
+            )
         if self.domain == "packing":
             from envs.packing import Packing
 
@@ -115,11 +129,15 @@ class ProblemConfig:
         if self.domain == "fetching":
             from envs.fetching import Fetching
 
-            return Fetching(self.spec, target=self.target, instance=self.instance, forbidden=tuple(self.forbidden), **world)
+            return Fetching(
+                self.spec, target=self.target, instance=self.instance, forbidden=tuple(self.forbidden), **world
+            )
         if self.domain == "tracking":
             from envs.tracking import Tracking
 
-            return Tracking(self.objective, self.dim, horizon=self.horizon, discount=self.discount, instance=self.instance)
+            return Tracking(
+                self.objective, self.dim, horizon=self.horizon, discount=self.discount, instance=self.instance
+            )
         return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
 
     @property
@@ -149,7 +167,9 @@ class SearchConfig:
 
     def validate(self, prefix: str) -> None:
         if self.preset and (self.planner != "voot" or self.preset not in voot.PRESETS):
-            raise ConfigError(f"{prefix}.preset: {self.preset!r} is not a VOOT preset; presets are {sorted(voot.PRESETS)}")
+            raise ConfigError(
+                f"{prefix}.preset: {self.preset!r} is not a VOOT preset; presets are {sorted(voot.PRESETS)}"
+            )
         try:
             self.config().validate()
         except (ValueError, TypeError) as err:
@@ -179,8 +199,10 @@ class PlanningConfig:
 
     def validate(self, prefix: str) -> None:
         if self.instance_per_seed and self.problem.domain not in ("tracking", "packing", "fetching"):
-            raise ConfigError(f"instance_per_seed: the {self.problem.domain} domain has no instances; only tracking, "
-                              "packing and fetching do")
+            raise ConfigError(
+                f"instance_per_seed: the {self.problem.domain} domain has no instances; only tracking, "
+                "packing and fetching do"
+            )
         for key in ("budget", "seeds"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
@@ -212,8 +234,13 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
         writer.append(one_run(cfg, m, seed, raw, problems[instance], out / "trees" if cfg.save_trees else None))
     rows = writer.rows
     spec = cfg.problem.domain == "spec"
-    plots.best_so_far(rows, out / "best_return.png", title=cfg.problem.title, xlabel="simulations" + (" over all subproblems" if spec else ""),
-                      ylabel="task objects packed" if spec else "best return so far")
+    plots.best_so_far(
+        rows,
+        out / "best_return.png",
+        title=cfg.problem.title,
+        xlabel="simulations" + (" over all subproblems" if spec else ""),
+        ylabel="task objects packed" if spec else "best return so far",
+    )
     counted = count_plots(rows, out, cfg.problem.title)
     print(spec_table(rows) if spec else summary_table(rows))
     print(f"results: {out / 'runs.jsonl'}")
@@ -228,12 +255,16 @@ def count_plots(rows: list[dict], out: Path, title: str, prefix: str = "") -> li
         mine = [{**r, "history": r[f"{name}_curve"]} for r in rows if f"{name}_curve" in r]
         if mine:
             path = out / f"{prefix}{name}.png"
-            plots.best_so_far(mine, path, title=title, xlabel="simulations", ylabel=name.replace("_", " ") + " (best plan)")
+            plots.best_so_far(
+                mine, path, title=title, xlabel="simulations", ylabel=name.replace("_", " ") + " (best plan)"
+            )
             written.append(path)
     return written
 
 
-def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=None, trees: Path | None = None) -> dict:
+def one_run(
+    cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=None, trees: Path | None = None
+) -> dict:
     """One method × seed of `cfg` (on `problem`, made from the config when not given): its results row."""
     instance = seed if cfg.instance_per_seed else cfg.problem.instance
     if problem is None:
@@ -246,13 +277,23 @@ def one_run(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=
         res.save(trees / f"{m.label}-seed{seed}.npz")
     at, hist = curve(res.history)
     return {
-        "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem) | {"instance": instance},
-        "budget": cfg.budget, "best_return": res.best_return, "status": res.status,
-        "plan_length": len(res.best_plan), "best_plan": [k.tolist() for k in res.best_plan],
-        "operators": problem.describe()[:len(res.best_plan)] if hasattr(problem, "describe") else [],
-        **_domain_counts(problem, res.best_plan), **count_curve(problem, res, at),
-        "curve_at": at, "history": hist, **cost(res),
-        "started_at": started, "versions": results.versions(),
+        "config": raw,
+        "seed": seed,
+        "method": m.label,
+        "problem": dataclasses.asdict(cfg.problem) | {"instance": instance},
+        "budget": cfg.budget,
+        "best_return": res.best_return,
+        "status": res.status,
+        "plan_length": len(res.best_plan),
+        "best_plan": [k.tolist() for k in res.best_plan],
+        "operators": problem.describe()[: len(res.best_plan)] if hasattr(problem, "describe") else [],
+        **_domain_counts(problem, res.best_plan),
+        **count_curve(problem, res, at),
+        "curve_at": at,
+        "history": hist,
+        **cost(res),
+        "started_at": started,
+        "versions": results.versions(),
     }
 
 
@@ -262,11 +303,19 @@ def cost(res: voot.SearchResult) -> dict:
     fresh = res.fresh if res.fresh is not None else np.ones(res.num_simulations, bool)
     tenths = [float(part.mean()) for part in np.array_split(fresh, 10) if len(part)]
     wall = max(res.wall_s, 1e-9)
-    return {"num_simulations": res.num_simulations, "num_evaluations": res.num_evaluations,
-            "num_infeasible": res.num_infeasible, "num_grafted": res.num_grafted, "num_empty": res.num_empty,
-            "fresh_share": float(fresh.mean()) if len(fresh) else 0.0, "fresh_share_tenths": tenths,
-            "simulations_per_s": res.num_simulations / wall, "evaluations_per_s": res.num_evaluations / wall,
-            "wall_s": res.wall_s, "compile_s": res.compile_s}
+    return {
+        "num_simulations": res.num_simulations,
+        "num_evaluations": res.num_evaluations,
+        "num_infeasible": res.num_infeasible,
+        "num_grafted": res.num_grafted,
+        "num_empty": res.num_empty,
+        "fresh_share": float(fresh.mean()) if len(fresh) else 0.0,
+        "fresh_share_tenths": tenths,
+        "simulations_per_s": res.num_simulations / wall,
+        "evaluations_per_s": res.num_evaluations / wall,
+        "wall_s": res.wall_s,
+        "compile_s": res.compile_s,
+    }
 
 
 def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver, started: float) -> dict:
@@ -275,17 +324,32 @@ def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver
     out = solver.solve(m.search, cfg.budget, seed)
     at, hist = curve(out.history) if len(out.history) else ([], [])
     return {
-        "config": raw, "seed": seed, "method": m.label, "problem": dataclasses.asdict(cfg.problem),
-        "budget": cfg.budget, "best_return": out.best_return, "status": out.status, "failure": out.failure,
-        "plan_length": out.num_operations, "num_operations": out.num_operations,
-        "best_plan": [k.tolist() for k in out.plan], "operators": out.operations,
+        "config": raw,
+        "seed": seed,
+        "method": m.label,
+        "problem": dataclasses.asdict(cfg.problem),
+        "budget": cfg.budget,
+        "best_return": out.best_return,
+        "status": out.status,
+        "failure": out.failure,
+        "plan_length": out.num_operations,
+        "num_operations": out.num_operations,
+        "best_plan": [k.tolist() for k in out.plan],
+        "operators": out.operations,
         "skeleton": [[op.kind, list(op.objects), op.region] for op in out.skeleton],
-        "subproblems": out.subproblems, "assumptions": out.assumptions,
+        "subproblems": out.subproblems,
+        "assumptions": out.assumptions,
         "objects_packed": int(out.history[-1]) if len(out.history) else 0,
-        "curve_at": at, "history": hist, "num_simulations": int(len(out.history)),
+        "curve_at": at,
+        "history": hist,
+        "num_simulations": int(len(out.history)),
         "num_evaluations": int(sum(r["evaluations"] for r in out.subproblems)),
-        "num_infeasible": 0, "wall_s": out.wall_s, "compile_s": out.compile_s, "total_s": out.total_s,
-        "started_at": started, "versions": results.versions(),
+        "num_infeasible": 0,
+        "wall_s": out.wall_s,
+        "compile_s": out.compile_s,
+        "total_s": out.total_s,
+        "started_at": started,
+        "versions": results.versions(),
     }
 
 
@@ -319,10 +383,12 @@ def count_curve(problem, res, at: list[int]) -> dict:
     tree = res.tree
     if len(real):
         before = jax.tree.map(lambda a: np.asarray(a)[tree.edge_node[real]], res.states)
-        step = evaluator(problem)(before, tree.node_depth[tree.edge_node[real]].astype(np.int32),
-                                  tree.edge_kappa[real].astype(np.float32))
-        after = jax.tree.map(lambda s, a: np.concatenate([s, np.asarray(a)]) if edges[0] < 0 else np.asarray(a),
-                             start, step.state)
+        step = evaluator(problem)(
+            before, tree.node_depth[tree.edge_node[real]].astype(np.int32), tree.edge_kappa[real].astype(np.float32)
+        )
+        after = jax.tree.map(
+            lambda s, a: np.concatenate([s, np.asarray(a)]) if edges[0] < 0 else np.asarray(a), start, step.state
+        )
     else:
         after = start
     return {f"{name}_curve": np.asarray(count(after))[inverse].astype(int).tolist() for name, count in counters.items()}
@@ -330,9 +396,11 @@ def count_curve(problem, res, at: list[int]) -> dict:
 
 def summary_table(rows: list[dict]) -> str:
     """Markdown table: mean ± 95% CI of the best return, plan length and speed, per method."""
-    lines = ["| method | runs | best return (mean ± 95% CI) | plan length | simulations/s | evaluations/s "
-             "| new κ per simulation | compile s (once) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| method | runs | best return (mean ± 95% CI) | plan length | simulations/s | evaluations/s "
+        "| new κ per simulation | compile s (once) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
         mean, half = results.mean_ci([r["best_return"] for r in mine])
@@ -342,21 +410,27 @@ def summary_table(rows: list[dict]) -> str:
         evals = np.sum([r["num_evaluations"] for r in mine]) / wall
         fresh = np.mean([r.get("fresh_share", 1.0) for r in mine])
         comp = np.sum([r["compile_s"] for r in mine])
-        lines.append(f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {length:.1f} "
-                     f"| {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp:.2f} |")
+        lines.append(
+            f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {length:.1f} "
+            f"| {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp:.2f} |"
+        )
     return "\n".join(lines)
 
 
 def spec_table(rows: list[dict]) -> str:
     """Markdown table of specs solved by subproblems: success, operations, return and time, per method."""
-    lines = ["| method | runs | solved | operations (solved runs) | return (mean ± 95% CI) | search s / run | compile s / run | total s / run |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| method | runs | solved | operations (solved runs) | return (mean ± 95% CI) | search s / run | compile s / run | total s / run |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
         solved = [r for r in mine if r["status"] == "solved"]
         mean, half = results.mean_ci([r["best_return"] for r in solved]) if solved else (float("nan"), float("nan"))
         ops = f"{np.mean([r['num_operations'] for r in solved]):.1f}" if solved else "–"
-        lines.append(f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {results.fmt(mean)} ± {results.fmt(half)} "
-                     f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
-                     f"| {np.mean([r['total_s'] for r in mine]):.1f} |")
+        lines.append(
+            f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {results.fmt(mean)} ± {results.fmt(half)} "
+            f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
+            f"| {np.mean([r['total_s'] for r in mine]):.1f} |"
+        )
     return "\n".join(lines)

@@ -1,4 +1,5 @@
 """Best-so-far curves with 95% confidence bands across seeds."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -47,8 +48,9 @@ def save(fig, path: Path) -> None:
     tmp.replace(path)
 
 
-def best_so_far(rows: list[dict], path: Path, title: str, xlabel: str = "evaluations",
-                ylabel: str = "best value so far") -> None:
+def best_so_far(
+    rows: list[dict], path: Path, title: str, xlabel: str = "evaluations", ylabel: str = "best value so far"
+) -> None:
     """One curve with its band per method."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
     draw(ax, rows)

@@ -5,6 +5,7 @@ drawn for k = 1, 2, … until one is closer to the best point `b` than to every 
 most `max_tries`, then the candidate closest to `b`). It is the yardstick for the JAX VOO: the
 benchmark times it side by side, and a test compares the two samplers' distributions.
 """
+
 from __future__ import annotations
 
 import time
@@ -13,8 +14,15 @@ from typing import Callable
 import numpy as np
 
 
-def propose(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, points: np.ndarray, values: np.ndarray,
-            omega: float, max_tries: int = 100) -> np.ndarray:
+def propose(
+    rng: np.random.Generator,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    points: np.ndarray,
+    values: np.ndarray,
+    omega: float,
+    max_tries: int = 100,
+) -> np.ndarray:
     """One proposal `[d]` given the evaluated `points [t, d]` and `values [t]`."""
     if len(points) == 0 or rng.random() < omega:
         return rng.uniform(lo, hi)

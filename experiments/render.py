@@ -6,6 +6,7 @@ paths, and — when the run saved its tree next to the results (`save_trees = tr
 infeasible place samples, faded. Where MuJoCo can open a GL context (EGL or OSMesa, `MUJOCO_GL`), a
 frame of the final state is written beside it; without one the command says so.
 """
+
 from __future__ import annotations
 
 import json
@@ -21,6 +22,7 @@ __all__ = ["main_render", "top_down"]
 
 def _rect(ax, center, yaw, size, **style) -> None:
     from envs.spec import corners
+
     q = corners(np.asarray(center, float), np.asarray(yaw, float), np.asarray(size, float) / 2)
     ax.fill(q[:, 0], q[:, 1], **style)
 
@@ -28,15 +30,26 @@ def _rect(ax, center, yaw, size, **style) -> None:
 def top_down(problem, steps, path: Path, infeasible: np.ndarray | None = None, title: str = "") -> None:
     """The plan's top-down view as a PNG."""
     sp = problem.spec
-    fig, ax = plots.plt.subplots(figsize=(8, 8 * (sp.workspace.hi[1] - sp.workspace.lo[1]) / (sp.workspace.hi[0] - sp.workspace.lo[0]) + 0.6), dpi=110)
+    fig, ax = plots.plt.subplots(
+        figsize=(8, 8 * (sp.workspace.hi[1] - sp.workspace.lo[1]) / (sp.workspace.hi[0] - sp.workspace.lo[0]) + 0.6),
+        dpi=110,
+    )
     (x0, y0), (x1, y1) = sp.workspace.lo, sp.workspace.hi
     ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="0.3")
     for name, r in sp.regions.items():
-        ax.add_patch(plots.matplotlib.patches.Rectangle(r.lo, r.hi[0] - r.lo[0], r.hi[1] - r.lo[1], fill=False, ls="--", color="tab:green"))
+        ax.add_patch(
+            plots.matplotlib.patches.Rectangle(
+                r.lo, r.hi[0] - r.lo[0], r.hi[1] - r.lo[1], fill=False, ls="--", color="tab:green"
+            )
+        )
         ax.text(r.lo[0] + 0.05, r.hi[1] - 0.15, name, color="tab:green", fontsize=8)
     for c in sp.connecting:
         r = c.region
-        ax.add_patch(plots.matplotlib.patches.Rectangle(r.lo, r.hi[0] - r.lo[0], r.hi[1] - r.lo[1], fill=False, hatch="//", color="tab:olive"))
+        ax.add_patch(
+            plots.matplotlib.patches.Rectangle(
+                r.lo, r.hi[0] - r.lo[0], r.hi[1] - r.lo[1], fill=False, hatch="//", color="tab:olive"
+            )
+        )
     for w in sp.walls:
         _rect(ax, w.center, w.yaw, w.size[:2], color="0.35")
     start = problem.init_state()
@@ -55,7 +68,9 @@ def top_down(problem, steps, path: Path, infeasible: np.ndarray | None = None, t
         for q in problem.volume[::3]:
             ax.fill(q[:, 0], q[:, 1], color="tab:purple", alpha=0.04, lw=0)
     if infeasible is not None and len(infeasible):
-        ax.scatter(infeasible[:, 0], infeasible[:, 1], marker="x", s=8, color="tab:red", alpha=0.2, label="infeasible samples")
+        ax.scatter(
+            infeasible[:, 0], infeasible[:, 1], marker="x", s=8, color="tab:red", alpha=0.2, label="infeasible samples"
+        )
     for k, p in enumerate(problem.trace or []):
         ax.plot(p[:, 0], p[:, 1], color=plots.plt.cm.viridis(k / max(1, len(problem.trace) - 1)), lw=1.2)
     r = np.asarray(start.robot)
@@ -75,6 +90,7 @@ def _frame(problem, end, path: Path) -> str:
     import mujoco
 
     from envs import checks
+
     try:
         renderer = mujoco.Renderer(problem.scene.model, 480, 640)
     except Exception as err:  # no GL context on this machine

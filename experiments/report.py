@@ -7,6 +7,7 @@ plot panel per problem of the best-so-far curves (mean and band across seeds; ea
 setting) against evaluations or simulations. Writes `report.md` and `report.png` into the folder and
 prints the markdown. Files that do not parse are named on stderr and left out.
 """
+
 from __future__ import annotations
 
 import json
@@ -76,12 +77,19 @@ def render(rows: list[dict]) -> tuple[str, list[tuple[str, list[dict]]]]:
         lines.append(f"| {problem} | {method} | {setting} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} |")
         if (problem, method) not in best or mean > best[(problem, method)][0]:
             best[(problem, method)] = (mean, half, setting, mine)
-    lines += ["", "Best setting per method (highest mean):", "", "| problem | method | best setting | final best |",
-              "|---|---|---|---|"]
+    lines += [
+        "",
+        "Best setting per method (highest mean):",
+        "",
+        "| problem | method | best setting | final best |",
+        "|---|---|---|---|",
+    ]
     panels: dict = {}
     for (problem, method), (mean, half, setting, mine) in best.items():
         lines.append(f"| {problem} | {method} | {setting} | {results.fmt(mean)} ± {results.fmt(half)} |")
-        panels.setdefault(problem, []).extend({**r, "label": f"{method} ({setting})" if setting != "—" else method} for r in mine)
+        panels.setdefault(problem, []).extend(
+            {**r, "label": f"{method} ({setting})" if setting != "—" else method} for r in mine
+        )
     return "\n".join(lines), list(panels.items())
 
 
@@ -94,14 +102,19 @@ def main_report(folder: str) -> int:
         raise ConfigError(f"report: no results rows under {folder!r} (runs.jsonl or runs/*.json)")
     text, panels = render(rows)
     cols = min(3, len(panels))
-    fig, axes = plots.plt.subplots(math.ceil(len(panels) / cols), cols, figsize=(5.2 * cols, 3.8 * math.ceil(len(panels) / cols)),
-                                   dpi=100, squeeze=False)
+    fig, axes = plots.plt.subplots(
+        math.ceil(len(panels) / cols),
+        cols,
+        figsize=(5.2 * cols, 3.8 * math.ceil(len(panels) / cols)),
+        dpi=100,
+        squeeze=False,
+    )
     for ax, (problem, mine) in zip(axes.ravel(), panels):
         plots.draw(ax, mine, label_of=lambda r: r["label"])
         ax.set_title(problem)
         ax.set_xlabel("simulations" if "curve_at" in mine[0] else "evaluations")
         ax.set_ylabel("best so far")
-    for ax in axes.ravel()[len(panels):]:
+    for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     plots.save(fig, root / "report.png")
     tmp = root / ".report.md.tmp"

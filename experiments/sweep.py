@@ -17,6 +17,7 @@ is there and holds that run; a file that does not parse or holds another run is 
 its run done again. Runs execute in local worker processes, each with its own JAX runtime, or as Ray
 tasks (`--ray [ADDRESS]`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -43,6 +44,7 @@ MODES = ("grid", "random")
 
 def _schemas() -> dict:
     from experiments import blackbox, planning
+
     return {"blackbox": blackbox.BlackboxConfig, "planning": planning.PlanningConfig}
 
 
@@ -80,8 +82,10 @@ def _check_table(sweep: Any) -> dict:
             if not values["low"] < values["high"] or (values.get("log") and values["low"] <= 0):
                 raise ConfigError(f"{where}: need 0 < low < high for log ranges and low < high always, got {values}")
         else:
-            raise ConfigError(f"{where}: expected a list of values" + (" or a {low, high} range" if mode == "random" else
-                                                                        " (ranges need mode = \"random\")"))
+            raise ConfigError(
+                f"{where}: expected a list of values"
+                + (" or a {low, high} range" if mode == "random" else ' (ranges need mode = "random")')
+            )
     if mode == "random":
         samples = sweep.get("samples")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -123,7 +127,7 @@ def _resolve(raw: dict, setting: dict[str, Any]) -> dict:
             part = parts[-1] if last else part
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise ConfigError(f"sweep.params.{name}: {'.'.join(parts[:i + 1])} is not an index of the list")
+                    raise ConfigError(f"sweep.params.{name}: {'.'.join(parts[: i + 1])} is not an index of the list")
                 if last:
                     node[int(part)] = value
                 else:
@@ -219,8 +223,13 @@ def load_finished(folder: Path, wanted: list[Job], report: Callable[[str], None]
         except (json.JSONDecodeError, UnicodeDecodeError) as err:
             report(f"sweep: {path} is corrupt ({err}); running it again")
             continue
-        if not isinstance(row, dict) or row.get("key") != job.key or row.get("seed") != job.seed or \
-                row.get("method") != job.method or row.get("config") != job.config:
+        if (
+            not isinstance(row, dict)
+            or row.get("key") != job.key
+            or row.get("seed") != job.seed
+            or row.get("method") != job.method
+            or row.get("config") != job.config
+        ):
             report(f"sweep: {path} holds another run than its name says; running it again")
             continue
         done.add(job.key)
@@ -239,10 +248,15 @@ def _ray(todo: list[Job], address: str | None) -> Iterator[dict]:
     try:
         import ray
     except ImportError:
-        raise ConfigError("--ray: Ray is not installed; install it with  python -m pip install -e \".[ray]\"") from None
+        raise ConfigError('--ray: Ray is not installed; install it with  python -m pip install -e ".[ray]"') from None
     root = str(Path(__file__).resolve().parent.parent)
-    ray.init(address=address or None, runtime_env={"env_vars": {"PYTHONPATH": root}}, include_dashboard=False,
-             log_to_driver=False, ignore_reinit_error=True)
+    ray.init(
+        address=address or None,
+        runtime_env={"env_vars": {"PYTHONPATH": root}},
+        include_dashboard=False,
+        log_to_driver=False,
+        ignore_reinit_error=True,
+    )
     try:
         task = ray.remote(run_job)
         pending = [task.remote(j) for j in todo]
@@ -253,7 +267,9 @@ def _ray(todo: list[Job], address: str | None) -> Iterator[dict]:
         ray.shutdown()
 
 
-def main_sweep(path: str, ray_address: str | None | bool = False, quiet: bool = False, overrides: list[str] = ()) -> int:
+def main_sweep(
+    path: str, ray_address: str | None | bool = False, quiet: bool = False, overrides: list[str] = ()
+) -> int:
     """Run (or finish) the sweep in `path`; print what was skipped, run and where the files are."""
     from experiments.config import read
 
@@ -266,8 +282,11 @@ def main_sweep(path: str, ray_address: str | None | bool = False, quiet: bool = 
     todo = [j for j in todo_all if j.key not in done]
     print(f"sweep {name}: {len(todo_all)} runs, {len(done)} finished before, {len(todo)} to run")
     if todo:
-        source = _ray(todo, ray_address if isinstance(ray_address, str) else None) if ray_address is not False \
+        source = (
+            _ray(todo, ray_address if isinstance(ray_address, str) else None)
+            if ray_address is not False
             else _local(todo, sweep.get("workers", os.cpu_count() or 1))
+        )
         for i, row in enumerate(source, 1):
             _write(folder / f"{row['key']}.json", row)
             say(f"[{i}/{len(todo)}] {row['method']} seed {row['seed']} {row['setting']}")

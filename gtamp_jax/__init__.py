@@ -1,4 +1,5 @@
 """gtamp-jax: batched, jit-compiled planners for the continuous parameters κ of task plans."""
+
 from gtamp_jax import objectives, optimizers
 from gtamp_jax.maximize import MaximizeResult, maximize, maximize_seeds
 from gtamp_jax.spaces import Box

@@ -6,6 +6,7 @@ dimensions its vertices come from a half-space intersection (scipy) and the radi
 any dimension and metric a batched Monte-Carlo estimate assigns uniform samples to their nearest
 generator. `radii` picks between the two.
 """
+
 from __future__ import annotations
 
 import jax
@@ -82,15 +83,26 @@ def _vertices(halfspaces: np.ndarray, inner: np.ndarray | None) -> np.ndarray:
         return HalfspaceIntersection(halfspaces, inner).intersections
     a, b = halfspaces[:, :-1], halfspaces[:, -1]
     norm = np.linalg.norm(a, axis=1)
-    res = linprog(np.r_[np.zeros(a.shape[1]), -1.0], A_ub=np.hstack([a, norm[:, None]]), b_ub=-b,
-                  bounds=[(None, None)] * a.shape[1] + [(0, None)], method="highs")
+    res = linprog(
+        np.r_[np.zeros(a.shape[1]), -1.0],
+        A_ub=np.hstack([a, norm[:, None]]),
+        b_ub=-b,
+        bounds=[(None, None)] * a.shape[1] + [(0, None)],
+        method="highs",
+    )
     if not res.success or res.x[-1] <= 1e-12:
         raise ValueError("exact_radii: a cell has no interior (a degenerate box?)")
     return HalfspaceIntersection(halfspaces, res.x[:-1]).intersections
 
 
-def radii(key: jax.Array, space: Box, points: np.ndarray, exact_max_dim: int = 3, mc_samples: int = 2048,
-          nearest: np.ndarray | None = None) -> np.ndarray:
+def radii(
+    key: jax.Array,
+    space: Box,
+    points: np.ndarray,
+    exact_max_dim: int = 3,
+    mc_samples: int = 2048,
+    nearest: np.ndarray | None = None,
+) -> np.ndarray:
     """Radii `[n]` of the cells of `points [n, d]`: exact where `d ≤ exact_max_dim` and the space is
     linear, else Monte-Carlo, floored at half the distance to the nearest other point (the cell
     holds that ball, so the floor is a true lower bound where no sample landed). `nearest [n]`, those
@@ -109,4 +121,3 @@ def radii(key: jax.Array, space: Box, points: np.ndarray, exact_max_dim: int = 3
         np.fill_diagonal(sq, np.inf)
         nearest = np.sqrt(np.min(sq, axis=1)) if n > 1 else np.zeros(n)
     return np.maximum(estimate, np.where(np.isfinite(nearest), nearest / 2, 0.0))
-

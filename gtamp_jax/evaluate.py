@@ -1,6 +1,7 @@
 """The batched evaluator seam of the tree searches: `(states[K], depth[K], κ[K]) -> Transition[K]` in
 one jitted `vmap(problem.step)` per problem; node states as NumPy tables, power-of-two batch sizes,
 and compile-time accounting."""
+
 from __future__ import annotations
 
 import time

@@ -4,6 +4,7 @@ With a JAX objective and a jit-able optimizer the whole ask → evaluate → tel
 `lax.fori_loop`, compiled once (compile seconds reported apart). Otherwise Python drives the loop and
 calls the objective on NumPy arrays.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -49,8 +50,10 @@ def _traces_as_jax(f: Callable, n: int, d: int) -> bool:
     except jax.errors.JAXTypeError:
         return False
     except Exception as err:
-        raise ValueError(f"f failed while traced as a JAX function [n, d] -> [n] ({type(err).__name__}: {err}); "
-                         "fix it, or pass jax_objective=False to call it on NumPy arrays") from err
+        raise ValueError(
+            f"f failed while traced as a JAX function [n, d] -> [n] ({type(err).__name__}: {err}); "
+            "fix it, or pass jax_objective=False to call it on NumPy arrays"
+        ) from err
     return getattr(out, "shape", None) == (n,)
 
 
@@ -60,8 +63,16 @@ def _result(points: np.ndarray, values: np.ndarray, wall_s: float, compile_s: fl
     history = np.maximum.accumulate(ranked)
     best = int(np.argmax(ranked))
     return MaximizeResult(
-        best_x=points[best], best_y=float(ranked[best]), history=history, n_evals=int(values.size),
-        num_nonfinite=int(np.sum(~finite)), wall_s=wall_s, compile_s=compile_s, points=points, values=values, path=path,
+        best_x=points[best],
+        best_y=float(ranked[best]),
+        history=history,
+        n_evals=int(values.size),
+        num_nonfinite=int(np.sum(~finite)),
+        wall_s=wall_s,
+        compile_s=compile_s,
+        points=points,
+        values=values,
+        path=path,
     )
 
 
@@ -97,8 +108,16 @@ def maximize(
     return _maximize_host(f, opt, space, budget, batch_size, key)
 
 
-def maximize_seeds(f: Callable, space: Box, budget: int, seeds: Sequence[int], method: str = "voo", batch_size: int = 1,
-                   jax_objective: bool | None = None, **options: Any) -> list[MaximizeResult]:
+def maximize_seeds(
+    f: Callable,
+    space: Box,
+    budget: int,
+    seeds: Sequence[int],
+    method: str = "voo",
+    batch_size: int = 1,
+    jax_objective: bool | None = None,
+    **options: Any,
+) -> list[MaximizeResult]:
     """`maximize` for every seed of `seeds`. With a JAX objective and a jit-able optimizer the seeds run
     as one vmapped call (the numbers of one call per seed); otherwise one after another. Each result's
     `wall_s` is the shared call's seconds divided by the seed count."""
@@ -195,7 +214,7 @@ def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) 
         if y.shape != (n,):
             raise ValueError(f"f must return shape [{n}] for a batch of {n} points, got {y.shape}")
         state = opt.tell(state, x, y)
-        xs[done:done + n], ys[done:done + n] = x_host, y
+        xs[done : done + n], ys[done : done + n] = x_host, y
         done, i = done + n, i + 1
     wall_s = time.perf_counter() - t0
     return _result(xs, ys, wall_s, 0.0, "host")

@@ -4,6 +4,7 @@ Each function maps `[n, d] -> [n]` in pure JAX (vectorised, jit-able) and works 
 All except Shekel have their maximum 0 at a known point; Shekel is a fixed, seeded instance per
 dimension (10 narrow peaks, as in the reference's DEAP-based instance), a needle-in-a-haystack test.
 """
+
 from __future__ import annotations
 
 import dataclasses

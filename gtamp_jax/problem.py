@@ -4,6 +4,7 @@ A plan skeleton fixes one operator per depth; each leaves continuous parameters 
 gives the κ space at each depth and a pure, vmap-able transition. κ of different operators share one
 array padded to the widest operator (`kappa_dim`); `space(depth)` says how many entries are real.
 """
+
 from __future__ import annotations
 
 from typing import Any, NamedTuple, Protocol, runtime_checkable
@@ -102,23 +103,36 @@ def check(problem: Problem) -> None:
     try:
         out = jax.eval_shape(problem.step, state, depth, kappa)
     except Exception as err:
-        raise ValueError(f"problem.step(state, depth, kappa) failed on init_state(), an int32 depth and "
-                         f"float32 kappa[{problem.kappa_dim}]: {type(err).__name__}: {err}") from None
+        raise ValueError(
+            f"problem.step(state, depth, kappa) failed on init_state(), an int32 depth and "
+            f"float32 kappa[{problem.kappa_dim}]: {type(err).__name__}: {err}"
+        ) from None
     if not isinstance(out, Transition):
-        raise ValueError(f"problem.step must return a Transition(state, reward, feasible, goal), got {type(out).__name__}")
+        raise ValueError(
+            f"problem.step must return a Transition(state, reward, feasible, goal), got {type(out).__name__}"
+        )
     for name, kind in (("reward", "floating"), ("feasible", "bool"), ("goal", "bool")):
         leaf = getattr(out, name)
-        ok = leaf.shape == () and (jnp.issubdtype(leaf.dtype, jnp.floating) if kind == "floating" else leaf.dtype == jnp.bool_)
+        ok = leaf.shape == () and (
+            jnp.issubdtype(leaf.dtype, jnp.floating) if kind == "floating" else leaf.dtype == jnp.bool_
+        )
         if not ok:
-            raise ValueError(f"problem.step: Transition.{name} must be a {kind} scalar, got {leaf.dtype}{list(leaf.shape)}")
+            raise ValueError(
+                f"problem.step: Transition.{name} must be a {kind} scalar, got {leaf.dtype}{list(leaf.shape)}"
+            )
     want = jax.tree.structure(state)
     if jax.tree.structure(out.state) != want:
-        raise ValueError(f"problem.step: Transition.state must have init_state()'s structure {want}, "
-                         f"got {jax.tree.structure(out.state)}")
-    for path, (a, b) in zip(jax.tree_util.tree_flatten_with_path(state)[0],
-                            zip(jax.tree.leaves(state), jax.tree.leaves(out.state))):
+        raise ValueError(
+            f"problem.step: Transition.state must have init_state()'s structure {want}, "
+            f"got {jax.tree.structure(out.state)}"
+        )
+    for path, (a, b) in zip(
+        jax.tree_util.tree_flatten_with_path(state)[0], zip(jax.tree.leaves(state), jax.tree.leaves(out.state))
+    ):
         a = jnp.asarray(a)
         if a.shape != b.shape or a.dtype != b.dtype:
             where = jax.tree_util.keystr(path[0])
-            raise ValueError(f"problem.step: Transition.state{where} is {b.dtype}{list(b.shape)} but init_state() "
-                             f"gives {a.dtype}{list(a.shape)}; keep shapes and dtypes fixed")
+            raise ValueError(
+                f"problem.step: Transition.state{where} is {b.dtype}{list(b.shape)} but init_state() "
+                f"gives {a.dtype}{list(a.shape)}; keep shapes and dtypes fixed"
+            )

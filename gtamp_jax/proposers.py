@@ -6,6 +6,7 @@ jitted, vmapped call (or several candidates per node, `propose_many`, for a sear
 them). Archives are padded to power-of-two widths and batches to power-of-two sizes, so a search
 compiles a handful of shapes, not one per node.
 """
+
 from __future__ import annotations
 
 import functools
@@ -31,8 +32,9 @@ class Proposer(Protocol):
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         """Unit-cube κ `[len(nodes), kappa_dim]` for `nodes` (a node may repeat), and compile seconds."""
 
-    def propose_many(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray,
-                     n: int) -> tuple[np.ndarray, float]:
+    def propose_many(
+        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
+    ) -> tuple[np.ndarray, float]:
         """`n` candidates `[len(nodes), n, kappa_dim]` per node, of which one will become the node's
         new κ (`added`); the first is what `propose` would give."""
 
@@ -47,11 +49,19 @@ def _repeated(proposer, key, tree, nodes, depth, n):
 
 
 @functools.partial(jax.jit, static_argnames=("omega", "form", "lam"))
-def _voo_propose(keys: jax.Array, points: jax.Array, values: jax.Array, count: jax.Array,
-                 omega: float, form: str, lam: float) -> jax.Array:
+def _voo_propose(
+    keys: jax.Array, points: jax.Array, values: jax.Array, count: jax.Array, omega: float, form: str, lam: float
+) -> jax.Array:
     """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
-    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), omega=omega, form=form, lam=lam,
-              capacity=points.shape[1], mc_samples=256, quadratic=0.0)
+    voo = VOO(
+        Box([0.0] * points.shape[2], [1.0] * points.shape[2]),
+        omega=omega,
+        form=form,
+        lam=lam,
+        capacity=points.shape[1],
+        mc_samples=256,
+        quadratic=0.0,
+    )
 
     def one(key, p, v, n):
         return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
@@ -79,8 +89,16 @@ class VOOProposer:
         values[:m, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
         count = np.zeros(size, np.int32)
         count[:m] = tree.node_num_edges[nodes]
-        u, spent = timed(_voo_propose, jax.random.split(key, size), points, values, count,
-                         omega=self.omega, form=self.form, lam=self.lam)
+        u, spent = timed(
+            _voo_propose,
+            jax.random.split(key, size),
+            points,
+            values,
+            count,
+            omega=self.omega,
+            form=self.form,
+            lam=self.lam,
+        )
         return np.asarray(u)[:m], spent
 
     def propose_many(self, key, tree, nodes, depth, n):
@@ -178,8 +196,16 @@ class PartitionProposer:
         state = PartitionState(**{k: batch[k] for k in PartitionState._fields})
         count = np.concatenate([counts, np.zeros(size - len(unique), np.int64)]).astype(np.int32)
         weights = self.geometry.weights[np.concatenate([depth[first], np.full(size - len(unique), depth[first[0]])])]
-        (x, new, slot), spent = timed(_partition_propose, jax.random.split(key, size), state, count, weights,
-                                      n=bucket(int(counts.max())), lam=self.lam, randomized=self.randomized)
+        (x, new, slot), spent = timed(
+            _partition_propose,
+            jax.random.split(key, size),
+            state,
+            count,
+            weights,
+            n=bucket(int(counts.max())),
+            lam=self.lam,
+            randomized=self.randomized,
+        )
         x, slot = np.asarray(x), np.asarray(slot)
         for i, node in enumerate(unique.tolist()):
             t = self.trees[node]

@@ -11,6 +11,7 @@ The full model has `1 + d + d(d+1)/2` coefficients; past `FULL_MAX_DIM` dimensio
 take most of a typical budget (462 points in 20-D), so the model drops the cross terms (separable,
 `1 + 2d` coefficients).
 """
+
 from __future__ import annotations
 
 import jax
@@ -54,8 +55,9 @@ def num_neighbours(dim: int, capacity: int) -> int:
     return min(NEIGHBOURS_PER_COEFFICIENT * num_coefficients(dim), capacity)
 
 
-def quadratic_step(space: Box, points: jax.Array, values: jax.Array, count: jax.Array,
-                   b: jax.Array, value_b: jax.Array) -> jax.Array:
+def quadratic_step(
+    space: Box, points: jax.Array, values: jax.Array, count: jax.Array, b: jax.Array, value_b: jax.Array
+) -> jax.Array:
     """The model's step `[d]` from `b` (in `space.difference` units), or zeros where the archive
     `points [C, d]` (first `count` told) holds too few finite values near `b` to fit it."""
     capacity, d = points.shape
@@ -79,7 +81,7 @@ def quadratic_step(space: Box, points: jax.Array, values: jax.Array, count: jax.
     p = a.shape[1]
     normal = jax.scipy.linalg.cho_factor(a.T @ a + 1e-6 * jnp.eye(p, dtype=a.dtype))
     coef = jax.scipy.linalg.cho_solve(normal, a.T @ y)
-    g, h = coef[1:1 + d], _hessian(coef[1 + d:], d)
+    g, h = coef[1 : 1 + d], _hessian(coef[1 + d :], d)
     if d <= FULL_MAX_DIM:
         curvature, basis = jnp.linalg.eigh(h)
     else:

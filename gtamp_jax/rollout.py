@@ -2,6 +2,7 @@
 in one jitted `lax.scan`. A roll-out stops at an infeasible κ (its reward counts, as in the tree),
 at a goal, or at the horizon; nothing it samples enters the tree.
 """
+
 from __future__ import annotations
 
 import functools
@@ -16,7 +17,9 @@ __all__ = ["rollout"]
 
 
 @functools.partial(jax.jit, static_argnames=("problem", "steps"))
-def rollout(problem: Problem, steps: int, geometry: Padded, keys: jax.Array, states: Any, depth: jax.Array) -> jax.Array:
+def rollout(
+    problem: Problem, steps: int, geometry: Padded, keys: jax.Array, states: Any, depth: jax.Array
+) -> jax.Array:
     """Discounted return `[B]` of `steps` uniform steps from `states` (a batch) at `depth [B]`."""
     lo, width, used = (jnp.asarray(a) for a in geometry[:3])
     last = problem.horizon - 1

@@ -21,6 +21,7 @@ found is pruned. The search stops at the budget, or when the best complete retur
 the Lipschitz slack. Plain best-first (`use_radius = False`) has no bound on unexplored cells, so it
 neither certifies nor prunes; it spends the budget.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -209,7 +210,9 @@ class _Skeleton:
         points = self.geometry.to_unit(np.full(len(edges), depth), t.edge_kappa[edges])[:, : unit.dim]
         fresh = np.isin(edges, new)
         to_new = np.sqrt(np.sum(np.asarray(unit.weights) * (points[:, None] - points[None, fresh]) ** 2, -1))  # [n, k]
-        to_new[fresh] = np.where(np.arange(len(edges))[fresh, None] == np.flatnonzero(fresh)[None, :], np.inf, to_new[fresh])
+        to_new[fresh] = np.where(
+            np.arange(len(edges))[fresh, None] == np.flatnonzero(fresh)[None, :], np.inf, to_new[fresh]
+        )
         closest_new = to_new.min(axis=1)
         self.gap[edges] = np.where(fresh, np.inf, np.minimum(self.gap[edges], closest_new))
         if fresh.sum() < len(edges):
@@ -223,8 +226,9 @@ class _Skeleton:
             self.radius[edges[stale]] = cells.exact_radii(unit, points, np.flatnonzero(stale))[stale]
         else:
             key = jax.random.fold_in(jax.random.key(self.index), t.num_edges)
-            estimate = cells.radii(key, unit, points, exact_max_dim=-1, mc_samples=self.cfg.mc_samples,
-                                   nearest=self.gap[edges])
+            estimate = cells.radii(
+                key, unit, points, exact_max_dim=-1, mc_samples=self.cfg.mc_samples, nearest=self.gap[edges]
+            )
             self.radius[edges[stale]] = estimate[stale]
 
 
@@ -243,8 +247,14 @@ def _zero_heuristic(states: Any, depth: np.ndarray) -> np.ndarray:
     return np.zeros(len(depth))
 
 
-def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, config: SequenceConfig | None = None,
-           heuristic: Heuristic | None = None, **overrides) -> SearchResult:
+def search(
+    problems: Problem | Sequence[Problem],
+    budget: int,
+    seed: int = 0,
+    config: SequenceConfig | None = None,
+    heuristic: Heuristic | None = None,
+    **overrides,
+) -> SearchResult:
     """Best-first sequence search on one skeleton or several sharing one queue, for `budget` evaluations.
 
     `heuristic(states, depth) -> [n]`: an admissible estimate of the return still to come from a batch
@@ -257,7 +267,9 @@ def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, co
     skeletons = [problems] if not isinstance(problems, (list, tuple)) else list(problems)
     if not skeletons:
         raise ValueError("sequence search: give at least one problem (skeleton)")
-    runs = [_Skeleton(i, p, heuristic or getattr(p, "heuristic", _zero_heuristic), cfg) for i, p in enumerate(skeletons)]
+    runs = [
+        _Skeleton(i, p, heuristic or getattr(p, "heuristic", _zero_heuristic), cfg) for i, p in enumerate(skeletons)
+    ]
     key = jax.random.key(seed)
     history = np.full(budget, -np.inf)
     best, best_at, incumbent = -np.inf, (0, -1), -np.inf
@@ -319,8 +331,12 @@ def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, co
             if run.pruned is None:
                 b, _ = run.bounds()
                 if b.size and b.max() < incumbent - cfg.tolerance:
-                    run.pruned = {"evaluations": done, "best_bound": float(b.max()), "incumbent": incumbent,
-                                  "why": "best bound below the best complete return"}
+                    run.pruned = {
+                        "evaluations": done,
+                        "best_bound": float(b.max()),
+                        "incumbent": incumbent,
+                        "why": "best bound below the best complete return",
+                    }
     history[done:] = best
     s, edge = best_at
     run = runs[s]
@@ -330,12 +346,24 @@ def search(problems: Problem | Sequence[Problem], budget: int, seed: int = 0, co
     goal = any(r.tree.edge_goal[: r.tree.num_edges].any() for r in runs)
     status = "goal" if goal else ("feasible" if plan else "no feasible κ")
     return SearchResult(
-        best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best), history=history, status=status,
-        num_simulations=done, num_evaluations=done,
+        best_plan=[t.edge_kappa[e].copy() for e in plan],
+        best_return=float(best),
+        history=history,
+        status=status,
+        num_simulations=done,
+        num_evaluations=done,
         num_infeasible=int(sum(np.sum(~r.tree.edge_feasible[: r.tree.num_edges]) for r in runs)),
-        num_rollout_steps=0, num_screened=0, num_grafted=0, root_switches=[], wall_s=time.perf_counter() - t0 - compile_s,
+        num_rollout_steps=0,
+        num_screened=0,
+        num_grafted=0,
+        root_switches=[],
+        wall_s=time.perf_counter() - t0 - compile_s,
         compile_s=compile_s,
-        tree=t, states=run.states.used(t.num_nodes), skeleton=s, certificate=certificate,
+        tree=t,
+        states=run.states.used(t.num_nodes),
+        skeleton=s,
+        certificate=certificate,
         pruned=[{"skeleton": r.index, **r.pruned} for r in runs if r.pruned is not None],
-        evaluations_per_skeleton=[r.evaluations for r in runs], evaluations=np.arange(1, budget + 1),
+        evaluations_per_skeleton=[r.evaluations for r in runs],
+        evaluations=np.arange(1, budget + 1),
     )

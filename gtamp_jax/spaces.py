@@ -3,6 +3,7 @@
 VOO (seed §2, §7) is only as good as its distance: κ spaces mix positions and angles, so the box
 carries per-dimension weights and the dimensions that wrap around (SE(2) yaw).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -39,9 +40,7 @@ class Box:
         lo_a = np.atleast_1d(np.asarray(lo, dtype=np.float64))
         hi_a = np.atleast_1d(np.asarray(hi, dtype=np.float64))
         if lo_a.ndim != 1 or hi_a.ndim != 1 or lo_a.shape != hi_a.shape:
-            raise ValueError(
-                f"Box: lo and hi must be 1-D of equal length, got shapes {lo_a.shape} and {hi_a.shape}"
-            )
+            raise ValueError(f"Box: lo and hi must be 1-D of equal length, got shapes {lo_a.shape} and {hi_a.shape}")
         if lo_a.size == 0:
             raise ValueError("Box: lo and hi must have at least one dimension")
         if not (np.all(np.isfinite(lo_a)) and np.all(np.isfinite(hi_a))):
@@ -77,9 +76,7 @@ class Box:
     @classmethod
     def se2(cls, xy_lo: Sequence[float], xy_hi: Sequence[float], angle_weight: float = 1.0) -> "Box":
         """A planar pose `(x, y, yaw)` with yaw in `[−π, π)` and its distance weighted by `angle_weight`."""
-        return cls(
-            [*xy_lo, -math.pi], [*xy_hi, math.pi], weights=[1.0, 1.0, angle_weight], angle_dims=(2,)
-        )
+        return cls([*xy_lo, -math.pi], [*xy_hi, math.pi], weights=[1.0, 1.0, angle_weight], angle_dims=(2,))
 
     @property
     def dim(self) -> int:

@@ -4,6 +4,7 @@ Nodes are states, edges are the κ tried from them (seed §2.1.1). Every field i
 node or edge id, in the mctx style, so a batch of nodes' children — a proposer's archive — is one
 fancy-indexing gather. Capacities double in Python when full; nothing here is traced.
 """
+
 from __future__ import annotations
 
 import os
@@ -45,7 +46,9 @@ class Tree:
         self.edge_goal = np.zeros(e, bool)  # [E]
         self.edge_child = np.full(e, NO_CHILD, np.int64)  # [E]
         self.edge_visits = np.zeros(e, np.int64)  # [E] N(s, κ)
-        self.edge_q = np.zeros(e, np.float64)  # [E] Q(s, κ): the Monte-Carlo value, blended with the prior if one is set
+        self.edge_q = np.zeros(
+            e, np.float64
+        )  # [E] Q(s, κ): the Monte-Carlo value, blended with the prior if one is set
         self.edge_mc = np.zeros(e, np.float64)  # [E] the Monte-Carlo value alone (mean or max of the returns)
         self.edge_prior = np.full(e, np.nan)  # [E] a prior Q_α(s, κ) (NaN: none)
 
@@ -61,8 +64,15 @@ class Tree:
         if self.num_nodes + n <= cap:
             return
         size = max(2 * cap, self.num_nodes + n)
-        for name, fill in (("node_parent_edge", NO_PARENT), ("node_depth", 0), ("node_visits", 0),
-                           ("node_num_edges", 0), ("node_reevals", 0), ("node_num_feasible", 0), ("node_edges", NO_EDGE)):
+        for name, fill in (
+            ("node_parent_edge", NO_PARENT),
+            ("node_depth", 0),
+            ("node_visits", 0),
+            ("node_num_edges", 0),
+            ("node_reevals", 0),
+            ("node_num_feasible", 0),
+            ("node_edges", NO_EDGE),
+        ):
             setattr(self, name, self._grown(getattr(self, name), size, fill))
 
     def _reserve_edges(self, n: int) -> None:
@@ -70,9 +80,18 @@ class Tree:
         if self.num_edges + n <= cap:
             return
         size = max(2 * cap, self.num_edges + n)
-        for name, fill in (("edge_node", 0), ("edge_kappa", 0.0), ("edge_reward", 0.0), ("edge_feasible", False),
-                           ("edge_goal", False), ("edge_child", NO_CHILD), ("edge_visits", 0), ("edge_q", 0.0),
-                           ("edge_mc", 0.0), ("edge_prior", np.nan)):
+        for name, fill in (
+            ("edge_node", 0),
+            ("edge_kappa", 0.0),
+            ("edge_reward", 0.0),
+            ("edge_feasible", False),
+            ("edge_goal", False),
+            ("edge_child", NO_CHILD),
+            ("edge_visits", 0),
+            ("edge_q", 0.0),
+            ("edge_mc", 0.0),
+            ("edge_prior", np.nan),
+        ):
             setattr(self, name, self._grown(getattr(self, name), size, fill))
 
     def _reserve_width(self, need: int) -> None:
@@ -171,8 +190,9 @@ class Tree:
         if count > m:
             first = self.edge_q[edges]
             if c:
-                first = first + c * np.sqrt(np.log(max(int(self.node_visits[node]), 1))
-                                            / np.maximum(self.edge_visits[edges], 1))
+                first = first + c * np.sqrt(
+                    np.log(max(int(self.node_visits[node]), 1)) / np.maximum(self.edge_visits[edges], 1)
+                )
             first = np.where(self.edge_visits[edges] == 0, np.inf, first)
             edges = np.sort(edges[np.argpartition(-first, m - 1)[:m]])
         visits = self.edge_visits[edges][:, None] + np.arange(m)[None, :]  # [W, m]
@@ -188,10 +208,27 @@ class Tree:
         return edges[best // m]
 
     # -- saving ---------------------------------------------------------------------------------
-    _NODE_FIELDS = ("node_parent_edge", "node_depth", "node_visits", "node_num_edges", "node_reevals",
-                    "node_num_feasible", "node_edges")
-    _EDGE_FIELDS = ("edge_node", "edge_kappa", "edge_reward", "edge_feasible", "edge_goal", "edge_child",
-                    "edge_visits", "edge_q", "edge_mc", "edge_prior")
+    _NODE_FIELDS = (
+        "node_parent_edge",
+        "node_depth",
+        "node_visits",
+        "node_num_edges",
+        "node_reevals",
+        "node_num_feasible",
+        "node_edges",
+    )
+    _EDGE_FIELDS = (
+        "edge_node",
+        "edge_kappa",
+        "edge_reward",
+        "edge_feasible",
+        "edge_goal",
+        "edge_child",
+        "edge_visits",
+        "edge_q",
+        "edge_mc",
+        "edge_prior",
+    )
 
     def save(self, path: str | Path, **extra: np.ndarray) -> None:
         """Write the used part of every field to an `.npz` (through a rename, so never half-written);
@@ -215,8 +252,11 @@ class Tree:
         """The tree saved at `path` and its `extra` arrays."""
         with np.load(path) as data:
             kappa = data["edge_kappa"]
-            tree = cls(kappa.shape[1], capacity=max(1, data["node_depth"].shape[0], kappa.shape[0]),
-                       width=max(1, data["node_edges"].shape[1]))
+            tree = cls(
+                kappa.shape[1],
+                capacity=max(1, data["node_depth"].shape[0], kappa.shape[0]),
+                width=max(1, data["node_edges"].shape[1]),
+            )
             tree.num_nodes, tree.num_edges = data["node_depth"].shape[0], kappa.shape[0]
             for name in cls._NODE_FIELDS:
                 getattr(tree, name)[: tree.num_nodes] = data[name]
@@ -225,7 +265,7 @@ class Tree:
                     getattr(tree, name)[: tree.num_edges] = data[name]
                 elif name == "edge_mc":  # saved before priors existed: Q was the Monte-Carlo value
                     tree.edge_mc[: tree.num_edges] = data["edge_q"]
-            extra = {k[len("extra_"):]: data[k] for k in data.files if k.startswith("extra_")}
+            extra = {k[len("extra_") :]: data[k] for k in data.files if k.startswith("extra_")}
         return tree, extra
 
     # -- updating -------------------------------------------------------------------------------
@@ -235,9 +275,15 @@ class Tree:
         self.edge_prior[edges] = values
         self.edge_q[edges] = values
 
-    def backup(self, path: list[int], leaf_value: float, discount: float,
-               rule: Literal["mean", "max"] = "mean", blend: float = 1.0,
-               schedule: Literal["constant", "visits"] = "constant") -> float:
+    def backup(
+        self,
+        path: list[int],
+        leaf_value: float,
+        discount: float,
+        rule: Literal["mean", "max"] = "mean",
+        blend: float = 1.0,
+        schedule: Literal["constant", "visits"] = "constant",
+    ) -> float:
         """Back the return `G_t = r_t + γ·G_{t+1}` up `path` (edge ids, root first); returns `G_0`.
 
         "mean" is Algorithm 2's running average; "max" keeps the best return seen through each
@@ -263,9 +309,15 @@ class Tree:
             self.node_visits[self.edge_node[edge]] += 1
         return value
 
-    def backup_many(self, paths: list[list[int]], leaf_values, discount: float,
-                    rule: Literal["mean", "max"] = "mean", blend: float = 1.0,
-                    schedule: Literal["constant", "visits"] = "constant") -> np.ndarray:
+    def backup_many(
+        self,
+        paths: list[list[int]],
+        leaf_values,
+        discount: float,
+        rule: Literal["mean", "max"] = "mean",
+        blend: float = 1.0,
+        schedule: Literal["constant", "visits"] = "constant",
+    ) -> np.ndarray:
         """`backup` of every path of a batch at once; returns each path's `G_0` `[K]`.
 
         Both rules are order-free (a running mean of m returns is their sum; a running max is the
@@ -275,8 +327,9 @@ class Tree:
         """
         k = len(paths)
         if k == 1:  # one path: the scalar loop is cheaper than the table's NumPy calls
-            return np.asarray([self.backup(paths[0], float(np.asarray(leaf_values).reshape(1)[0]), discount,
-                                           rule, blend, schedule)])
+            return np.asarray(
+                [self.backup(paths[0], float(np.asarray(leaf_values).reshape(1)[0]), discount, rule, blend, schedule)]
+            )
         depth = max((len(p) for p in paths), default=0)
         table = np.full((k, depth), -1, np.int64)
         for i, path in enumerate(paths):
@@ -309,8 +362,9 @@ class Tree:
             q = np.full(len(unique), blend)
         else:
             q = n / (n + (1.0 - blend) / max(blend, 1e-12))
-        self.edge_q[unique] = np.where(np.isnan(prior), self.edge_mc[unique],
-                                       (1.0 - q) * prior + q * self.edge_mc[unique])
+        self.edge_q[unique] = np.where(
+            np.isnan(prior), self.edge_mc[unique], (1.0 - q) * prior + q * self.edge_mc[unique]
+        )
         self.edge_visits[unique] = n
         np.add.at(self.node_visits, self.edge_node[unique], count)
         return value

@@ -12,6 +12,7 @@ product (the cell of `b` is `{x : 2(x−b)·(p_i−b) ≤ ‖p_i−b‖²  ∀i}
 the accepted ones from the widest level first. That keeps the reference's locality while making
 one ask of thousands of proposals a handful of matrix products.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -132,9 +133,7 @@ class VOO:
         x = jnp.asarray(x, jnp.float32)
         y = jnp.asarray(y, jnp.float32)
         if x.ndim != 2 or x.shape[1] != self.space.dim or y.shape != (x.shape[0],):
-            raise ValueError(
-                f"VOO.tell: x must be [n, {self.space.dim}] and y [n]; got x {x.shape} and y {y.shape}"
-            )
+            raise ValueError(f"VOO.tell: x must be [n, {self.space.dim}] and y [n]; got x {x.shape} and y {y.shape}")
         if not isinstance(state.count, jax.core.Tracer) and int(state.count) + x.shape[0] > self.capacity:
             raise ValueError(
                 f"VOO.tell: capacity {self.capacity} exceeded ({int(state.count)} told + {x.shape[0]} new); "
@@ -179,13 +178,22 @@ class VOO:
             step = jax.lax.cond(
                 jnp.any(model_rows) & (state.count >= num_neighbours(self.space.dim, self.capacity)),
                 lambda: quadratic_step(self.space, state.points, state.values, state.count, b, state.values[generator]),
-                lambda: jnp.zeros_like(b))
+                lambda: jnp.zeros_like(b),
+            )
         in_cell = self.sample_in_cell(k_cell, state.points, valid, b, n, step, model_rows)
         uniform = self.space.sample(k_uniform, n)
         return jnp.where(use_uniform[:, None], uniform, in_cell)
 
-    def sample_in_cell(self, key: jax.Array, points: jax.Array, valid: jax.Array, b: jax.Array, n: int,
-                       step: jax.Array | None = None, model_rows: jax.Array | None = None) -> jax.Array:
+    def sample_in_cell(
+        self,
+        key: jax.Array,
+        points: jax.Array,
+        valid: jax.Array,
+        b: jax.Array,
+        n: int,
+        step: jax.Array | None = None,
+        model_rows: jax.Array | None = None,
+    ) -> jax.Array:
         """`n` independent points `[n, d]` in the Voronoi cell of `b`.
 
         Each proposal follows the reference's rejection chain: one draw at shrink level 1, 2, … and
@@ -256,7 +264,11 @@ class VOO:
             closest = jnp.where(done[:, None], closest, jnp.clip(nearest, lo, hi))
             return level + chunk, done | accept, chosen, closest
 
-        init = (jnp.ones((), jnp.int32), jnp.zeros((n,), bool), jnp.zeros((n, d), jnp.float32),
-                jnp.zeros((n, d), jnp.float32))
+        init = (
+            jnp.ones((), jnp.int32),
+            jnp.zeros((n,), bool),
+            jnp.zeros((n, d), jnp.float32),
+            jnp.zeros((n, d), jnp.float32),
+        )
         _, done, chosen, closest = jax.lax.while_loop(cond, body, init)
         return jnp.where(done[:, None], chosen, closest)

@@ -9,6 +9,7 @@ their selections spread with virtual loss (`Tree.select_many`), and every depth 
 proposer call and one jitted `vmap(problem.step)` over all of them. With `batch = 1` this is the
 sequential algorithm, draw for draw.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -121,10 +122,14 @@ class VOOTConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
         if not self.dead_end_scale >= 0 or (self.dead_end_scale > 0 and not self.dead_end):
-            raise ValueError(f"VOOT: dead_end_scale must be >= 0 and needs dead_end >= 1, got "
-                             f"dead_end_scale={self.dead_end_scale!r}, dead_end={self.dead_end!r}")
+            raise ValueError(
+                f"VOOT: dead_end_scale must be >= 0 and needs dead_end >= 1, got "
+                f"dead_end_scale={self.dead_end_scale!r}, dead_end={self.dead_end!r}"
+            )
         if not self.delta > 0 or not 0 < self.alpha <= 1:
-            raise ValueError(f"VOOT: delta must be > 0 and alpha in (0, 1], got delta={self.delta!r}, alpha={self.alpha!r}")
+            raise ValueError(
+                f"VOOT: delta must be > 0 and alpha in (0, 1], got delta={self.delta!r}, alpha={self.alpha!r}"
+            )
         if not self.w >= 0 or not 0 < self.decay <= 1:
             raise ValueError(f"VOOT: w must be >= 0 and decay in (0, 1], got w={self.w!r}, decay={self.decay!r}")
         if self.expansion not in ("chain", "single"):
@@ -132,15 +137,18 @@ class VOOTConfig:
         if self.widening not in ("seed", "reevaluate"):
             raise ValueError(f"VOOT: widening must be 'seed' or 'reevaluate', got {self.widening!r}")
         if not self.c >= 0 or not self.lam >= 0 or not self.virtual_loss >= 0:
-            raise ValueError(f"VOOT: c, lam and virtual_loss must be >= 0, got "
-                             f"{self.c!r}, {self.lam!r}, {self.virtual_loss!r}")
+            raise ValueError(
+                f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}"
+            )
         if self.backup not in ("max", "mean"):
             raise ValueError(f"VOOT: backup must be 'max' or 'mean', got {self.backup!r}")
         if self.proposer not in ("voo", "uniform", "doo", "randdoo"):
             raise ValueError(f"VOOT: proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {self.proposer!r}")
         if self.attempts > 1 and self.proposer == "doo":
-            raise ValueError("VOOT: attempts must be 1 with proposer 'doo' (it proposes one point per cell, its "
-                             "centre); use 'randdoo' to screen several points of a cell")
+            raise ValueError(
+                "VOOT: attempts must be 1 with proposer 'doo' (it proposes one point per cell, its "
+                "centre); use 'randdoo' to screen several points of a cell"
+            )
         if self.form not in ("sampling", "optimistic"):
             raise ValueError(f"VOOT: form must be 'sampling' or 'optimistic', got {self.form!r}")
         if not 0.0 <= self.omega <= 1.0:
@@ -150,23 +158,35 @@ class VOOTConfig:
         if self.q_schedule not in ("constant", "visits"):
             raise ValueError(f"VOOT: q_schedule must be 'constant' or 'visits', got {self.q_schedule!r}")
         defaults = VOOTConfig()
-        unused = {"w": "widening='reevaluate'", "decay": "widening='reevaluate'"} if self.widening == "seed" else \
-            {"delta": "widening='seed'", "alpha": "widening='seed'"}
+        unused = (
+            {"w": "widening='reevaluate'", "decay": "widening='reevaluate'"}
+            if self.widening == "seed"
+            else {"delta": "widening='seed'", "alpha": "widening='seed'"}
+        )
         if self.proposer != "voo":
             unused |= {"omega": "proposer='voo'", "form": "proposer='voo'"}
         if self.proposer == "uniform" or (self.proposer == "voo" and self.form == "sampling"):
             unused["lam"] = "proposer 'doo' or 'randdoo', or form='optimistic'"
         for name, where in unused.items():
             if getattr(self, name) != getattr(defaults, name):
-                raise ValueError(f"VOOT: {name}={getattr(self, name)!r} has no effect with widening={self.widening!r} "
-                                 f"and proposer={self.proposer!r} (it is used with {where}); drop it")
+                raise ValueError(
+                    f"VOOT: {name}={getattr(self, name)!r} has no effect with widening={self.widening!r} "
+                    f"and proposer={self.proposer!r} (it is used with {where}); drop it"
+                )
 
 
 PRESETS: dict[str, dict[str, Any]] = {
     "voot": {},  # the library's VOOT
     "voot-reference": {"widening": "reevaluate", "graft": False, "widen_last": False},  # the reference VOOT's driver
-    "pw-uct": {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": 0.5, "c": 0.1, "graft": False,
-               "widen_last": False},  # uniform κ, |A(s)| ≤ δ·N(s), UCB
+    "pw-uct": {
+        "proposer": "uniform",
+        "widening": "seed",
+        "alpha": 1.0,
+        "delta": 0.5,
+        "c": 0.1,
+        "graft": False,
+        "widen_last": False,
+    },  # uniform κ, |A(s)| ≤ δ·N(s), UCB
     "doot": {"proposer": "doo"},
     "randdoot": {"proposer": "randdoo"},
     "uniform-tree": {"proposer": "uniform"},  # the library's driver with uniform κ
@@ -295,7 +315,7 @@ class _Search:
                     for i in members:
                         lanes[i][2] = "leaf"
                     continue
-                choosing = members[self._widenings(node, len(members)):]
+                choosing = members[self._widenings(node, len(members)) :]
                 if not choosing:
                     continue
                 chosen = t.select_many(node, len(choosing), cfg.c, cfg.virtual_loss)
@@ -358,8 +378,12 @@ class _Search:
             trial = np.where(keep, chosen[rows, None], cand[rows]).reshape(len(rows) * a, kd)
             size = bucket(len(trial))
             at = np.repeat(depth[rows], a)
-            passed, spent = timed(self.screen, self.states.gather(pad(np.repeat(nodes[rows], a), size)),
-                                  pad(at, size).astype(np.int32), pad(self.geometry.from_unit(at, trial), size))
+            passed, spent = timed(
+                self.screen,
+                self.states.gather(pad(np.repeat(nodes[rows], a), size)),
+                pad(at, size).astype(np.int32),
+                pad(self.geometry.from_unit(at, trial), size),
+            )
             self.compile_s += spent
             self.num_screened += len(trial)
             passed = np.asarray(passed)[: len(trial)].reshape(len(rows), a)
@@ -377,8 +401,9 @@ class _Search:
         m = len(nodes)
         size = bucket(m)
         depth = t.node_depth[nodes]
-        out, spent = timed(self.evaluate, self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32),
-                           pad(kappa, size))
+        out, spent = timed(
+            self.evaluate, self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32), pad(kappa, size)
+        )
         self.compile_s += spent
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
@@ -437,9 +462,15 @@ class _Search:
         size = bucket(len(nodes))
         self.key, k_roll = jax.random.split(self.key)
         depth = self.tree.node_depth[nodes].astype(np.int32)
-        values, spent = timed(rollout, self.problem, self.cfg.rollout, self.geometry,
-                                        jax.random.split(k_roll, size), self.states.gather(pad(nodes, size)),
-                                        pad(depth, size))
+        values, spent = timed(
+            rollout,
+            self.problem,
+            self.cfg.rollout,
+            self.geometry,
+            jax.random.split(k_roll, size),
+            self.states.gather(pad(nodes, size)),
+            pad(depth, size),
+        )
         self.compile_s += spent
         self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.rollout, self.horizon - depth)))
         return np.asarray(values, np.float64)[: len(nodes)]
@@ -531,17 +562,32 @@ class _Search:
         status = "goal" if self.reached_goal else ("feasible" if plan else "no feasible κ")
         history, spent, ends, seconds = history[:done], spent[:done], ends[:done], seconds[:done]
         return SearchResult(
-            best_plan=[t.edge_kappa[e].copy() for e in plan], best_return=float(best_return), history=history,
-            status=status, num_simulations=done, num_evaluations=t.num_edges, num_infeasible=self.num_infeasible,
-            num_rollout_steps=self.num_rollout_steps, num_screened=self.num_screened, num_grafted=self.num_grafted,
-            root_switches=switches, wall_s=wall, compile_s=self.compile_s,
-            tree=t, states=self.states.used(t.num_nodes), evaluations=spent, first_goal=first_goal, best_ends=ends,
-            fresh=np.asarray(self.fresh, bool), seconds=seconds,
+            best_plan=[t.edge_kappa[e].copy() for e in plan],
+            best_return=float(best_return),
+            history=history,
+            status=status,
+            num_simulations=done,
+            num_evaluations=t.num_edges,
+            num_infeasible=self.num_infeasible,
+            num_rollout_steps=self.num_rollout_steps,
+            num_screened=self.num_screened,
+            num_grafted=self.num_grafted,
+            root_switches=switches,
+            wall_s=wall,
+            compile_s=self.compile_s,
+            tree=t,
+            states=self.states.used(t.num_nodes),
+            evaluations=spent,
+            first_goal=first_goal,
+            best_ends=ends,
+            fresh=np.asarray(self.fresh, bool),
+            seconds=seconds,
         )
 
 
-def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, guide=None, prior=None,
-           **overrides) -> SearchResult:
+def search(
+    problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, guide=None, prior=None, **overrides
+) -> SearchResult:
     """Run `budget` simulations of VOOT on `problem`; `overrides` replace fields of `config`.
 
     `guide` / `prior`: a proposal source and a value prior (`gtamp_jax.learning.guides`); the config's
@@ -552,14 +598,18 @@ def search(problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | No
         raise ValueError(f"VOOT: budget must be an integer >= 1, got {budget!r}")
     check(problem)
     if cfg.attempts > 1 and not callable(getattr(problem, "screen", None)):
-        raise ValueError(f"VOOT: attempts={cfg.attempts} needs problem.screen(state, depth, kappa) -> bool (a cheap "
-                         f"necessary condition of feasibility); {type(problem).__name__} has none, so use attempts=1")
+        raise ValueError(
+            f"VOOT: attempts={cfg.attempts} needs problem.screen(state, depth, kappa) -> bool (a cheap "
+            f"necessary condition of feasibility); {type(problem).__name__} has none, so use attempts=1"
+        )
     if cfg.sampler or cfg.q_model:
         from gtamp_jax.learning.guides import load_guides
 
         loaded = load_guides(problem, cfg.sampler, cfg.q_model)
         guide, prior = guide or loaded[0], prior or loaded[1]
     if guide is not None and cfg.proposer not in ("voo", "uniform"):
-        raise ValueError(f"VOOT: a guide mixes with the 'voo' or 'uniform' proposer, not {cfg.proposer!r} "
-                         "(a partition proposer owns the cells of its κ)")
+        raise ValueError(
+            f"VOOT: a guide mixes with the 'voo' or 'uniform' proposer, not {cfg.proposer!r} "
+            "(a partition proposer owns the cells of its κ)"
+        )
     return _Search(problem, seed, cfg, guide, prior).run(budget)

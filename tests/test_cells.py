@@ -41,7 +41,9 @@ def test_radii_picks_exact_in_few_dimensions_and_floors_the_estimate_elsewhere()
     high = Box([0.0] * 8, [1.0] * 8)
     points = np.random.default_rng(4).uniform(0, 1, (40, 8)).astype(np.float32)
     r = radii(jax.random.key(0), high, points, mc_samples=16)  # too few samples to reach every cell
-    gap = np.sqrt(np.min(np.where(np.eye(40, dtype=bool), np.inf, np.sum((points[:, None] - points[None]) ** 2, -1)), 1))
+    gap = np.sqrt(
+        np.min(np.where(np.eye(40, dtype=bool), np.inf, np.sum((points[:, None] - points[None]) ** 2, -1)), 1)
+    )
     assert np.all(r >= gap / 2 - 1e-6) and np.all(r <= np.sqrt(8))
     # where the exact radii are known (3-D), the Monte-Carlo estimate is an underestimate that the floor
     # lifts where no sample reached far, and that closes on the exact radius with more samples
@@ -49,7 +51,9 @@ def test_radii_picks_exact_in_few_dimensions_and_floors_the_estimate_elsewhere()
     points = np.random.default_rng(5).uniform(0, 1, (12, 3)).astype(np.float32)
     exact = exact_radii(box, points)
     few, many = (radii(jax.random.key(1), box, points, exact_max_dim=0, mc_samples=m) for m in (8, 1 << 16))
-    gap = np.sqrt(np.min(np.where(np.eye(12, dtype=bool), np.inf, np.sum((points[:, None] - points[None]) ** 2, -1)), 1))
+    gap = np.sqrt(
+        np.min(np.where(np.eye(12, dtype=bool), np.inf, np.sum((points[:, None] - points[None]) ** 2, -1)), 1)
+    )
     assert np.all(few <= exact + 1e-5) and np.all(many <= exact + 1e-5)
     assert np.any(np.isclose(few, gap / 2, atol=1e-6)) and np.all(few >= gap / 2 - 1e-6)
     assert np.mean(exact - many) < 0.25 * np.mean(exact - few)

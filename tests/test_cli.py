@@ -147,17 +147,30 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     assert len(rows) == 6 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
     assert (out / "best_return.png").stat().st_size > 1000
     assert sorted(p.name for p in (out / "trees").iterdir()) == [
-        "pw-uct-seed0.npz", "pw-uct-seed1.npz", "sequence-seed0.npz", "sequence-seed1.npz",
-        "voot-seed0.npz", "voot-seed1.npz"]
+        "pw-uct-seed0.npz",
+        "pw-uct-seed1.npz",
+        "sequence-seed0.npz",
+        "sequence-seed1.npz",
+        "voot-seed0.npz",
+        "voot-seed1.npz",
+    ]
 
 
-@pytest.mark.parametrize("edit, message", [
-    (('proposer = "uniform"', 'proposer = "cma"'), "methods[1].options: VOOT: proposer must be"),
-    (("dim = 3", "dim = 7"), "problem: Synthetic: no threshold for griewank-7"),
-    (("{{ batch = 4 }}\n\n[[methods]]\nlabel = \"pw", "{{ bacth = 4 }}\n\n[[methods]]\nlabel = \"pw"), "methods[0].options:"),
-    (('planner = "sequence"\noptions = {{ batch = 4 }}', 'planner = "sequence"\noptions = {{ lam = -1.0 }}'),
-     "methods[2].options: sequence search: lam must be"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (('proposer = "uniform"', 'proposer = "cma"'), "methods[1].options: VOOT: proposer must be"),
+        (("dim = 3", "dim = 7"), "problem: Synthetic: no threshold for griewank-7"),
+        (
+            ('{{ batch = 4 }}\n\n[[methods]]\nlabel = "pw', '{{ bacth = 4 }}\n\n[[methods]]\nlabel = "pw'),
+            "methods[0].options:",
+        ),
+        (
+            ('planner = "sequence"\noptions = {{ batch = 4 }}', 'planner = "sequence"\noptions = {{ lam = -1.0 }}'),
+            "methods[2].options: sequence search: lam must be",
+        ),
+    ],
+)
 def test_a_malformed_planning_config_names_the_key(tmp_path, capsys, edit, message):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(PLANNING.replace(*edit).format(out=tmp_path))
@@ -197,7 +210,7 @@ def rooms(tmp_path_factory) -> Path:
 
 def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path, capsys):
     row = json.loads((rooms.parent / "results/rooms/runs.jsonl").read_text().splitlines()[0])
-    assert row["operators"] == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"][:row["plan_length"]]
+    assert row["operators"] == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"][: row["plan_length"]]
     assert row["plan_length"] >= 1
     bad = tmp_path / "bad.toml"
     bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengine = "bullet"'))
@@ -212,7 +225,9 @@ def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
     a = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'a'}")
     b = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true")
     assert a[0] == 0 and b[0] == 0, a[2] + b[2]
-    load = lambda d: {(r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "tiny/runs.jsonl").read_text().splitlines())}
+    load = lambda d: {
+        (r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "tiny/runs.jsonl").read_text().splitlines())
+    }
     ra, rb = load(tmp_path / "a"), load(tmp_path / "b")
     assert len(ra) == 9 and ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
 

@@ -1,4 +1,5 @@
 """Every shipped config validates against its schema (a typo in one fails here, not in a user's run)."""
+
 from pathlib import Path
 
 import pytest

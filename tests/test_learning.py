@@ -1,4 +1,5 @@
 """Learning from search: datasets from trees, the sampler and Q model, checkpoints, and their use in VOOT."""
+
 import jax
 import numpy as np
 import pytest
@@ -21,13 +22,20 @@ def _known(problem: Tracking, n: int, seed: int, noise: float = 0.02) -> Dataset
     good = np.clip(problem.optimum_unit(last) + noise * rng.normal(size=last.shape), 0, 1)
     bad = rng.uniform(size=last.shape)
     unit = np.concatenate([good, bad]).astype(np.float32)
-    states = jax.tree.map(lambda a: np.concatenate([a, a]), problem.init_state()._replace(
-        depth=np.zeros(n, np.int32), last=last))
+    states = jax.tree.map(
+        lambda a: np.concatenate([a, a]), problem.init_state()._replace(depth=np.zeros(n, np.int32), last=last)
+    )
     box = problem.space(0)
     q = problem.q_star(states, states.depth, box.lo + unit * (box.hi - box.lo))
     reward_ok = q > 0
-    return Dataset(np.concatenate([last, last]), np.zeros(2 * n, np.int32), unit, q.astype(np.float32),
-                   reward_ok, np.zeros(2 * n, np.int32))
+    return Dataset(
+        np.concatenate([last, last]),
+        np.zeros(2 * n, np.int32),
+        unit,
+        q.astype(np.float32),
+        reward_ok,
+        np.zeros(2 * n, np.int32),
+    )
 
 
 def test_a_dataset_from_a_tree_round_trips_through_its_file(tmp_path):
@@ -53,7 +61,14 @@ def test_training_learns_where_the_optimum_moves_with_the_state():
     problem = Tracking("griewank", 3, 1)
     train, val = _known(problem, 768, 0), _known(problem, 256, 1)
     used = padded(problem).used
-    ckpt = fit(TrainConfig("sampler", (64, 64), components=2, lr=3e-3, batch=64, epochs=150, patience=40, top=1.0), train, val, used, 1, progress=False)
+    ckpt = fit(
+        TrainConfig("sampler", (64, 64), components=2, lr=3e-3, batch=64, epochs=150, patience=40, top=1.0),
+        train,
+        val,
+        used,
+        1,
+        progress=False,
+    )
     assert ckpt.meta["best_val"] < ckpt.meta["initial_val"] - 2.0
     test = _known(problem, 256, 2)
     last = test.features[:256]
@@ -118,7 +133,14 @@ def test_a_prior_sets_every_new_edges_q_in_the_search():
 def test_a_missing_or_mismatched_checkpoint_is_a_clear_error(tmp_path):
     small = Tracking("griewank", 3, 1)
     data = _known(small, 64, 0)
-    ckpt = fit(TrainConfig("sampler", (8,), components=1, lr=1e-2, batch=32, epochs=2, patience=2, top=1.0), data, data, padded(small).used, 1, progress=False)
+    ckpt = fit(
+        TrainConfig("sampler", (8,), components=1, lr=1e-2, batch=32, epochs=2, patience=2, top=1.0),
+        data,
+        data,
+        padded(small).used,
+        1,
+        progress=False,
+    )
     save_checkpoint(tmp_path / "s.npz", ckpt)
     back = load_checkpoint(tmp_path / "s.npz", kind="sampler", features=3)
     for (w, b), (w2, b2) in zip(ckpt.params, back.params):

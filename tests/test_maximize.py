@@ -14,8 +14,12 @@ def f(x):
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"budget": 0}, "budget must be an integer >= 1"), ({"budget": 2.5}, "budget must be"),
-     ({"batch_size": 0}, "batch_size must be"), ({"omega": 2.0}, "omega must be a probability")],
+    [
+        ({"budget": 0}, "budget must be an integer >= 1"),
+        ({"budget": 2.5}, "budget must be"),
+        ({"batch_size": 0}, "batch_size must be"),
+        ({"omega": 2.0}, "omega must be a probability"),
+    ],
 )
 def test_bad_arguments_are_value_errors(kwargs, match):
     args = {"budget": 10, **kwargs}

@@ -30,8 +30,14 @@ def test_step_of_an_exact_quadratic_reaches_its_maximum_inside_the_trust_region(
     f = concave(centre, curvature)
     x = np.vstack([b, around(b, 4 * num_coefficients(dim), 10.0, 1)])
     y = np.asarray(f(jnp.asarray(x)))
-    step = quadratic_step(space, jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32), jnp.asarray(len(x)),
-                          jnp.asarray(b, jnp.float32), jnp.asarray(y[0], jnp.float32))
+    step = quadratic_step(
+        space,
+        jnp.asarray(x, jnp.float32),
+        jnp.asarray(y, jnp.float32),
+        jnp.asarray(len(x)),
+        jnp.asarray(b, jnp.float32),
+        jnp.asarray(y[0], jnp.float32),
+    )
     np.testing.assert_allclose(np.asarray(step), centre, atol=1e-2)
 
 
@@ -41,10 +47,18 @@ def test_step_is_shortened_to_the_neighbours_spread():
     x = np.vstack([np.zeros(2), around(np.zeros(2), 40, 1.0, 2)])
     y = np.asarray(f(jnp.asarray(x)))
     k = num_neighbours(2, len(x))
-    newest = x[-WINDOW_PER_NEIGHBOUR * k:]  # b, at index 0, is not among them: its step is from b all the same
+    newest = x[-WINDOW_PER_NEIGHBOUR * k :]  # b, at index 0, is not among them: its step is from b all the same
     spread = np.sqrt(np.mean(np.sort(np.sum(newest**2, 1))[:k]))
-    step = np.asarray(quadratic_step(space, jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32),
-                                     jnp.asarray(len(x)), jnp.zeros(2), jnp.asarray(y[0], jnp.float32)))
+    step = np.asarray(
+        quadratic_step(
+            space,
+            jnp.asarray(x, jnp.float32),
+            jnp.asarray(y, jnp.float32),
+            jnp.asarray(len(x)),
+            jnp.zeros(2),
+            jnp.asarray(y[0], jnp.float32),
+        )
+    )
     assert np.linalg.norm(step) == pytest.approx(spread, rel=1e-3)
     assert step[0] > 0.99 * np.linalg.norm(step)
 

@@ -45,10 +45,15 @@ def test_same_seed_same_search():
     np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
 
 
-@pytest.mark.parametrize("args, kwargs, match", [
-    (([], 10), {}, "at least one problem"), ((TwoStep(), 10), {"lam": -1.0}, "lam must be"),
-    ((TwoStep(), 0), {}, "budget must be"), ((TwoStep(), 10), {"batch": 0}, "batch must be"),
-])
+@pytest.mark.parametrize(
+    "args, kwargs, match",
+    [
+        (([], 10), {}, "at least one problem"),
+        ((TwoStep(), 10), {"lam": -1.0}, "lam must be"),
+        ((TwoStep(), 0), {}, "budget must be"),
+        ((TwoStep(), 10), {"batch": 0}, "batch must be"),
+    ],
+)
 def test_bad_input(args, kwargs, match):
     with pytest.raises(ValueError, match=match):
         sequence_search.search(*args, **kwargs)

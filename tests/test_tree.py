@@ -77,8 +77,10 @@ def test_backup_discounts_and_averages_or_maximises(rule):
     assert tree.node_visits[root] == 2 and tree.edge_visits[e0] == 2
 
 
-@pytest.mark.parametrize("rule,blend,schedule", [("max", 1.0, "constant"), ("mean", 1.0, "constant"),
-                                                 ("mean", 0.3, "visits"), ("max", 0.5, "constant")])
+@pytest.mark.parametrize(
+    "rule,blend,schedule",
+    [("max", 1.0, "constant"), ("mean", 1.0, "constant"), ("mean", 0.3, "visits"), ("max", 0.5, "constant")],
+)
 def test_a_batch_backup_equals_backing_up_one_path_after_another(rule, blend, schedule):
     rng = np.random.default_rng(0)
     trees = [Tree(kappa_dim=1) for _ in range(2)]

@@ -32,9 +32,17 @@ def nearest_is_best(space: Box, proposals, points, values) -> np.ndarray:
 
 # Each ask shape (dimension, n, proposal) compiles once, so the shapes form an orthogonal array:
 # every pair of a dimension, an n and a proposal appears together once, in 9 of the 27 shapes.
-SHAPES = [(1, 1, "centered_uniform"), (1, 7, "gaussian"), (1, 32, "mixed"),
-          (2, 1, "gaussian"), (2, 7, "mixed"), (2, 32, "centered_uniform"),
-          (5, 1, "mixed"), (5, 7, "centered_uniform"), (5, 32, "gaussian")]
+SHAPES = [
+    (1, 1, "centered_uniform"),
+    (1, 7, "gaussian"),
+    (1, 32, "mixed"),
+    (2, 1, "gaussian"),
+    (2, 7, "mixed"),
+    (2, 32, "centered_uniform"),
+    (5, 1, "mixed"),
+    (5, 7, "centered_uniform"),
+    (5, 32, "gaussian"),
+]
 
 
 @pytest.mark.parametrize("dim,n,proposal", SHAPES)
@@ -45,8 +53,11 @@ def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, s
     opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal)
     state, points, values = archive(opt, seed, CAPACITY)  # one shape for every count: no recompiles
     told = jnp.arange(CAPACITY) < count
-    state = state._replace(points=jnp.where(told[:, None], state.points, jnp.nan),
-                           values=jnp.where(told, state.values, -jnp.inf), count=jnp.asarray(count, jnp.int32))
+    state = state._replace(
+        points=jnp.where(told[:, None], state.points, jnp.nan),
+        values=jnp.where(told, state.values, -jnp.inf),
+        count=jnp.asarray(count, jnp.int32),
+    )
     points, values = points[:count], values[:count]
     x, _ = opt.ask(jax.random.key(seed + 1), state, n)
     x = np.asarray(x)
@@ -229,8 +240,14 @@ def test_defaults_beat_uniform_search_on_a_deceptive_function():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"omega": 1.5}, "omega must be a probability"), ({"omega": -0.1}, "omega must be a probability"),
-     ({"form": "greedy"}, "form must be"), ({"optimism": "hopeful"}, "optimism must be"), ({"lam": -1.0}, "lam must be"), ({"capacity": 0}, "capacity must be")],
+    [
+        ({"omega": 1.5}, "omega must be a probability"),
+        ({"omega": -0.1}, "omega must be a probability"),
+        ({"form": "greedy"}, "form must be"),
+        ({"optimism": "hopeful"}, "optimism must be"),
+        ({"lam": -1.0}, "lam must be"),
+        ({"capacity": 0}, "capacity must be"),
+    ],
 )
 def test_bad_settings_are_value_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):

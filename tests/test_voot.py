@@ -92,14 +92,17 @@ def sequential(problem, budget, seed, cfg):
     return tree
 
 
-@pytest.mark.parametrize("problem, overrides", [
-    ("griewank", {}),
-    ("griewank", {"expansion": "chain", "widening": "seed"}),
-    ("griewank", {"widening": "seed", "c": 0.5, "backup": "mean"}),
-    ("griewank", {"proposer": "doo", "expansion": "chain", "widening": "reevaluate", "w": 2.0}),
-    ("twostep", {"proposer": "randdoo", "c": 0.2}),
-    ("twostep", {**voot.PRESETS["pw-uct"], "delta": 0.3}),
-])
+@pytest.mark.parametrize(
+    "problem, overrides",
+    [
+        ("griewank", {}),
+        ("griewank", {"expansion": "chain", "widening": "seed"}),
+        ("griewank", {"widening": "seed", "c": 0.5, "backup": "mean"}),
+        ("griewank", {"proposer": "doo", "expansion": "chain", "widening": "reevaluate", "w": 2.0}),
+        ("twostep", {"proposer": "randdoo", "c": 0.2}),
+        ("twostep", {**voot.PRESETS["pw-uct"], "delta": 0.3}),
+    ],
+)
 def test_batch_of_one_is_the_sequential_algorithm(problem, overrides):
     """The batched driver at K = 1 is the plain recursion, on problems where every part of it runs:
     re-selection of known κ, several feasible κ at a node, the backups (uniform and randomised-DOO κ are
@@ -118,8 +121,9 @@ def test_batch_of_one_is_the_sequential_algorithm(problem, overrides):
     np.testing.assert_allclose(t.edge_q[: t.num_edges], ref.edge_q[: ref.num_edges], rtol=1e-5)
 
 
-@pytest.mark.parametrize("proposer, form", [("voo", "sampling"), ("voo", "optimistic"), ("doo", "sampling"),
-                                           ("randdoo", "sampling")])
+@pytest.mark.parametrize(
+    "proposer, form", [("voo", "sampling"), ("voo", "optimistic"), ("doo", "sampling"), ("randdoo", "sampling")]
+)
 def test_finds_the_two_depth_optimum(proposer, form):
     res = voot.search(TwoStep(), 1000, seed=0, proposer=proposer, form=form, expansion="chain", c=0.3)
     assert res.status == "goal" and res.best_return > 1.95  # within 0.22 of the optimum at each depth
@@ -257,8 +261,13 @@ def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
         assert left.status == "goal" and left.best_return == pytest.approx(1.9)
         t = left.tree
         root = t.node_edges[0, : t.node_num_edges[0]]
-        dead = [e for e in root if t.edge_child[e] >= 0 and t.node_num_edges[t.edge_child[e]] >= 4
-                and t.node_num_feasible[t.edge_child[e]] == 0]
+        dead = [
+            e
+            for e in root
+            if t.edge_child[e] >= 0
+            and t.node_num_edges[t.edge_child[e]] >= 4
+            and t.node_num_feasible[t.edge_child[e]] == 0
+        ]
         assert dead and all(t.edge_q[e] == pytest.approx(1.0 - 2.0) for e in dead)
     assert trapped >= 2
 
@@ -269,8 +278,10 @@ def test_a_dead_end_threshold_scaled_by_the_tries_nodes_needed_spares_live_nodes
     needle = Needle(width=0.1, horizon=8)
     capped = {**REFERENCE, "max_width": 64}  # uncapped, the reference rule never gets this deep in 400 simulations
     fixed = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, **capped).best_plan) for s in range(4)]
-    scaled = [len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, dead_end_scale=3.0, **capped).best_plan)
-              for s in range(4)]
+    scaled = [
+        len(voot.search(needle, 400, seed=s, omega=1.0, dead_end=3, dead_end_scale=3.0, **capped).best_plan)
+        for s in range(4)
+    ]
     assert min(scaled) > max(fixed)
 
 
@@ -291,12 +302,19 @@ def test_saved_search_loads_back(tmp_path):
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"budget": 0}, "budget must be"), ({"batch": 0}, "batch must be"), ({"delta": 0.0}, "delta must be"),
-     ({"proposer": "cma"}, "proposer must be"), ({"expansion": "all"}, "expansion must be"),
-     ({"rollout": -1}, "rollout must be"), ({"dead_end": -1}, "dead_end must be"),
-     ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"), ({"attempts": 0}, "attempts must be"),
-     ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
-     ({"attempts": 4}, "needs problem.screen")],
+    [
+        ({"budget": 0}, "budget must be"),
+        ({"batch": 0}, "batch must be"),
+        ({"delta": 0.0}, "delta must be"),
+        ({"proposer": "cma"}, "proposer must be"),
+        ({"expansion": "all"}, "expansion must be"),
+        ({"rollout": -1}, "rollout must be"),
+        ({"dead_end": -1}, "dead_end must be"),
+        ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"),
+        ({"attempts": 0}, "attempts must be"),
+        ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
+        ({"attempts": 4}, "needs problem.screen"),
+    ],
 )
 def test_bad_settings(kwargs, match):
     args = {"budget": 10, **kwargs}
@@ -322,10 +340,15 @@ class Broken(Walls):
         return Transition(new, reward, feasible, jnp.bool_(False))
 
 
-@pytest.mark.parametrize("fault, match", [
-    ("reward", r"Transition.reward must be a floating scalar"), ("feasible", r"Transition.feasible must be a bool"),
-    ("state", r"Transition.state is float32\[2\]"), ("tuple", "must return a Transition"),
-])
+@pytest.mark.parametrize(
+    "fault, match",
+    [
+        ("reward", r"Transition.reward must be a floating scalar"),
+        ("feasible", r"Transition.feasible must be a bool"),
+        ("state", r"Transition.state is float32\[2\]"),
+        ("tuple", "must return a Transition"),
+    ],
+)
 def test_a_problem_with_wrong_shapes_fails_naming_the_field(fault, match):
     with pytest.raises(ValueError, match=match):
         voot.search(Broken(fault=fault), 10)

@@ -1,4 +1,5 @@
 """Small problems with known answers for the planner tests."""
+
 import dataclasses
 
 import jax.numpy as jnp
@@ -125,8 +126,12 @@ class Corners:
 
     def step(self, state, depth, kappa):
         feasible = self.screen(state, depth, kappa) == self.parts_per_kappa
-        return Transition(state + 1, jnp.where(feasible, 1.0, -1.0).astype(jnp.float32), feasible,
-                          feasible & (depth + 1 >= self.horizon))
+        return Transition(
+            state + 1,
+            jnp.where(feasible, 1.0, -1.0).astype(jnp.float32),
+            feasible,
+            feasible & (depth + 1 >= self.horizon),
+        )
 
 
 @dataclasses.dataclass(frozen=True)

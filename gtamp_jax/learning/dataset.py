@@ -6,6 +6,7 @@ domain), the tree's value of the edge, and the problem instance (a seed) it came
 and evaluation instances can be kept apart. Datasets are `.npz` files written through a rename, with
 the generating config as JSON beside the arrays.
 """
+
 from __future__ import annotations
 
 import json
@@ -47,8 +48,14 @@ def from_tree(problem, tree: Tree, states: Any, instance: int = 0) -> Dataset:
     feats = np.asarray(problem.features(jax.tree.map(lambda a: np.asarray(a)[nodes], states)), np.float32)
     depth = tree.node_depth[nodes].astype(np.int32)
     unit = padded(problem).to_unit(depth, tree.edge_kappa[:e]).astype(np.float32)
-    return Dataset(feats.reshape(e, -1), depth, unit, tree.edge_q[:e].astype(np.float32),
-                   tree.edge_feasible[:e].copy(), np.full(e, instance, np.int32))
+    return Dataset(
+        feats.reshape(e, -1),
+        depth,
+        unit,
+        tree.edge_q[:e].astype(np.float32),
+        tree.edge_feasible[:e].copy(),
+        np.full(e, instance, np.int32),
+    )
 
 
 def concat(parts: list[Dataset]) -> Dataset:
@@ -78,8 +85,10 @@ def load(path: str | Path) -> tuple[Dataset, dict]:
     """A dataset written by `save` and its config."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"dataset {str(path)!r} does not exist; write one with `gtamp train` (collect) or "
-                                "gtamp_jax.learning.dataset.save")
+        raise FileNotFoundError(
+            f"dataset {str(path)!r} does not exist; write one with `gtamp train` (collect) or "
+            "gtamp_jax.learning.dataset.save"
+        )
     with np.load(path) as f:
         missing = [k for k in (*Dataset._fields, "config") if k not in f.files]
         if missing:

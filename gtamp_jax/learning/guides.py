@@ -7,6 +7,7 @@ with a controlled error (the §5 experiments) and learned checkpoints plug in th
 `Sampler` and `QPrior` wrap checkpoints (`gtamp_jax.learning.train`) and read the problem's
 `features(states)`; `heuristic` turns a prior into the ĥ of sequence search.
 """
+
 from __future__ import annotations
 
 import functools
@@ -68,8 +69,9 @@ class QPrior:
 
     def value(self, states, depth, kappa):
         feats = jnp.asarray(self.problem.features(states), jnp.float32)
-        return np.asarray(self._q(self.ckpt.params, feats, jnp.asarray(depth, jnp.int32), jnp.asarray(kappa, jnp.float32)),
-                          np.float64)
+        return np.asarray(
+            self._q(self.ckpt.params, feats, jnp.asarray(depth, jnp.int32), jnp.asarray(kappa, jnp.float32)), np.float64
+        )
 
 
 def heuristic(problem, prior: Prior, samples: int = 64, seed: int = 0) -> Callable[[Any, np.ndarray], np.ndarray]:

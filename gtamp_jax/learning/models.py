@@ -6,6 +6,7 @@ Gaussians with learned weights — so that it can hold several modes (two grasps
 its samples are clipped to the cube. Q is an MLP of `[features, one-hot depth, κ]` regressed on the
 tree's values. Parameters are plain pytrees (lists of (W, b)), so they jit, vmap and save as arrays.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,17 +58,18 @@ def _mixture(spec: Spec, params, features, depth):
     raw = mlp(params, _inputs(spec, features, depth))
     k, d = spec.components, spec.kappa_dim
     logits = raw[..., :k]
-    mean = jax.nn.sigmoid(raw[..., k:k + k * d].reshape(*raw.shape[:-1], k, d))
-    log_std = jnp.clip(raw[..., k + k * d:].reshape(*raw.shape[:-1], k, d), LOG_STD_MIN, LOG_STD_MAX)
+    mean = jax.nn.sigmoid(raw[..., k : k + k * d].reshape(*raw.shape[:-1], k, d))
+    log_std = jnp.clip(raw[..., k + k * d :].reshape(*raw.shape[:-1], k, d), LOG_STD_MIN, LOG_STD_MAX)
     return jax.nn.log_softmax(logits), mean, log_std
 
 
-def sampler_log_prob(spec: Spec, params, features: jax.Array, depth: jax.Array, kappa: jax.Array,
-                     mask: jax.Array) -> jax.Array:
+def sampler_log_prob(
+    spec: Spec, params, features: jax.Array, depth: jax.Array, kappa: jax.Array, mask: jax.Array
+) -> jax.Array:
     """log π_θ(κ | s, depth) `[n]` over the dimensions `mask [n, kd]` marks."""
     log_w, mean, log_std = _mixture(spec, params, features, depth)
     z = (kappa[..., None, :] - mean) / jnp.exp(log_std)
-    per = -0.5 * z ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+    per = -0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi)
     return jax.nn.logsumexp(log_w + jnp.sum(jnp.where(mask[..., None, :], per, 0.0), -1), -1)
 
 

@@ -6,6 +6,7 @@ by the training set's mean and spread (kept in the checkpoint). Adam, or AdamW w
 over shuffled minibatches; the parameters of the best validation loss are kept, and training stops
 after `patience` epochs without improvement.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -88,20 +89,30 @@ def _loss(spec: models.Spec, params, batch, shift, scale):
     return -jnp.mean(models.sampler_log_prob(spec, params, feats, depth, kappa, mask))
 
 
-def fit(cfg: TrainConfig, train: Dataset, val: Dataset, used: np.ndarray, horizon: int,
-        progress: bool = True) -> Checkpoint:
+def fit(
+    cfg: TrainConfig, train: Dataset, val: Dataset, used: np.ndarray, horizon: int, progress: bool = True
+) -> Checkpoint:
     """Train a model of `cfg.kind` on `train`, early-stopped on `val`. `used [horizon, kd]`: the κ
     dimensions each depth's operator has (`gtamp_jax.problem.padded(problem).used`)."""
     cfg.validate()
     train, val = targets(cfg, train), targets(cfg, val)
     if len(train) == 0 or len(val) == 0:
-        raise ValueError(f"train: no {'rows' if cfg.kind == 'q' else 'feasible rows'} to learn from "
-                         f"({len(train)} training, {len(val)} validation); collect more trees")
-    spec = models.Spec(cfg.kind, train.features.shape[1], horizon, train.kappa.shape[1], tuple(cfg.hidden), cfg.components)
+        raise ValueError(
+            f"train: no {'rows' if cfg.kind == 'q' else 'feasible rows'} to learn from "
+            f"({len(train)} training, {len(val)} validation); collect more trees"
+        )
+    spec = models.Spec(
+        cfg.kind, train.features.shape[1], horizon, train.kappa.shape[1], tuple(cfg.hidden), cfg.components
+    )
     shift = float(np.mean(train.q)) if cfg.kind == "q" else 0.0
     scale = float(np.std(train.q) + 1e-6) if cfg.kind == "q" else 1.0
-    arrays = lambda d: (jnp.asarray(d.features), jnp.asarray(d.depth), jnp.asarray(d.kappa), jnp.asarray(d.q),
-                        jnp.asarray(used[d.depth]))
+    arrays = lambda d: (
+        jnp.asarray(d.features),
+        jnp.asarray(d.depth),
+        jnp.asarray(d.kappa),
+        jnp.asarray(d.q),
+        jnp.asarray(used[d.depth]),
+    )
     tr, va = arrays(train), arrays(val)
     key = jax.random.key(cfg.seed)
     key, k_init = jax.random.split(key)
@@ -117,7 +128,9 @@ def fit(cfg: TrainConfig, train: Dataset, val: Dataset, used: np.ndarray, horizo
 
         def one(carry, rows):
             p, s = carry
-            loss, grads = jax.value_and_grad(lambda p: _loss(spec, p, jax.tree.map(lambda a: a[rows], tr), shift, scale))(p)
+            loss, grads = jax.value_and_grad(
+                lambda p: _loss(spec, p, jax.tree.map(lambda a: a[rows], tr), shift, scale)
+            )(p)
             updates, s = opt.update(grads, s, p)
             return (optax.apply_updates(p, updates), s), loss
 
@@ -138,8 +151,14 @@ def fit(cfg: TrainConfig, train: Dataset, val: Dataset, used: np.ndarray, horizo
         bar.set_postfix(train=f"{float(loss):.4g}", val=f"{v:.4g}")
         if e - best_epoch >= cfg.patience:
             break
-    meta = {"train": dataclasses.asdict(cfg), "best_epoch": best_epoch, "best_val": best,
-            "initial_val": history["val"][0], "history": history, "rows": [len(train), len(val)]}
+    meta = {
+        "train": dataclasses.asdict(cfg),
+        "best_epoch": best_epoch,
+        "best_val": best,
+        "initial_val": history["val"][0],
+        "history": history,
+        "rows": [len(train), len(val)],
+    }
     return Checkpoint(spec, best_params, shift, scale, meta)
 
 
@@ -149,7 +168,13 @@ def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {f"w{i}": np.asarray(w) for i, (w, _) in enumerate(ckpt.params)}
     arrays |= {f"b{i}": np.asarray(b) for i, (_, b) in enumerate(ckpt.params)}
-    head = {"spec": ckpt.spec._asdict(), "shift": ckpt.shift, "scale": ckpt.scale, "meta": ckpt.meta, "format": "gtamp-jax/1"}
+    head = {
+        "spec": ckpt.spec._asdict(),
+        "shift": ckpt.shift,
+        "scale": ckpt.scale,
+        "meta": ckpt.meta,
+        "format": "gtamp-jax/1",
+    }
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp.npz")
     os.close(fd)
     try:
@@ -172,10 +197,14 @@ def load_checkpoint(path: str | Path, **expect) -> Checkpoint:
         n = len([k for k in f.files if k.startswith("w")])
         params = [(jnp.asarray(f[f"w{i}"]), jnp.asarray(f[f"b{i}"])) for i in range(n)]
     raw = head["spec"]
-    spec = models.Spec(raw["kind"], raw["features"], raw["horizon"], raw["kappa_dim"], tuple(raw["hidden"]), raw["components"])
+    spec = models.Spec(
+        raw["kind"], raw["features"], raw["horizon"], raw["kappa_dim"], tuple(raw["hidden"]), raw["components"]
+    )
     for name, want in expect.items():
         have = getattr(spec, name)
         if want is not None and have != want:
-            raise ValueError(f"checkpoint {str(path)!r}: {name} is {have!r}, the problem needs {want!r}; "
-                             "train a model on this problem's data")
+            raise ValueError(
+                f"checkpoint {str(path)!r}: {name} is {have!r}, the problem needs {want!r}; "
+                "train a model on this problem's data"
+            )
     return Checkpoint(spec, params, head["shift"], head["scale"], head["meta"])

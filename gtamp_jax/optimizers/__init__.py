@@ -4,6 +4,7 @@ Every optimizer is a frozen object built from a `Box` and options; `init(key) ->
 `ask(key, state, n) -> (x [n, d], state)`, `tell(state, x, y) -> state`. Those with
 `jittable = True` are pure JAX and run inside one jitted loop; the rest (pycma) run on the host.
 """
+
 from __future__ import annotations
 
 import dataclasses

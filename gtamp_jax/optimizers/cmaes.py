@@ -5,6 +5,7 @@ searches the unit cube (σ₀ in those units) with pycma's own bound handling, a
 pycma takes a generation back only whole, so asks are cut from one generation at a time; unless
 `popsize` is given, the first ask sets it to pycma's default rounded up to a multiple of its `n`.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -51,8 +52,18 @@ class CMAES:
     def _start(self, state: CMAESState, n: int) -> None:
         default = 4 + int(3 * math.log(self.space.dim))
         popsize = self.popsize or n * math.ceil(max(default, 2) / n)
-        opts = {"bounds": [0.0, 1.0], "seed": state.seed, "popsize": popsize, "verbose": -9, "verb_log": 0,
-                "verb_disp": 0, "tolfun": 0, "tolx": 0, "tolfunhist": 0, "tolstagnation": math.inf}
+        opts = {
+            "bounds": [0.0, 1.0],
+            "seed": state.seed,
+            "popsize": popsize,
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+            "tolfun": 0,
+            "tolx": 0,
+            "tolfunhist": 0,
+            "tolstagnation": math.inf,
+        }
         x0 = np.random.default_rng(state.seed).uniform(0.25, 0.75, self.space.dim)
         state.es = cma.CMAEvolutionStrategy(x0, self.sigma0, opts)
 
@@ -69,7 +80,7 @@ class CMAES:
             raise ValueError(
                 f"CMAES.ask: n={n} crosses a generation of {len(state.members)}; use a popsize that is a multiple of n"
             )
-        units = np.stack(state.members[state.handed:state.handed + n])
+        units = np.stack(state.members[state.handed : state.handed + n])
         state.handed += n
         return self.space.lo + units * (self.space.hi - self.space.lo), state
 

@@ -3,6 +3,7 @@
 Expands the leaf maximising `f(centre) + λ·spread·half_diagonal/diameter`: the Lipschitz bound of
 the cell, with λ in units of the observed value range per box diameter, as in VOO's optimistic form.
 """
+
 from __future__ import annotations
 
 import dataclasses

@@ -5,6 +5,7 @@ The length scale is refitted by marginal likelihood over a log grid whenever the
 reaches a power of two. The acquisition `μ + √β·σ` is maximised over uniform candidates plus
 Gaussian perturbations of the best points; a batch takes the top `n` distinct candidates.
 """
+
 from __future__ import annotations
 
 import dataclasses

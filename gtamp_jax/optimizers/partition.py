@@ -4,6 +4,7 @@ Cells are split in two along their widest dimension (in metric units) and evalua
 Asking for `n` points splits cells until `n` unevaluated cells are pending, so a batch of proposals
 is the same tree the sequential algorithm would grow, one split at a time.
 """
+
 from __future__ import annotations
 
 import functools
@@ -34,7 +35,8 @@ def new_tree(space: Box, capacity: int) -> PartitionState:
     lo = jnp.zeros((capacity, d), jnp.float32).at[0].set(jnp.asarray(space.lo, jnp.float32))
     hi = jnp.zeros((capacity, d), jnp.float32).at[0].set(jnp.asarray(space.hi, jnp.float32))
     return PartitionState(
-        lo=lo, hi=hi,
+        lo=lo,
+        hi=hi,
         value=jnp.full((capacity,), -jnp.inf, jnp.float32),
         status=jnp.zeros((capacity,), jnp.int32).at[0].set(PENDING),
         depth=jnp.zeros((capacity,), jnp.int32),

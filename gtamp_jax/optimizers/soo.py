@@ -3,6 +3,7 @@
 Sweeps depths 0..h_max(t) (h_max = √t); at each depth it expands the best leaf if that leaf is at
 least as good as every leaf expanded earlier in the sweep. Binary splits along the widest dimension.
 """
+
 from __future__ import annotations
 
 import dataclasses

@@ -1,4 +1,5 @@
 """Uniform random search: the floor every other optimizer must clear."""
+
 from __future__ import annotations
 
 import dataclasses

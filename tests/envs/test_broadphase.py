@@ -1,5 +1,6 @@
 """The planar separation test that settles configurations before the engine: footprints where MuJoCo
 puts the geoms, never "clear" where the engine finds a collision, and the same motions with it or without."""
+
 import mujoco
 import numpy as np
 import pytest
@@ -11,24 +12,38 @@ from test_world import carrying_queries
 
 def crowded_spec() -> spec.Spec:
     """A 4 x 3 floor with a turned wall and five boxes of different sizes, two of them turned."""
-    return spec.parse({
-        "workspace": {"lo": [0, 0], "hi": [4, 3]},
-        "regions": {"east": {"lo": [3, 0], "hi": [4, 3]}},
-        "robot": {"start": [0.5, 0.5, 0.0]},
-        "walls": [{"center": [2.0, 1.5], "size": [0.1, 1.2, 0.5], "yaw": 0.6}],
-        "objects": [{"name": f"b{i}", "size": [0.2 + 0.1 * i, 0.3, 0.2 + 0.1 * i], "pose": [0.8 * i + 0.4, 2.4, 0.4 * i]}
-                    for i in range(5)],
-        "task": [{"region": "east", "objects": ["b0"]}],
-    })
+    return spec.parse(
+        {
+            "workspace": {"lo": [0, 0], "hi": [4, 3]},
+            "regions": {"east": {"lo": [3, 0], "hi": [4, 3]}},
+            "robot": {"start": [0.5, 0.5, 0.0]},
+            "walls": [{"center": [2.0, 1.5], "size": [0.1, 1.2, 0.5], "yaw": 0.6}],
+            "objects": [
+                {"name": f"b{i}", "size": [0.2 + 0.1 * i, 0.3, 0.2 + 0.1 * i], "pose": [0.8 * i + 0.4, 2.4, 0.4 * i]}
+                for i in range(5)
+            ],
+            "task": [{"region": "east", "objects": ["b0"]}],
+        }
+    )
 
 
 def random_configs(s: spec.Spec, b: int, seed: int) -> checks.Configs:
     rng = np.random.default_rng(seed)
     n = len(s.objects)
     (x0, y0), (x1, y1) = s.workspace.lo, s.workspace.hi
-    robot = np.column_stack([rng.uniform(x0, x1, b), rng.uniform(y0, y1, b), rng.uniform(-np.pi, np.pi, b),
-                             rng.uniform(-np.pi, np.pi, b), rng.uniform(0, 0.5, b), rng.uniform(0, 0.4, b)])
-    objects = np.stack([rng.uniform(x0, x1, (b, n)), rng.uniform(y0, y1, (b, n)), rng.uniform(-np.pi, np.pi, (b, n))], -1)
+    robot = np.column_stack(
+        [
+            rng.uniform(x0, x1, b),
+            rng.uniform(y0, y1, b),
+            rng.uniform(-np.pi, np.pi, b),
+            rng.uniform(-np.pi, np.pi, b),
+            rng.uniform(0, 0.5, b),
+            rng.uniform(0, 0.4, b),
+        ]
+    )
+    objects = np.stack(
+        [rng.uniform(x0, x1, (b, n)), rng.uniform(y0, y1, (b, n)), rng.uniform(-np.pi, np.pi, (b, n))], -1
+    )
     carry = np.column_stack([rng.uniform(0.3, 0.7, b), rng.uniform(-0.2, 0.2, b), rng.uniform(-1, 1, b)])
     return checks.configs(robot, objects, rng.integers(-1, n, b), carry, rng.integers(-1, n, b))
 
@@ -72,7 +87,9 @@ def test_a_segment_whose_swept_disk_is_apart_is_clear_at_every_pose():
     sc = scene.build(s)
     c = random_configs(s, 2000, seed=2)
     rng = np.random.default_rng(3)
-    ends = c.robot[:, :3] + np.column_stack([rng.uniform(-0.3, 0.3, (len(c.robot), 2)), rng.uniform(-1, 1, len(c.robot))])
+    ends = c.robot[:, :3] + np.column_stack(
+        [rng.uniform(-0.3, 0.3, (len(c.robot), 2)), rng.uniform(-1, 1, len(c.robot))]
+    )
     t = np.linspace(0, 1, 7)[:, None, None]
     poses = c.robot[None, :, :3] + t * (ends - c.robot[:, :3])[None]  # [7, B, 3]
     centre = (poses[0, :, :2] + poses[-1, :, :2]) / 2

@@ -1,4 +1,5 @@
 """A spec solved subproblem by subproblem: the decomposition, look-ahead placement, failures that say why."""
+
 import dataclasses
 
 import numpy as np
@@ -64,9 +65,17 @@ def test_a_region_too_small_for_both_objects_fails_in_the_first_pack_and_says_wh
 def test_an_object_walled_in_fails_in_its_clearing_subproblem_and_names_it():
     sp = specs.load("configs/problems/lookahead.toml")
     x, y = sp.objects[0].pose[:2]
-    cage = [specs.Wall(f"cage{i}", c, s) for i, (c, s) in enumerate([
-        ((x - 0.35, y), (0.1, 0.8, 0.5)), ((x + 0.35, y), (0.1, 0.8, 0.5)),
-        ((x, y - 0.35), (0.8, 0.1, 0.5)), ((x, y + 0.35), (0.8, 0.1, 0.5))])]
+    cage = [
+        specs.Wall(f"cage{i}", c, s)
+        for i, (c, s) in enumerate(
+            [
+                ((x - 0.35, y), (0.1, 0.8, 0.5)),
+                ((x + 0.35, y), (0.1, 0.8, 0.5)),
+                ((x, y - 0.35), (0.8, 0.1, 0.5)),
+                ((x, y + 0.35), (0.8, 0.1, 0.5)),
+            ]
+        )
+    ]
     out = chain.solve(dataclasses.replace(sp, walls=sp.walls + tuple(cage)), _search, 300, seed=0)
     assert out.status == "failed"
     assert out.failure.startswith("clear-reach(b1): ") and "no path to 'b1'" in out.failure

@@ -1,5 +1,6 @@
 """Packing (the tight layout) and fetching (the corridor): hand-made plans score as computed by hand;
 tiny instances are solved."""
+
 from pathlib import Path
 
 import jax
@@ -53,14 +54,18 @@ def test_a_hand_made_two_box_packing_scores_as_computed(two_boxes):
     np.testing.assert_allclose(out.state.objects[0], [[6.3, 3.0, -PI], [6.3, 2.4, -PI]], atol=1e-5)
 
 
-@pytest.mark.parametrize("second, why", [
-    ([6.35, 3.05, PI], "onto the first box"),
-    ([6.5, 3.3, PI], "half outside the room"),
-    ([6.3, 1.5, 0.0], "turned the other way, the base would stand in the room's east wall"),
-])
+@pytest.mark.parametrize(
+    "second, why",
+    [
+        ([6.35, 3.05, PI], "onto the first box"),
+        ([6.5, 3.3, PI], "half outside the room"),
+        ([6.3, 1.5, 0.0], "turned the other way, the base would stand in the room's east wall"),
+    ],
+)
 def test_a_bad_second_placement_is_infeasible(two_boxes, second, why):
-    out = two_boxes.step_batch(batch(two_boxes.init_state()), np.array([0]),
-                               np.array([[6.3, 3.0, PI, *second]], np.float32))
+    out = two_boxes.step_batch(
+        batch(two_boxes.init_state()), np.array([0]), np.array([[6.3, 3.0, PI, *second]], np.float32)
+    )
     assert not out.feasible[0] and out.reward[0] == -2.0, why
 
 
@@ -80,11 +85,18 @@ def three_box_kappas(seed: int) -> tuple[Packing, np.ndarray]:
 def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geometry_leaves():
     three, kappa = three_box_kappas(seed=0)
     ones = Packing("tight", num_big=0, num_small=3, per_node=1)
-    out = three.step_batch(jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state())),
-                           np.zeros(len(kappa), np.int64), kappa)
-    s, feasible, total = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(ones.init_state())), np.ones(len(kappa), bool), 0.0
+    out = three.step_batch(
+        jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state())),
+        np.zeros(len(kappa), np.int64),
+        kappa,
+    )
+    s, feasible, total = (
+        jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(ones.init_state())),
+        np.ones(len(kappa), bool),
+        0.0,
+    )
     for j in range(3):
-        step = ones.step_batch(s, np.full(len(kappa), j), kappa[:, 3 * j:3 * j + 3])
+        step = ones.step_batch(s, np.full(len(kappa), j), kappa[:, 3 * j : 3 * j + 3])
         feasible &= step.feasible
         total = total + np.where(step.feasible, step.reward, 0.0)
         s = step.state
@@ -130,7 +142,7 @@ def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_tight_instance():
     poses += [(6.0, 3.15, PI), (6.0, 0.85, PI), (5.8, 1.15, PI), (5.8, 2.85, PI)]
     poses += [(5.8, y, PI) for y in (1.45, 2.55, 1.75, 2.25)] + [(5.5, 3.15, PI), (5.5, 0.85, PI)]
     flat = np.asarray(poses, np.float32).ravel()
-    steps = p.replay([flat[i:i + 9] for i in range(0, flat.size, 9)])
+    steps = p.replay([flat[i : i + 9] for i in range(0, flat.size, 9)])
     assert len(steps) == 7 and all(s.feasible[0] for s in steps) and steps[-1].goal[0]
     assert p.num_placed(steps[-1].state)[0] == 20
     rewards = np.array([s.reward[0] for s in steps])
@@ -173,7 +185,9 @@ def test_fetching_reward_terms_on_a_hand_made_sequence(corridor):
     assert a.feasible[0] and a.reward[0] == 0.0 and int(a.state.held[0]) == 1
     away = np.array([[1.0, 0.6, 0.0, 0, 0, 0]], np.float32)  # in the dock, clear of the volume
     b = p.step_batch(a.state, np.array([1]), away)
-    held = operators.World(*(np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else np.asarray(x) for x in a.state))
+    held = operators.World(
+        *(np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else np.asarray(x) for x in a.state)
+    )
     placed = operators.place(p.spec, held, np.array([1]), "floor", np.array([False]), away[:, :3].astype(np.float64))
     length = motion_cost(p, held.robot, placed.goal_base, placed.motion)
     assert b.feasible[0] and bool(b.state.cleared[0])
@@ -193,8 +207,10 @@ def test_a_tiny_fetch_is_solved_by_voot():
         "workspace": {"lo": [0, 0], "hi": [5, 3]},
         "regions": {"floor": {"lo": [0, 0], "hi": [5, 3]}, "dock": {"lo": [0, 0], "hi": [1.2, 3]}},
         "robot": {"start": [0.7, 1.5, 0.0]},
-        "objects": [{"name": "target", "size": [0.3, 0.3, 0.3], "pose": [4.3, 1.5, 0.0]},
-                    {"name": "o1", "size": [0.3, 0.3, 0.3], "pose": [2.5, 1.5, 0.0]}],
+        "objects": [
+            {"name": "target", "size": [0.3, 0.3, 0.3], "pose": [4.3, 1.5, 0.0]},
+            {"name": "o1", "size": [0.3, 0.3, 0.3], "pose": [2.5, 1.5, 0.0]},
+        ],
         "task": [{"region": "dock", "objects": ["target"]}],
     }
     p = Fetching(spec.parse(raw))

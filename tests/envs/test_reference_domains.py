@@ -1,5 +1,6 @@
 """The reference's robot domains: the packing instance and the fetching house match the facts they copy,
 and hand-made plans reach their goals."""
+
 from pathlib import Path
 
 import jax
@@ -39,7 +40,9 @@ def test_the_packing_instance_is_the_references(packing):
     assert np.all((0.5 <= sizes[2:, 0]) & (sizes[2:, 0] <= 0.6) & (0.4 <= sizes[2:, 1]) & (sizes[2:, 1] <= 0.5))
     assert np.all((0.7 <= sizes[:, 2]) & (sizes[:, 2] <= 1.0))
     assert reference_sizes(1) != reference_sizes(0) == [tuple(s) for s in sizes.tolist()]
-    assert packing.horizon == 7 and packing.kappa_dim == 9 and packing.describe()[0] == "kplace(box0, box1, box2, loading)"
+    assert (
+        packing.horizon == 7 and packing.kappa_dim == 9 and packing.describe()[0] == "kplace(box0, box1, box2, loading)"
+    )
     box = packing.space(0)
     np.testing.assert_allclose(box.lo[:3], [-7.4, -7.5, -PI])
     np.testing.assert_allclose(box.hi[:3], [-0.5, 3.0, PI])
@@ -47,8 +50,12 @@ def test_the_packing_instance_is_the_references(packing):
 
 def test_a_placement_earns_the_exp_of_its_motion_from_the_belt():
     one = Packing(instance=0, per_node=1)
-    s = operators.World(*(np.asarray(a, np.float64) if np.asarray(a).dtype.kind == "f" else np.asarray(a)
-                          for a in batch(one.init_state())))
+    s = operators.World(
+        *(
+            np.asarray(a, np.float64) if np.asarray(a).dtype.kind == "f" else np.asarray(a)
+            for a in batch(one.init_state())
+        )
+    )
     target = np.array([[-2.5, -1.0, PI]])
     out = one.step_batch(batch(one.init_state()), np.array([0]), target.astype(np.float32))
     at_belt = one.arrive(s, np.array([0]))
@@ -71,9 +78,11 @@ def test_big_boxes_stay_out_of_the_passages_and_small_ones_may_enter(packing):
 def test_a_hand_made_plan_packs_all_twenty_boxes(packing):
     """Room 2 first, along its west wall from the north end, then a second column: the base always east
     of its box, reached through the gap."""
-    poses = [(-7.0, y, PI) for y in np.arange(2.0, -7.2, -0.75)] + [(-6.1, y, PI) for y in (2.0, 1.25, 0.5, -0.25, -1.0, -1.75, -2.5)]
+    poses = [(-7.0, y, PI) for y in np.arange(2.0, -7.2, -0.75)] + [
+        (-6.1, y, PI) for y in (2.0, 1.25, 0.5, -0.25, -1.0, -1.75, -2.5)
+    ]
     flat = np.asarray(poses, np.float32).ravel()
-    steps = packing.replay([flat[i:i + 9] for i in range(0, flat.size, 9)])
+    steps = packing.replay([flat[i : i + 9] for i in range(0, flat.size, 9)])
     assert len(steps) == 7 and all(s.feasible[0] for s in steps) and steps[-1].goal[0]
     assert packing.num_placed(steps[-1].state)[0] == 20
     rewards = np.array([s.reward[0] for s in steps])
@@ -105,8 +114,15 @@ def test_the_fetching_house_has_thirteen_movables_seven_in_the_way(house):
 
 
 def test_a_hand_made_plan_fetches_the_target(house):
-    places = [(-1.3, 1.5, PI / 2), (-0.5, 1.5, PI / 2), (0.3, 1.5, PI / 2), (1.1, 1.5, PI / 2), (1.9, 1.5, PI / 2),
-              (-1.3, -1.5, -PI / 2), (-0.5, -1.5, -PI / 2)]
+    places = [
+        (-1.3, 1.5, PI / 2),
+        (-0.5, 1.5, PI / 2),
+        (0.3, 1.5, PI / 2),
+        (1.1, 1.5, PI / 2),
+        (1.9, 1.5, PI / 2),
+        (-1.3, -1.5, -PI / 2),
+        (-0.5, -1.5, -PI / 2),
+    ]
     plan = [k for place in places for k in (np.array(FETCH), np.array(place))] + [np.array(FETCH)]
     steps = house.replay(plan)
     assert len(steps) == 15 and all(s.feasible[0] for s in steps) and steps[-1].goal[0]

@@ -38,23 +38,26 @@ def edited(path, value):
     return data
 
 
-@pytest.mark.parametrize("path, value, message", [
-    (("task", 0, "region"), "kitchen", r"task\[0\]\.region: unknown region 'kitchen'"),
-    (("task", 0, "objects"), ["b1", "ghost"], r"task\[0\]\.objects: unknown object 'ghost'"),
-    (("objects", 1, "pose"), [2.05, 0.85, 0.0], r"objects\[0\] 'b1' and objects\[1\] 'b2': start poses overlap"),
-    (("objects", 0, "size"), [2.0, 2.0, 0.3], r"task\[0\]\.objects: 'b1' .* larger than region 'shelf'"),
-    (("objects", 0, "pose"), [7.0, 0.8, 0.0], r"objects\[0\] 'b1': the start pose leaves the workspace"),
-    (("objects", 0, "pose"), [3.0, 1.0, 0.0], r"objects\[0\] 'b1': the start pose overlaps wall 'divider_south'"),
-    (("robot", "start"), [2.0, 0.8, 0.0], r"objects\[0\] 'b1' and robot.start: start poses overlap"),
-    (("regions", "shelf", "hi"), [4.0, 1.6], r"regions\.shelf: lo .* must be below hi"),
-    (("regions", "shelf", "hi"), [6.5, 1.6], r"regions\.shelf: .* leaves the workspace"),
-    (("connecting", 0, "between"), ["west", "attic"], r"connecting\[0\]\.between: expected two region names"),
-    (("objects", 0, "colour"), "red", r"objects\[0\]: unknown key\(s\) \['colour'\]"),
-    (("objects", 0, "size"), [0.3, -0.3, 0.3], r"objects\[0\]\.size: sizes must be positive"),
-    (("robot", "reach"), 0.9, r"robot\.reach: 0\.9 must be in \(0, footprint length 0\.5\]"),
-    (("task",), [], r"task: expected an ordered array"),
-    (("workspace",), None, r"missing key\(s\) \['workspace'\]"),
-])
+@pytest.mark.parametrize(
+    "path, value, message",
+    [
+        (("task", 0, "region"), "kitchen", r"task\[0\]\.region: unknown region 'kitchen'"),
+        (("task", 0, "objects"), ["b1", "ghost"], r"task\[0\]\.objects: unknown object 'ghost'"),
+        (("objects", 1, "pose"), [2.05, 0.85, 0.0], r"objects\[0\] 'b1' and objects\[1\] 'b2': start poses overlap"),
+        (("objects", 0, "size"), [2.0, 2.0, 0.3], r"task\[0\]\.objects: 'b1' .* larger than region 'shelf'"),
+        (("objects", 0, "pose"), [7.0, 0.8, 0.0], r"objects\[0\] 'b1': the start pose leaves the workspace"),
+        (("objects", 0, "pose"), [3.0, 1.0, 0.0], r"objects\[0\] 'b1': the start pose overlaps wall 'divider_south'"),
+        (("robot", "start"), [2.0, 0.8, 0.0], r"objects\[0\] 'b1' and robot.start: start poses overlap"),
+        (("regions", "shelf", "hi"), [4.0, 1.6], r"regions\.shelf: lo .* must be below hi"),
+        (("regions", "shelf", "hi"), [6.5, 1.6], r"regions\.shelf: .* leaves the workspace"),
+        (("connecting", 0, "between"), ["west", "attic"], r"connecting\[0\]\.between: expected two region names"),
+        (("objects", 0, "colour"), "red", r"objects\[0\]: unknown key\(s\) \['colour'\]"),
+        (("objects", 0, "size"), [0.3, -0.3, 0.3], r"objects\[0\]\.size: sizes must be positive"),
+        (("robot", "reach"), 0.9, r"robot\.reach: 0\.9 must be in \(0, footprint length 0\.5\]"),
+        (("task",), [], r"task: expected an ordered array"),
+        (("workspace",), None, r"missing key\(s\) \['workspace'\]"),
+    ],
+)
 def test_bad_specs_name_the_entry(path, value, message):
     with pytest.raises(ValueError, match=message):
         spec.parse(edited(path, value))

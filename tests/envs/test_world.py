@@ -1,4 +1,5 @@
 """The G-TAMP world: scene, collision verdicts on both engines, motion and the pick/place operators."""
+
 import copy
 import tomllib
 from pathlib import Path
@@ -32,28 +33,40 @@ def native(rooms):
 def door_spec(door: float = 0.8) -> spec.Spec:
     """A 4 x 2 room split at x = 2 by a wall with a door `door` wide around y = 1; a big box waits east."""
     half = (2.0 - door) / 2
-    return spec.parse({
-        "workspace": {"lo": [0, 0], "hi": [4, 2]},
-        "regions": {"east": {"lo": [2.2, 0], "hi": [4, 2]}},
-        "robot": {"start": [0.6, 1.0, 0.0]},
-        "walls": [{"center": [2.0, half / 2], "size": [0.1, half, 0.5]},
-                  {"center": [2.0, 2 - half / 2], "size": [0.1, half, 0.5]}],
-        "objects": [{"name": "big", "size": [0.85, 0.85, 0.3], "pose": [3.4, 1.0, 0.0]}],
-        "task": [{"region": "east", "objects": ["big"]}],
-    })
+    return spec.parse(
+        {
+            "workspace": {"lo": [0, 0], "hi": [4, 2]},
+            "regions": {"east": {"lo": [2.2, 0], "hi": [4, 2]}},
+            "robot": {"start": [0.6, 1.0, 0.0]},
+            "walls": [
+                {"center": [2.0, half / 2], "size": [0.1, half, 0.5]},
+                {"center": [2.0, 2 - half / 2], "size": [0.1, half, 0.5]},
+            ],
+            "objects": [{"name": "big", "size": [0.85, 0.85, 0.3], "pose": [3.4, 1.0, 0.0]}],
+            "task": [{"region": "east", "objects": ["big"]}],
+        }
+    )
 
 
 def test_the_scene_compiles_with_one_body_per_object_and_only_robot_pairs(rooms):
     sc = scene.build(rooms)
     m = sc.model
     assert sc.num_objects == 3 and len(sc.wall_geoms) == 4 + 2
-    assert [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) for g in sc.object_geoms] == \
-        ["object:b1", "object:b2", "object:crate"]
-    can = lambda a, b: bool(m.geom_contype[a] & m.geom_conaffinity[b]) or bool(m.geom_contype[b] & m.geom_conaffinity[a])
+    assert [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) for g in sc.object_geoms] == [
+        "object:b1",
+        "object:b2",
+        "object:crate",
+    ]
+    can = lambda a, b: (
+        bool(m.geom_contype[a] & m.geom_conaffinity[b]) or bool(m.geom_contype[b] & m.geom_conaffinity[a])
+    )
     for a in range(m.ngeom):
         for b in range(a + 1, m.ngeom):
             robot = a in sc.robot_geoms or b in sc.robot_geoms
-            assert can(a, b) == (robot and (a in sc.obstacle_geoms or b in sc.obstacle_geoms)), (m.geom(a).name, m.geom(b).name)
+            assert can(a, b) == (robot and (a in sc.obstacle_geoms or b in sc.obstacle_geoms)), (
+                m.geom(a).name,
+                m.geom(b).name,
+            )
     assert mujoco.MjModel.from_xml_string(sc.xml).ngeom == m.ngeom  # the MJCF round-trips
 
 
@@ -63,11 +76,23 @@ def test_native_verdicts_match_plain_mj_collision(rooms):
     rng = np.random.default_rng(0)
     b, n = 300, sc.num_objects
     objects = np.repeat(np.array([o.pose for o in rooms.objects])[None], b, 0)
-    robot = np.column_stack([rng.uniform(0, 6, b), rng.uniform(0, 4, b), rng.uniform(-3, 3, b),
-                             rng.uniform(-.5, .5, b), rng.uniform(0, .45, b), rng.uniform(0, .3, b)])
-    c = checks.configs(robot, objects, rng.integers(-1, n, b),
-                       np.column_stack([rng.uniform(.3, .6, b), rng.uniform(-.1, .1, b), rng.uniform(-3, 3, b)]),
-                       rng.integers(-1, n, b))
+    robot = np.column_stack(
+        [
+            rng.uniform(0, 6, b),
+            rng.uniform(0, 4, b),
+            rng.uniform(-3, 3, b),
+            rng.uniform(-0.5, 0.5, b),
+            rng.uniform(0, 0.45, b),
+            rng.uniform(0, 0.3, b),
+        ]
+    )
+    c = checks.configs(
+        robot,
+        objects,
+        rng.integers(-1, n, b),
+        np.column_stack([rng.uniform(0.3, 0.6, b), rng.uniform(-0.1, 0.1, b), rng.uniform(-3, 3, b)]),
+        rng.integers(-1, n, b),
+    )
     got = checks.checker(sc, "mujoco")(c)
     layout = checks._Layout(sc)
     half, pos, quat = layout.carry(c)
@@ -100,9 +125,17 @@ def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, nati
     base = np.asarray(picked.state.robot)
     radius = 0.5 * np.hypot(0.3, 0.3)
     np.testing.assert_allclose(base, [2.0 - 0.25 - radius - 0.3 * 0.45, 0.8, 0.0], atol=1e-5)
-    roadmap_cost = native.roadmap.plan(np.array([rooms.robot.start]), base[None].astype(np.float64),
-                                       checks.Configs(np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]),
-                                                      np.array([-1]), np.zeros((1, 3)), np.array([-1]))).length[0]
+    roadmap_cost = native.roadmap.plan(
+        np.array([rooms.robot.start]),
+        base[None].astype(np.float64),
+        checks.Configs(
+            np.zeros((1, 6)),
+            np.array([[o.pose for o in rooms.objects]]),
+            np.array([-1]),
+            np.zeros((1, 3)),
+            np.array([-1]),
+        ),
+    ).length[0]
     assert float(picked.reward) == pytest.approx(-native.rewards.length * roadmap_cost, abs=1e-5)
     placed = step(picked.state, jnp.int32(1), k(PLACE_B1))
     assert bool(placed.feasible) and bool(placed.state.placed[0]) and int(placed.state.held) == -1
@@ -120,8 +153,15 @@ def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, nati
 
 
 def test_a_pick_out_of_reach_or_missing_the_object_is_infeasible(rooms):
-    s = operators.World(np.array([[1.0, 2.0, 0.0]] * 3), np.zeros((3, 3)), np.array([[o.pose for o in rooms.objects]] * 3),
-                        np.full(3, -1), np.zeros((3, 3)), np.zeros((3, 3), bool), np.zeros(3, bool))
+    s = operators.World(
+        np.array([[1.0, 2.0, 0.0]] * 3),
+        np.zeros((3, 3)),
+        np.array([[o.pose for o in rooms.objects]] * 3),
+        np.full(3, -1),
+        np.zeros((3, 3)),
+        np.zeros((3, 3), bool),
+        np.zeros(3, bool),
+    )
     far = [0.0, 1.0, 0.5, 1.0, np.pi, 0.0]  # base at the far end, fingers deep: beyond reach
     miss = [np.pi / 6, 0.5, 0.5, 1.0, np.pi, np.pi / 6]  # turned away: the ray passes the box
     ok = operators.pick(rooms, s, np.zeros(3, int), np.array([PICK_B1, far, miss])).ok
@@ -130,17 +170,24 @@ def test_a_pick_out_of_reach_or_missing_the_object_is_infeasible(rooms):
 
 def test_the_motion_goes_around_the_divider_through_the_door(rooms, native):
     start, goal = np.array([[1.0, 1.0, 0.0]]), np.array([[4.0, 1.0, 0.0]])
-    tmpl = checks.Configs(np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]), np.array([-1]),
-                          np.zeros((1, 3)), np.array([-1]))
+    tmpl = checks.Configs(
+        np.zeros((1, 6)), np.array([[o.pose for o in rooms.objects]]), np.array([-1]), np.zeros((1, 3)), np.array([-1])
+    )
     m = native.roadmap.plan(start, goal, tmpl)
     assert m.feasible[0]
     path = m.paths[0]
     assert m.length[0] > 4.4  # the straight line (3 m) crosses the wall; via the door's corner (3, 2.6): 4.45 m
     crossing = path[np.argmin(np.abs(path[:, 0] - 3.0))]
     assert 2.5 < crossing[1] < 3.8
-    assert native.check(checks.Configs(np.concatenate([path, np.zeros((len(path), 3))], -1),
-                                       np.repeat(tmpl.objects, len(path), 0), np.full(len(path), -1),
-                                       np.zeros((len(path), 3)), np.full(len(path), -1))).all()
+    assert native.check(
+        checks.Configs(
+            np.concatenate([path, np.zeros((len(path), 3))], -1),
+            np.repeat(tmpl.objects, len(path), 0),
+            np.full(len(path), -1),
+            np.zeros((len(path), 3)),
+            np.full(len(path), -1),
+        )
+    ).all()
     assert motion.estimate(start, goal)[0] == pytest.approx(3.0)
 
 
@@ -157,8 +204,12 @@ def test_a_held_object_collides_along_the_path():
 
 def test_k_place_places_k_objects_with_fixed_picks(rooms):
     data = copy.deepcopy(tomllib.load(open(TWO_ROOMS, "rb")))
-    p = gtamp.GTAMP(spec.parse(data), engine="mujoco",
-                    skeleton=[operators.Operator("kplace", (0, 1), "shelf")], pick_kappa=[0.0, 0.5, 0.5, 0.0, -np.pi / 2, 0.0])
+    p = gtamp.GTAMP(
+        spec.parse(data),
+        engine="mujoco",
+        skeleton=[operators.Operator("kplace", (0, 1), "shelf")],
+        pick_kappa=[0.0, 0.5, 0.5, 0.0, -np.pi / 2, 0.0],
+    )
     assert p.kappa_dim == 6 and p.space(0).dim == 6
     s0 = p.init_state()
     out = jax.jit(p.step)(s0, jnp.int32(0), jnp.asarray([5.0, 1.0, 0.0, 5.4, 0.5, np.pi], jnp.float32))
@@ -194,14 +245,16 @@ def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native, mjx
     """≥ 1,000 random κ over pick, place and a second pick, with motions, on MJX and native MuJoCo."""
     rng = np.random.default_rng(3)
     s0 = jax.tree.map(np.asarray, native.init_state())
-    picked = native.step_batch(jax.tree.map(lambda a: a[None], s0), np.array([0]), np.array([PICK_B1], np.float32)).state
+    picked = native.step_batch(
+        jax.tree.map(lambda a: a[None], s0), np.array([0]), np.array([PICK_B1], np.float32)
+    ).state
     placed = native.step_batch(picked, np.array([1]), np.array([PLACE_B1 + [0, 0, 0]], np.float32)).state
     cases = [(jax.tree.map(lambda a: a[None], s0), 0, 450), (picked, 1, 450), (placed, 2, 300)]
     seen = 0
     for state, depth, count in cases:
         box = native.space(depth)
         kappa = np.zeros((count, native.kappa_dim), np.float32)
-        kappa[:, :box.dim] = rng.uniform(box.lo, box.hi, (count, box.dim))
+        kappa[:, : box.dim] = rng.uniform(box.lo, box.hi, (count, box.dim))
         states = operators.World(*(np.repeat(a, count, 0) for a in state))
         a = native.step_batch(states, np.full(count, depth), kappa)
         b = mjx.step_batch(states, np.full(count, depth), kappa)
@@ -234,8 +287,13 @@ def test_settling_flags_a_pushed_object_on_both_engines(rooms, native, mjx):
 def test_clearing_objects_from_a_volume_is_rewarded(rooms, native):
     """The crate stands in a corridor rectangle; picking it and setting it down elsewhere clears it."""
     corridor = spec.corners(np.array([2.3, 3.1]), np.array(0.0), np.array([0.4, 0.4]))[None]
-    p = gtamp.GTAMP(rooms, skeleton=[operators.Operator("pick", (2,)), operators.Operator("place", (2,), "west")],
-                    rewards=gtamp.Rewards(cleared=1.0, length=0.0), volume=corridor, scene=native.scene)
+    p = gtamp.GTAMP(
+        rooms,
+        skeleton=[operators.Operator("pick", (2,)), operators.Operator("place", (2,), "west")],
+        rewards=gtamp.Rewards(cleared=1.0, length=0.0),
+        volume=corridor,
+        scene=native.scene,
+    )
     s0 = jax.tree.map(lambda a: np.asarray(a)[None], p.init_state())
     np.testing.assert_array_equal(p.clear_of_volume(s0.objects, s0.held), [[True, True, False]])
     picked = p.step_batch(s0, np.array([0]), np.array([[0.0, 0.5, 0.5, 0.3, -np.pi / 2, 0.0]], np.float32))
@@ -247,16 +305,20 @@ def test_clearing_objects_from_a_volume_is_rewarded(rooms, native):
 
 
 def test_a_motion_between_connected_regions_passes_through_their_connecting_region():
-    s = spec.parse({
-        "workspace": {"lo": [0, 0], "hi": [6, 4]},
-        "regions": {"a": {"lo": [0, 0], "hi": [2, 4]}, "b": {"lo": [4, 0], "hi": [6, 4]}},
-        "connecting": [{"between": ["a", "b"], "lo": [2.6, 3.0], "hi": [3.4, 3.8]}],
-        "robot": {"start": [1.0, 1.0, 0.0]},
-        "objects": [{"name": "box", "size": [0.3, 0.3, 0.3], "pose": [5.0, 3.0, 0.0]}],
-        "task": [{"region": "b", "objects": ["box"]}],
-    })
+    s = spec.parse(
+        {
+            "workspace": {"lo": [0, 0], "hi": [6, 4]},
+            "regions": {"a": {"lo": [0, 0], "hi": [2, 4]}, "b": {"lo": [4, 0], "hi": [6, 4]}},
+            "connecting": [{"between": ["a", "b"], "lo": [2.6, 3.0], "hi": [3.4, 3.8]}],
+            "robot": {"start": [1.0, 1.0, 0.0]},
+            "objects": [{"name": "box", "size": [0.3, 0.3, 0.3], "pose": [5.0, 3.0, 0.0]}],
+            "task": [{"region": "b", "objects": ["box"]}],
+        }
+    )
     p = gtamp.GTAMP(s)
-    tmpl = checks.Configs(np.zeros((2, 6)), np.array([[[5.0, 3.0, 0.0]]] * 2), np.full(2, -1), np.zeros((2, 3)), np.full(2, -1))
+    tmpl = checks.Configs(
+        np.zeros((2, 6)), np.array([[[5.0, 3.0, 0.0]]] * 2), np.full(2, -1), np.zeros((2, 3)), np.full(2, -1)
+    )
     m = p.roadmap.plan(np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]]), np.array([[5.0, 1.0, 0.0], [1.5, 3.0, 0.0]]), tmpl)
     assert m.feasible.all()
     inside = s.connecting[0].region.contains(m.paths[0][:, None, :2])
@@ -267,14 +329,16 @@ def test_a_motion_between_connected_regions_passes_through_their_connecting_regi
 def carrying_queries(seed: int, n: int, remember: int = 0):
     """The corridor scene and `n` motions from its start to random goals, carrying the target (edge
     verdicts not remembered between queries unless `remember`, so that each query searches afresh)."""
-    problem = gtamp.GTAMP(spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco",
-                          roadmap={"remember": remember})
+    problem = gtamp.GTAMP(
+        spec.load("configs/problems/fetch_corridor.toml"), engine="mujoco", roadmap={"remember": remember}
+    )
     rng = np.random.default_rng(seed)
     goals = np.stack([rng.uniform(2.0, 7.6, n), rng.uniform(1.4, 2.6, n), rng.uniform(-np.pi, np.pi, n)], -1)
     start = np.repeat(np.array([[0.8, 2.0, 0.0]]), n, 0)
     objects = np.array([[o.pose for o in problem.spec.objects]])
-    tmpl = checks.Configs(np.zeros((n, 6)), np.repeat(objects, n, 0), np.full(n, 0),
-                          np.repeat([[0.55, 0.0, 0.0]], n, 0), np.full(n, -1))
+    tmpl = checks.Configs(
+        np.zeros((n, 6)), np.repeat(objects, n, 0), np.full(n, 0), np.repeat([[0.55, 0.0, 0.0]], n, 0), np.full(n, -1)
+    )
     return problem, start, goals, tmpl
 
 
@@ -284,7 +348,7 @@ def test_a_motions_verdict_is_the_same_alone_and_in_a_batch():
     problem, start, goals, tmpl = carrying_queries(seed=0, n=12)
     together = problem.roadmap.plan(start, goals, tmpl)
     for i in range(len(goals)):
-        alone = problem.roadmap.plan(start[i:i + 1], goals[i:i + 1], checks.Configs(*(a[i:i + 1] for a in tmpl)))
+        alone = problem.roadmap.plan(start[i : i + 1], goals[i : i + 1], checks.Configs(*(a[i : i + 1] for a in tmpl)))
         assert alone.feasible[0] == together.feasible[i]
         if alone.feasible[0]:
             assert alone.length[0] == pytest.approx(together.length[i], rel=1e-6)
@@ -325,12 +389,15 @@ def test_goals_in_a_pocket_and_a_boxed_in_start_are_settled_by_their_components(
     every goal of a start in there, are infeasible once the smaller component closes — the verdicts
     and costs of checking every edge, at a fraction of the checks."""
     from envs.packing import Packing
+
     problem = Packing("tight")
     n = len(problem.spec.objects)
     row = np.array([[4.35, 0.6 + 0.15 + 0.3 * i, 0.0] for i in range(10)])
     objects = np.concatenate([row, [[100.0 + 2.0 * i, 0.0, 0.0] for i in range(10, n)]])[None]
     starts = np.array([[1.6, 2.0, np.pi]] * 4 + [[5.5, 2.0, 0.0]] * 2)
-    goals = np.array([[5.5, 1.5, 0.0], [6.0, 2.8, 1.0], [2.0, 1.0, 0.0], [3.0, 3.0, -2.0], [1.6, 2.0, np.pi], [2.5, 1.0, 0.0]])
+    goals = np.array(
+        [[5.5, 1.5, 0.0], [6.0, 2.8, 1.0], [2.0, 1.0, 0.0], [3.0, 3.0, -2.0], [1.6, 2.0, np.pi], [2.5, 1.0, 0.0]]
+    )
     tmpl = checks.Configs(np.zeros((6, 6)), np.repeat(objects, 6, 0), np.full(6, -1), np.zeros((6, 3)), np.full(6, -1))
     answers = {}
     for flood in (True, False):
