@@ -52,7 +52,10 @@ class Configs(NamedTuple):
 def configs(robot, objects, held=None, carry=None, touch=None) -> Configs:
     robot = np.asarray(robot, np.float64)
     b = robot.shape[0]
-    fill = lambda v, shape: np.full(shape, -1, np.int64) if v is None else np.asarray(v)
+
+    def fill(v, shape):
+        return np.full(shape, -1, np.int64) if v is None else np.asarray(v)
+
     return Configs(
         robot,
         np.asarray(objects, np.float64),
@@ -260,7 +263,9 @@ class MJXChecker:
         rest = mjx.make_data(physics)
 
         def settle(qpos, steps):
-            step = lambda d, _: (mjx.step(physics, d), None)
+            def step(d, _):
+                return (mjx.step(physics, d), None)
+
             return jax.lax.scan(step, rest.replace(qpos=qpos), None, length=steps)[0].qpos
 
         self._settle = jax.jit(jax.vmap(settle, in_axes=(0, None)), static_argnums=1)

@@ -11,11 +11,12 @@ pick that follows a clearing place 1. Goal: the volume clear and the target in h
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from envs import checks, operators, spec as specs
+from envs import checks, operators
+from envs import spec as specs
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
 from envs.spec import Spec, corners
@@ -24,7 +25,7 @@ from envs.spec import Spec, corners
 def _resample(path: np.ndarray, step: float) -> np.ndarray:
     """`path [m, 3]` with poses at most `step` metres apart."""
     out = [path[0]]
-    for a, b in zip(path[:-1], path[1:]):
+    for a, b in zip(path[:-1], path[1:], strict=True):
         k = max(1, int(np.ceil(np.linalg.norm(b[:2] - a[:2]) / step)))
         out += [a + (b - a) * t for t in np.arange(1, k + 1) / k]
     return np.array(out)
@@ -233,7 +234,9 @@ class Fetching(GTAMP):
         return done & (self.obstacles_remaining(s) == 0)
 
     def describe(self) -> list[str]:
-        name = lambda i: "next" if i == NEXT else self.spec.objects[i].name
+        def name(i):
+            return "next" if i == NEXT else self.spec.objects[i].name
+
         return [
             f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})"
             for op in self.skeleton

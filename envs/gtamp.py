@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Sequence
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -76,7 +76,7 @@ class GTAMP:
         volume: np.ndarray | None = None,
         scene: Scene | None = None,
         init: World | None = None,
-        share: "GTAMP | None" = None,
+        share: GTAMP | None = None,
         **engine_options,
     ):
         self.volume = None if volume is None else np.asarray(volume, np.float64).reshape(-1, 4, 2)
@@ -206,7 +206,7 @@ class GTAMP:
             op = self.skeleton[int(t)]
             s = World(*(a[rows] for a in work))
             after, ok, r = self.operate(op, s, np.asarray(kappa[rows], np.float64))
-            for field, value in zip(nxt, after):
+            for field, value in zip(nxt, after, strict=True):
                 field[rows] = value
             feasible[rows], reward[rows] = ok, r
         goal = feasible & self.is_goal(nxt)
@@ -216,8 +216,11 @@ class GTAMP:
                 - self.clear_of_volume(work.objects, work.held).sum(-1)
             )
         reward = np.where(feasible, reward + self.rewards.goal * goal, self.rewards.infeasible)
-        keep = lambda new, old: np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
-        nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state)))
+
+        def keep(new, old):
+            return np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
+
+        nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state, strict=True)))
         return Transition(nxt, reward.astype(np.float32), feasible, goal)
 
     def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
@@ -233,9 +236,9 @@ class GTAMP:
             lengths.append(length)
         steps = [
             (kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
-            for (kind, obj, _, d), length in zip(decided, lengths)
+            for (kind, obj, _, d), length in zip(decided, lengths, strict=True)
         ]
-        s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before)))
+        s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before, strict=True)))
         return self.after(op, before, s, ok), ok, self.score(steps, before, s)
 
     def _decide_all(self, op: Operator, s: World, k: np.ndarray) -> tuple[list, World, np.ndarray, np.ndarray]:
@@ -332,7 +335,9 @@ class GTAMP:
                 np.full(len(rows), -1),
             )
             ok[rows] = self.check.settle(rest, d.settle[rows], self.settle) <= self.settle_tol
-        after = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s)))
+        after = World(
+            *(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s, strict=True))
+        )
         return after, ok
 
     def _move(self, s: World, d: operators.Decided, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -411,7 +416,10 @@ class GTAMP:
 
     def describe(self) -> list[str]:
         """The skeleton in words, one line per depth."""
-        name = lambda i: self.spec.objects[i].name
+
+        def name(i):
+            return self.spec.objects[i].name
+
         return [
             f"{op.kind}({', '.join(map(name, op.objects))}{', ' + op.region if op.region else ''})"
             for op in self.skeleton

@@ -85,14 +85,14 @@ class Roadmap:
     (0: none) — a tree's κ at one node all plan among the same objects, and an edge's verdict depends
     on nothing else. `pockets`: settle goals walled off from the start by growing the two components
     before sweeping the roadmap (False: sweep at once; the same answers). `num_checks` counts
-    configurations checked, `num_engine_checks` those the engine saw. `halo`: from a query's second
-    lazy round on, the edges within that many hops of its path are checked with it (0: the path's
-    only) — a path blocked once tends to be blocked again one cell over. `per_object`: how many (carried configuration, object, object pose) triples keep the verdicts of the
-    edges checked against that object alone (0: none) — a configuration collides in a layout exactly when
-    it collides with one of its objects or a wall (present in every layout), so an edge is checked
-    against a placed object once and that verdict serves every later layout holding the object at that
-    pose, as every state below a placement in a tree does; a query starts from every verdict its layout's
-    objects and walls already settle."""
+    configurations checked, `num_engine_checks` those the engine saw. `halo`: from a query's second lazy round
+    on, the edges within that many hops of its path are checked with it (0: the path's only) — a path blocked
+    once tends to be blocked again one cell over. `per_object`: how many (carried configuration, object, object
+    pose) triples keep the verdicts of the edges checked against that object alone (0: none) — a configuration
+    collides in a layout exactly when it collides with one of its objects or a wall (present in every layout),
+    so an edge is checked against a placed object once and that verdict serves every later layout holding the
+    object at that pose, as every state below a placement in a tree does; a query starts from every verdict its
+    layout's objects and walls already settle."""
 
     def __init__(
         self,
@@ -232,7 +232,10 @@ class Roadmap:
     def _via(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
         """Roadmap nodes of the connecting region between the regions of `start` and `goal`, if any."""
         spec = self.scene.spec
-        where = lambda p: {n for n, r in spec.regions.items() if r.contains(p[None, None, :2])[0]}
+
+        def where(p):
+            return {n for n, r in spec.regions.items() if r.contains(p[None, None, :2])[0]}
+
         a, b = where(start), where(goal)
         for c in spec.connecting:
             i, j = c.between

@@ -177,9 +177,15 @@ def build(spec: Spec) -> Scene:
         rgba=[0.1, 0.1, 0.1, 1],
     )
     model = s.compile()
-    geom = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
+
+    def geom(n):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
+
     free_carry(model)
-    joint = lambda n: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
+
+    def joint(n):
+        return model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
+
     return Scene(
         spec=spec,
         model=model,

@@ -138,7 +138,7 @@ def _box(entry: Any, where: str, name: str) -> Region:
     if not isinstance(entry, dict) or set(entry) - {"lo", "hi"} or not {"lo", "hi"} <= set(entry):
         raise ValueError(f"{where}: expected a table with 'lo' and 'hi' (x, y corners), got {entry!r}")
     lo, hi = _pair(entry["lo"], f"{where}.lo"), _pair(entry["hi"], f"{where}.hi")
-    if not all(a < b for a, b in zip(lo, hi)):
+    if not all(a < b for a, b in zip(lo, hi, strict=True)):
         raise ValueError(f"{where}: lo {list(lo)} must be below hi {list(hi)} in x and y")
     return Region(name, lo, hi)
 
@@ -178,7 +178,8 @@ def parse(raw: dict, name: str = "problem") -> Spec:
             and r.hi[1] <= workspace.hi[1]
         ):
             raise ValueError(
-                f"regions.{r.name}: {list(r.lo)}..{list(r.hi)} leaves the workspace {list(workspace.lo)}..{list(workspace.hi)}"
+                f"regions.{r.name}: {list(r.lo)}..{list(r.hi)} leaves the workspace "
+                f"{list(workspace.lo)}..{list(workspace.hi)}"
             )
 
     objects, seen = [], set()
@@ -293,7 +294,7 @@ def _check_layout(spec: Spec) -> None:
     halves = [np.array(o.size[:2]) / 2 for o in spec.objects] + [np.array(spec.robot.footprint) / 2]
     quads = corners(np.array(centers), np.array(yaws), np.array(halves))
     ws = spec.workspace
-    for n, q in zip(names, quads):
+    for n, q in zip(names, quads, strict=True):
         if not ws.contains(q[None])[0]:
             raise ValueError(f"{n}: the start pose leaves the workspace {list(ws.lo)}..{list(ws.hi)}")
     walls = corners(
@@ -301,11 +302,11 @@ def _check_layout(spec: Spec) -> None:
         np.array([w.yaw for w in spec.walls]),
         np.array([w.size[:2] for w in spec.walls]).reshape(-1, 2) / 2,
     )
-    for i, (n, q) in enumerate(zip(names, quads)):
+    for i, (n, q) in enumerate(zip(names, quads, strict=True)):
         for j in range(i + 1, len(names)):
             if overlap(q, quads[j]):
                 raise ValueError(f"{n} and {names[j]}: start poses overlap; move one of them")
-        for w, wq in zip(spec.walls, walls):
+        for w, wq in zip(spec.walls, walls, strict=True):
             if overlap(q, wq):
                 raise ValueError(f"{n}: the start pose overlaps wall {w.name!r}; move it")
 

@@ -130,7 +130,7 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         "| cell | " + " | ".join(methods) + " |",
         "|---|" + "---|" * len(methods),
     ]
-    for name, dim, budget in cells:
+    for name, dim, _ in cells:
         line = [f"{name}-{dim}"]
         for m in methods:
             mine = by.get((name, dim, m))
@@ -174,9 +174,11 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         "",
         "| what | steady state | compile | target |",
         "|---|---|---|---|",
-        f"| 1000-evaluation run, Griewank-20 | {speed['run_wall_s']:.3f} s | {speed['run_compile_s']:.2f} s | < 0.3 s |",
+        f"| 1000-evaluation run, Griewank-20 | {speed['run_wall_s']:.3f} s | {speed['run_compile_s']:.2f} s | < 0.3 s "
+        "|",
         f"| the same without the model (`quadratic = 0`), same run | {speed['plain_wall_s']:.3f} s | — | — |",
-        f"| one ask of 1024 proposals, 20-D, 5000 points | {speed['ask_ms']:.1f} ms | {speed['ask_compile_s']:.2f} s | < 50 ms |",
+        f"| one ask of 1024 proposals, 20-D, 5000 points | {speed['ask_ms']:.1f} ms | {speed['ask_compile_s']:.2f} s "
+        "| < 50 ms |",
     ]
     return "\n".join(out)
 
@@ -248,7 +250,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, dim in REFERENCE_CELLS:
         obj = objectives.get(name, dim)
         scalar = jax.jit(lambda x, fn=obj.fn: fn(x[None])[0])
-        f = lambda x: float(scalar(jnp.asarray(x, jnp.float32)))  # noqa: E731
+
+        def f(x, scalar=scalar):
+            return float(scalar(jnp.asarray(x, jnp.float32)))
+
         for seed in range(args.seeds):
             if (name, dim, seed) in finished:
                 reference.append(finished[(name, dim, seed)])

@@ -221,9 +221,11 @@ def summarise(rows: list[dict], command: str) -> str:
             if count == "objects_placed":
                 success += f" ({np.mean([r[count] > 10 for r in mine]):.0%} < 10 left)"
             out.append(
-                f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | {_cell([r['best_return'] for r in mine])} "
+                f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | "
+                f"{_cell([r['best_return'] for r in mine])} "
                 f"| {success} | {_cell([r[count] for r in mine])} "
-                f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | {np.mean([r['wall_s'] for r in mine]):.1f} |"
+                f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | "
+                f"{np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
@@ -232,7 +234,8 @@ def summarise(rows: list[dict], command: str) -> str:
             f"`{OURS}` batched: K simulations per iteration; the K = 1 column is the evaluation run, the others "
             "are read at the K = 1 run's seconds (equal wall time) and at its simulations.",
             "",
-            "| domain | K | seeds | best return, equal wall time | best return, equal simulations | simulations in that time "
+            "| domain | K | seeds | best return, equal wall time | best return, equal simulations | simulations in "
+            "that time "
             "| evaluations/s |",
             "|---|---|---|---|---|---|---|",
         ]

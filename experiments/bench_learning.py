@@ -10,7 +10,8 @@ learning, with π_θ only (p ∈ {0.1, 0.3, 0.5}: the probability of VOO's own p
 and seconds to the first complete plan and return at the budget. `questions`: on the tracking domain,
 where the optimal κ of every state and the optimal Q are known, (1) a policy with error δ (the
 optimum plus Gaussian noise of std δ on the unit cube) mixed with VOO at probability p, and (2) Q*
-with error δ (a deterministic perturbation of at most δ × the best one-step reward) blended at q: regret (the optimal return minus the best found) vs simulations, and
+with error δ (a deterministic perturbation of at most δ × the best one-step reward) blended at q: regret (the
+optimal return minus the best found) vs simulations, and
 its empirical rate — the slope of log regret against log simulations over the second half of the
 budget. Writes `OUT/*.jsonl`, PNGs and the `learning` section of `benchmarks/RESULTS.md`.
 """
@@ -149,7 +150,8 @@ def summarise(held: list[dict], asked: list[dict], command: str) -> str:
             "",
             f"### Learned π_θ and Q_α on held-out {domain} instances ({mine_d[0]['budget']} simulations)",
             "",
-            "| method | p | q | runs | first plan: simulations (found) | first plan: s | return at budget | wall s / run |",
+            "| method | p | q | runs | first plan: simulations (found) | first plan: s | return at budget | wall s / "
+            "run |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for label in dict.fromkeys(r["method"] for r in mine_d):

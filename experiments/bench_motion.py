@@ -165,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     for remember in (64, 0):
         row = measure("mujoco", True, args.fetching_budget, 0, domain="fetching", remember=remember)
         print(
-            f"fetching, {remember} layouts remembered: return {row['best_return']:.4f}, {row['search_s']:.1f} s search, "
+            f"fetching, {remember} layouts remembered: return {row['best_return']:.4f}, {row['search_s']:.1f} s "
+            "search, "
             f"{row['checks']:,} checks",
             flush=True,
         )
@@ -188,14 +189,17 @@ def main(argv: list[str] | None = None) -> int:
         f"python -m experiments.bench_motion --budget {args.budget} --mjx-budget {args.mjx_budget} --seed {args.seed} "
         f"--fetching-budget {args.fetching_budget} --pocket-budget {args.pocket_budget}"
     )
-    order = lambda r: (
-        "part" in r,
-        r["domain"] != "packing",
-        r["engine"] != "mujoco",
-        not r["broadphase"],
-        -r["remember"],
-        not r["pockets"],
-    )
+
+    def order(r):
+        return (
+            "part" in r,
+            r["domain"] != "packing",
+            r["engine"] != "mujoco",
+            not r["broadphase"],
+            -r["remember"],
+            not r["pockets"],
+        )
+
     write_section(Path(args.results), "motion", summarise(sorted(rows, key=order), command))
     print(f"wrote {args.results} and {out}/")
     return 0

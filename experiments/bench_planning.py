@@ -118,7 +118,8 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
     domains = [d for d in DOMAINS if any((r["objective"], r["dim"]) == d for r in base)]
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. Rows "
-        f"from commits {', '.join(sorted({r.get('commit', '?') for r in rows}))} on {', '.join(sorted({r.get('date', '?') for r in rows}))}. "
+        f"from commits {', '.join(sorted({r.get('commit', '?') for r in rows}))} on "
+        f"{', '.join(sorted({r.get('date', '?') for r in rows}))}. "
         f"Synthetic domains, horizon 20, reference scoring (feasible: value + 100, Shekel + 1; infeasible: "
         f"value − 2, and the episode stops). {budget} simulations, batch 1; mean ± 95% CI of the best return over "
         "the seeds in brackets (higher is better; 20 feasible steps at the optimum give 2000, Shekel 20 + 20·max).",
@@ -143,7 +144,8 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         domains,
         methods,
         lambda runs: (
-            f"{results.fmt(np.mean([r['at_checkpoints'][min(2, len(r['at_checkpoints']) - 1)] for r in runs]))} → {results.fmt(np.mean([r['best_return'] for r in runs]))}; "
+            f"{results.fmt(np.mean([r['at_checkpoints'][min(2, len(r['at_checkpoints']) - 1)] for r in runs]))} → "
+            f"{results.fmt(np.mean([r['best_return'] for r in runs]))}; "
             f"{np.mean([r['fresh_share'] for r in runs]):.0%} ({min(min(r['fresh_share_tenths']) for r in runs):.0%})"
         ),
     )

@@ -47,7 +47,8 @@ def summarise(rows: list[dict], command: str) -> str:
         "Up to 2 fresh searches of a subproblem that ends without its goal. Operations and return over the "
         "solved runs (mean ± 95% CI); search seconds exclude compiles, total seconds are end to end.",
         "",
-        "| config | method | sims / search | solved | operations | return | search s / run | compile s / run | total s / run | most frequent failure |",
+        "| config | method | sims / search | solved | operations | return | search s / run | compile s / run | total "
+        "s / run | most frequent failure |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in CONFIGS:

@@ -143,7 +143,8 @@ import time, sys
 from envs import spec, scene, checks
 sc = scene.build(spec.load(sys.argv[1]))
 c = checks.MJXChecker(sc, cache_dir=sys.argv[2])
-t = time.perf_counter(); c(checks.configs(__import__('numpy').zeros((64, 6)), __import__('numpy').zeros((64, sc.num_objects, 3))))
+zeros = __import__('numpy').zeros
+t = time.perf_counter(); c(checks.configs(zeros((64, 6)), zeros((64, sc.num_objects, 3))))
 print(time.perf_counter() - t)
 """
 
@@ -276,10 +277,14 @@ def main(argv: list[str] | None = None) -> int:
     print("broadphase", report["broadphase"], flush=True)
     sizes = [int(s) for s in rng.integers(20, 1000, 8)]  # what a search meets: varied batch sizes
     report["buckets"] = dict(
-        zip(("bucketed_s", "exact_s", "bucketed_shapes", "exact_shapes"), bucket_effect(args.problem, sizes))
+        zip(
+            ("bucketed_s", "exact_s", "bucketed_shapes", "exact_shapes"),
+            bucket_effect(args.problem, sizes),
+            strict=True,
+        )
     )
     print("buckets", report["buckets"], flush=True)
-    report["cache"] = dict(zip(("cold_s", "warm_s"), cache_effect(args.problem)))
+    report["cache"] = dict(zip(("cold_s", "warm_s"), cache_effect(args.problem), strict=True))
     print("cache", report["cache"], flush=True)
     s0 = operators.World(*(np.asarray(a)[None] for a in native.init_state()))
     pick_depth = _depth_of_pick(native, int(native.task_objects[0]))
@@ -303,7 +308,8 @@ def summarise(r: dict, command: str) -> str:
     raw2 = r["raw"][2]
     lines = [
         f"Command: `{command}`. Machine: {r['machine']}, jax {r['versions']['jax']}, mujoco {r['versions']['mujoco']}. "
-        f"Scene: `{r['problem']}`, {r['geoms']} geoms; roadmap {r['roadmap']['nodes']} nodes, {r['roadmap']['edges']} edges "
+        f"Scene: `{r['problem']}`, {r['geoms']} geoms; roadmap {r['roadmap']['nodes']} nodes, {r['roadmap']['edges']} "
+        "edges "
         f"({r['roadmap']['static checks']} static checks to build). Steady-state checks per second after a first call, "
         "whose seconds (compile, for MJX, with JAX's persistent cache warm from earlier runs; cold and warm are "
         "compared below) are in brackets. A motion edge is "
@@ -325,8 +331,10 @@ def summarise(r: dict, command: str) -> str:
     a, bk, ca, bp = r["mjx all pairs"], r["buckets"], r["cache"], r["broadphase"]
     lines += [
         "",
-        f"Raw native `mj_kinematics` + `mj_collision` (contacts on, Python loop): {r['raw'][1]:,.0f} checks/s on 1 thread, "
-        f"{raw2:,.0f} on 2. Native at batch 1024 is {nat['pick'] / raw2:.2f}× the 2-thread limit on picks. MJX is slower than "
+        f"Raw native `mj_kinematics` + `mj_collision` (contacts on, Python loop): {r['raw'][1]:,.0f} checks/s on 1 "
+        "thread, "
+        f"{raw2:,.0f} on 2. Native at batch 1024 is {nat['pick'] / raw2:.2f}× the 2-thread limit on picks. MJX is "
+        "slower than "
         f"native at batch 1024 by: {slow}.",
         "",
         "What the MJX measures buy (pick configurations, batch 1024 unless said; each row changes one "
@@ -334,16 +342,20 @@ def summarise(r: dict, command: str) -> str:
         "",
         "| measure | without | with |",
         "|---|---|---|",
-        f"| robot-only pairs (contype/conaffinity), no cull | all pairs: {a['rate']:,.0f} checks/s, {a['slots']} contact slots | "
+        f"| robot-only pairs (contype/conaffinity), no cull | all pairs: {a['rate']:,.0f} checks/s, {a['slots']} "
+        "contact slots | "
         f"{bp[0]['rate']:,.0f} checks/s, {a['filtered slots']} contact slots |",
         f"| MJX's bounding-sphere cull, k nearest box pairs, exact by fallback | off: {bp[0]['rate']:,.0f} checks/s | "
         f"k = 7 (default): {bp[7]['rate']:,.0f} checks/s ({bp[7]['fallbacks']} fallbacks); k = 4: {bp[4]['rate']:,.0f} "
         f"({bp[4]['fallbacks']} fallbacks, each a call of the uncut kernel) |",
-        f"| power-of-two batch buckets (8 calls of sizes 20–1000) | exact sizes: {bk['exact_s']:.1f} s, {bk['exact_shapes']} compiles | "
+        f"| power-of-two batch buckets (8 calls of sizes 20–1000) | exact sizes: {bk['exact_s']:.1f} s, "
+        f"{bk['exact_shapes']} compiles | "
         f"{bk['bucketed_s']:.1f} s, {bk['bucketed_shapes']} compiles |",
-        f"| persistent compilation cache (first call, fresh process, batch 64) | cold: {ca['cold_s']:.1f} s | warm: {ca['warm_s']:.1f} s |",
+        f"| persistent compilation cache (first call, fresh process, batch 64) | cold: {ca['cold_s']:.1f} s | warm: "
+        f"{ca['warm_s']:.1f} s |",
         "",
-        f"Native with all pairs: {r['native all pairs']:,.0f} checks/s (its distance sensors are per robot-geom pair either way).",
+        f"Native with all pairs: {r['native all pairs']:,.0f} checks/s (its distance sensors are per robot-geom pair "
+        "either way).",
         "",
         "Whole operator evaluations (geometry, verdict, roadmap motion; default checker settings), batch 64 of "
         "random pick κ at the start state, after 5 warm-up calls (the first call's seconds apart):",

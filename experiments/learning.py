@@ -124,7 +124,8 @@ def run(cfg: TrainRunConfig, raw: dict, show_progress: bool = True) -> Path:
         m = ckpt.meta
         report["models"][kind] = m
         lines.append(
-            f"| {kind} | {m['rows'][0]} / {m['rows'][1]} | {m['initial_val']:.4g} | {m['best_val']:.4g} | {m['best_epoch']} |"
+            f"| {kind} | {m['rows'][0]} / {m['rows'][1]} | {m['initial_val']:.4g} | {m['best_val']:.4g} | "
+            f"{m['best_epoch']} |"
         )
     (out / "train.json").write_text(json.dumps(report, default=str))
     print("\n".join(lines))

@@ -22,12 +22,14 @@ from gtamp_jax.evaluate import evaluator
 class ProblemConfig:
     """`domain = "synthetic"`: `objective`, `dim`, `horizon`. `domain = "tracking"`: the same, the
     optimum moving with the state (`envs.tracking`). `instance` (tracking, packing, fetching; 0 the
-    reference's): a seeded variant — the start state, the box sizes, the obstacles' poses. `domain = "gtamp"`: the problem file `spec`
+    reference's): a seeded variant — the start state, the box sizes, the obstacles' poses. `domain = "gtamp"`:
+    the problem file `spec`
     (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
     each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
     "packing"`: `layout` ("reference", the paper's instance, its box sizes drawn per `instance`; or
     "tight", the 2.4 × 2.8 m room), `num_big`, `num_small` boxes, `per_node` to a node. `domain =
-    "fetching"`: `spec`, the `target` object and the `forbidden` regions where no obstacle may be set down. `domain = "spec"`: any problem file solved subproblem by subproblem
+    "fetching"`: `spec`, the `target` object and the `forbidden` regions where no obstacle may be set down.
+    `domain = "spec"`: any problem file solved subproblem by subproblem
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
     region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
     fresh searches of a subproblem that ends without its goal. The G-TAMP domains take
@@ -145,7 +147,8 @@ class ProblemConfig:
         if self.domain == "gtamp":
             return f"{Path(self.spec).stem} ({self.engine})"
         if self.domain == "spec":
-            return f"{Path(self.spec).stem}, by subproblems{'' if self.lookahead else ', greedy placement'} ({self.engine})"
+            greedy = "" if self.lookahead else ", greedy placement"
+            return f"{Path(self.spec).stem}, by subproblems{greedy} ({self.engine})"
         if self.domain == "packing":
             return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes ({self.engine})"
         if self.domain == "fetching":
@@ -420,7 +423,8 @@ def summary_table(rows: list[dict]) -> str:
 def spec_table(rows: list[dict]) -> str:
     """Markdown table of specs solved by subproblems: success, operations, return and time, per method."""
     lines = [
-        "| method | runs | solved | operations (solved runs) | return (mean ± 95% CI) | search s / run | compile s / run | total s / run |",
+        "| method | runs | solved | operations (solved runs) | return (mean ± 95% CI) | search s / run | compile s / "
+        "run | total s / run |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for method in dict.fromkeys(r["method"] for r in rows):

@@ -9,7 +9,7 @@ benchmark times it side by side, and a test compares the two samplers' distribut
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -54,7 +54,10 @@ def top_down(problem, steps, path: Path, infeasible: np.ndarray | None = None, t
         _rect(ax, w.center, w.yaw, w.size[:2], color="0.35")
     start = problem.init_state()
     end = steps[-1].state if steps else None
-    inside = lambda p: x0 - 1 <= p[0] <= x1 + 1 and y0 - 1 <= p[1] <= y1 + 1
+
+    def inside(p):
+        return x0 - 1 <= p[0] <= x1 + 1 and y0 - 1 <= p[1] <= y1 + 1
+
     for i, o in enumerate(sp.objects):
         before = np.asarray(start.objects[i])
         if inside(before):
@@ -94,7 +97,10 @@ def _frame(problem, end, path: Path) -> str:
     try:
         renderer = mujoco.Renderer(problem.scene.model, 480, 640)
     except Exception as err:  # no GL context on this machine
-        return f"no MuJoCo frame: no GL backend here ({type(err).__name__}: {err}); set MUJOCO_GL=egl or osmesa where one exists"
+        return (
+            f"no MuJoCo frame: no GL backend here ({type(err).__name__}: {err}); "
+            "set MUJOCO_GL=egl or osmesa where one exists"
+        )
     data = mujoco.MjData(problem.scene.model)
     world = [np.asarray(a) for a in end]
     c = checks.Configs(np.concatenate([world[0], world[1]], -1), world[2], world[3], world[4], np.full(1, -1))

@@ -109,7 +109,7 @@ def main_report(folder: str) -> int:
         dpi=100,
         squeeze=False,
     )
-    for ax, (problem, mine) in zip(axes.ravel(), panels):
+    for ax, (problem, mine) in zip(axes.ravel(), panels, strict=True):
         plots.draw(ax, mine, label_of=lambda r: r["label"])
         ax.set_title(problem)
         ax.set_xlabel("simulations" if "curve_at" in mine[0] else "evaluations")

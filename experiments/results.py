@@ -85,5 +85,5 @@ def provenance() -> dict[str, str]:
     dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
     return {
         "commit": commit + ("+dirty" if dirty else ""),
-        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d"),
     }

@@ -29,9 +29,10 @@ import multiprocessing
 import os
 import sys
 import tempfile
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -101,7 +102,7 @@ def settings(sweep: dict) -> list[dict[str, Any]]:
     params = sweep["params"]
     if sweep.get("mode", "grid") == "grid":
         names = list(params)
-        return [dict(zip(names, combo)) for combo in itertools.product(*(params[n] for n in names))]
+        return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(params[n] for n in names))]
     rng = np.random.default_rng(int(sweep.get("seed", 0)))
     out = []
     for _ in range(sweep["samples"]):

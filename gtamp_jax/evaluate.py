@@ -88,7 +88,7 @@ class StateTable:
         if need > size:
             grow = max(2 * size, need)
             self.rows = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[:1], grow - size, axis=0)]), self.rows)
-        for table, value in zip(jax.tree.leaves(self.rows), jax.tree.leaves(states)):
+        for table, value in zip(jax.tree.leaves(self.rows), jax.tree.leaves(states), strict=True):
             table[nodes] = value
 
     def used(self, n: int) -> Any:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -96,7 +96,7 @@ def get(name: str, dim: int) -> Objective:
     return _made(name, int(dim))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _made(name: str, dim: int) -> Objective:
     bound, fn = _BOUNDS[name]
     space = Box([-bound] * dim, [bound] * dim)

@@ -127,7 +127,9 @@ def check(problem: Problem) -> None:
             f"got {jax.tree.structure(out.state)}"
         )
     for path, (a, b) in zip(
-        jax.tree_util.tree_flatten_with_path(state)[0], zip(jax.tree.leaves(state), jax.tree.leaves(out.state))
+        jax.tree_util.tree_flatten_with_path(state)[0],
+        zip(jax.tree.leaves(state), jax.tree.leaves(out.state), strict=True),
+        strict=True,
     ):
         a = jnp.asarray(a)
         if a.shape != b.shape or a.dtype != b.dtype:

@@ -186,7 +186,7 @@ class PartitionProposer:
     def propose(self, key, tree, nodes, depth):
         kd = tree.kappa_dim
         unique, first, inverse, counts = np.unique(nodes, return_index=True, return_inverse=True, return_counts=True)
-        trees = [self._tree(int(node), kd, int(c)) for node, c in zip(unique, counts)]
+        trees = [self._tree(int(node), kd, int(c)) for node, c in zip(unique, counts, strict=True)]
         cells = max(t["value"].shape[0] for t in trees)
         size = bucket(len(unique))
         trees += [trees[0]] * (size - len(unique))
@@ -238,7 +238,7 @@ class PartitionProposer:
         return np.concatenate([x[:, None], more], 1).astype(x.dtype), spent
 
     def added(self, nodes, edges):
-        for (node, slot), edge in zip(self.asked, np.asarray(edges).tolist()):
+        for (node, slot), edge in zip(self.asked, np.asarray(edges).tolist(), strict=True):
             if slot >= 0:
                 t = self.trees[node]
                 t["edge"][slot], t["status"][slot] = edge, LEAF

@@ -27,7 +27,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import Any, Callable, Literal, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, Literal
 
 import jax
 import jax.numpy as jnp
@@ -232,7 +233,7 @@ class _Skeleton:
             self.radius[edges[stale]] = estimate[stale]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _unit_cached(dim: int, weights: tuple[float, ...]) -> Box:
     return Box([0.0] * dim, [1.0] * dim, weights=weights)
 
@@ -281,7 +282,7 @@ def search(
         bound = np.concatenate([b for b, _ in open_]) if live else np.zeros(0)
         if bound.size == 0:
             break
-        owner = np.concatenate([np.full(len(b), r.index) for r, (b, _) in zip(live, open_)])
+        owner = np.concatenate([np.full(len(b), r.index) for r, (b, _) in zip(live, open_, strict=True)])
         last = np.concatenate([e for _, e in open_])
         top = float(bound.max())
         if cfg.use_radius and incumbent >= top - cfg.tolerance:

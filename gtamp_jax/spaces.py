@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -74,7 +74,7 @@ class Box:
         return hash(self._identity)
 
     @classmethod
-    def se2(cls, xy_lo: Sequence[float], xy_hi: Sequence[float], angle_weight: float = 1.0) -> "Box":
+    def se2(cls, xy_lo: Sequence[float], xy_hi: Sequence[float], angle_weight: float = 1.0) -> Box:
         """A planar pose `(x, y, yaw)` with yaw in `[−π, π)` and its distance weighted by `angle_weight`."""
         return cls([*xy_lo, -math.pi], [*xy_hi, math.pi], weights=[1.0, 1.0, angle_weight], angle_dims=(2,))
 

@@ -248,7 +248,7 @@ class Tree:
             raise
 
     @classmethod
-    def load(cls, path: str | Path) -> tuple["Tree", dict[str, np.ndarray]]:
+    def load(cls, path: str | Path) -> tuple[Tree, dict[str, np.ndarray]]:
         """The tree saved at `path` and its `extra` arrays."""
         with np.load(path) as data:
             kappa = data["edge_kappa"]

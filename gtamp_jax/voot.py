@@ -320,7 +320,7 @@ class _Search:
                     continue
                 chosen = t.select_many(node, len(choosing), cfg.c, cfg.virtual_loss)
                 children = t.edge_child[chosen].tolist()
-                for i, edge, child in zip(choosing, chosen.tolist(), children):
+                for i, edge, child in zip(choosing, chosen.tolist(), children, strict=True):
                     lane = lanes[i]
                     lane[1].append(edge)
                     lane[0] = child
@@ -514,7 +514,7 @@ class _Search:
                     for _ in range(t.revalue_dead_end(node, self.problem.discount)):
                         node = int(t.edge_node[t.node_parent_edge[node]])
                         self.reopened[node] = int(t.node_num_edges[node])
-        return list(zip(paths, values))
+        return list(zip(paths, values, strict=True))
 
     # -- the loop -----------------------------------------------------------------------------------
     def plan_return(self, path: list[int]) -> float:

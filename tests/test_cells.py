@@ -18,7 +18,7 @@ def test_a_lone_point_owns_the_box_and_radii_never_grow_as_cells_split():
     space = Box([0.0, 0.0, 0.0], [1.0, 2.0, 1.0])
     rng = np.random.default_rng(1)
     points = rng.uniform(space.lo, space.hi, (12, 3))
-    corners = np.array(np.meshgrid(*zip(space.lo, space.hi))).T.reshape(-1, 3)
+    corners = np.array(np.meshgrid(*zip(space.lo, space.hi, strict=True))).T.reshape(-1, 3)
     np.testing.assert_allclose(exact_radii(space, points[:1])[0], np.max(np.linalg.norm(corners - points[0], axis=1)))
     previous = exact_radii(space, points[:1])
     for n in range(2, 13):

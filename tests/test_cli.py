@@ -225,9 +225,13 @@ def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
     a = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'a'}")
     b = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true")
     assert a[0] == 0 and b[0] == 0, a[2] + b[2]
-    load = lambda d: {
-        (r["method"], r["seed"]): r["best_y"] for r in map(json.loads, (d / "tiny/runs.jsonl").read_text().splitlines())
-    }
+
+    def load(d):
+        return {
+            (r["method"], r["seed"]): r["best_y"]
+            for r in map(json.loads, (d / "tiny/runs.jsonl").read_text().splitlines())
+        }
+
     ra, rb = load(tmp_path / "a"), load(tmp_path / "b")
     assert len(ra) == 9 and ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
 

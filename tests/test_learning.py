@@ -48,7 +48,7 @@ def test_a_dataset_from_a_tree_round_trips_through_its_file(tmp_path):
     dataset.save(tmp_path / "d.npz", data, {"budget": 60})
     back, config = dataset.load(tmp_path / "d.npz")
     assert config == {"budget": 60}
-    for a, b in zip(data, back):
+    for a, b in zip(data, back, strict=True):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         dataset.load(tmp_path / "missing.npz")
@@ -143,7 +143,7 @@ def test_a_missing_or_mismatched_checkpoint_is_a_clear_error(tmp_path):
     )
     save_checkpoint(tmp_path / "s.npz", ckpt)
     back = load_checkpoint(tmp_path / "s.npz", kind="sampler", features=3)
-    for (w, b), (w2, b2) in zip(ckpt.params, back.params):
+    for (w, b), (w2, b2) in zip(ckpt.params, back.params, strict=True):
         np.testing.assert_array_equal(w, w2)
         np.testing.assert_array_equal(b, b2)
     with pytest.raises(FileNotFoundError, match="gtamp train"):

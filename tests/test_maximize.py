@@ -68,16 +68,19 @@ def test_wrong_objective_shape_is_reported():
 def test_seeds_in_parallel_give_the_per_seed_numbers():
     obj = g.objectives.get("griewank", 3)
     together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch_size=4, quadratic=0.0)
-    for seed, res in zip([0, 1, 5], together):
+    for seed, res in zip([0, 1, 5], together, strict=True):
         alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch_size=4, quadratic=0.0)
         np.testing.assert_allclose(res.history, alone.history, rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(res.best_x, alone.best_x, rtol=1e-5, atol=1e-5)
     # the quadratic model's fit rounds differently batched and alone (float32), so paths may drift
     together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch_size=4)
-    for seed, res in zip([0, 1, 5], together):
+    for seed, res in zip([0, 1, 5], together, strict=True):
         alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch_size=4)
         np.testing.assert_allclose(res.history, alone.history, rtol=1e-2, atol=1e-2)
-    on_host = lambda x: np.array([-float(np.sum(np.asarray(v) ** 2)) for v in x])  # does not trace
+
+    def on_host(x):
+        return np.array([-float(np.sum(np.asarray(v) ** 2)) for v in x])  # does not trace
+
     host = g.maximize_seeds(on_host, obj.space, 30, [0, 1], method="voo")
     assert [r.best_y for r in host] == [g.maximize(on_host, obj.space, 30, method="voo", seed=s).best_y for s in (0, 1)]
     with pytest.raises(ValueError, match="seeds must hold at least one seed"):

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
+from toy_problems import TwoStep, Vee
 
 from envs.synthetic import Synthetic
 from gtamp_jax import sequence_search
-from toy_problems import TwoStep, Vee
 
 
 def test_finds_the_two_depth_optimum():

@@ -151,9 +151,10 @@ def test_ray_gives_the_local_numbers(tmp_path):
     assert proc.returncode == 0, proc.stderr
     a, b = rows(tmp_path / "results/local/runs"), rows(tmp_path / "results/remote/runs")
     assert len(a) == 6
-    by = lambda rs: {
-        (r["method"], r["seed"], json.dumps(r["setting"])): (r["best_y"], r["history"]) for r in rs.values()
-    }
+
+    def by(rs):
+        return {(r["method"], r["seed"], json.dumps(r["setting"])): (r["best_y"], r["history"]) for r in rs.values()}
+
     assert by(a) == by(b)
 
 

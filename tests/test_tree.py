@@ -100,7 +100,7 @@ def test_a_batch_backup_equals_backing_up_one_path_after_another(rule, blend, sc
         leaves = rng.choice(nodes, 6)  # repeats: several lanes down one path
         paths = [trees[0].path_to(int(n)) for n in leaves]
         values = rng.normal(size=6)
-        g = [trees[0].backup(p, v, 0.9, rule, blend, schedule) for p, v in zip(paths, values)]
+        g = [trees[0].backup(p, v, 0.9, rule, blend, schedule) for p, v in zip(paths, values, strict=True)]
         np.testing.assert_allclose(trees[1].backup_many(paths, values, 0.9, rule, blend, schedule), g, rtol=1e-12)
     for name in ("edge_visits", "node_visits"):
         np.testing.assert_array_equal(getattr(trees[0], name), getattr(trees[1], name))

@@ -4,14 +4,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from toy_problems import Bullseye, Corners, Needle, Ones, Trap, TwoStep, Walls
 
 from envs.synthetic import Synthetic
 from gtamp_jax import proposers, voot
 from gtamp_jax.problem import Transition, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
-from toy_problems import Bullseye, Corners, Needle, Ones, Trap, TwoStep, Walls
-
 
 REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver
 
@@ -365,7 +364,8 @@ p = Synthetic("griewank", 3, horizon=3)
 a = voot.search(p, 60, seed=1, batch=4, shard=True)
 b = voot.search(p, 60, seed=1, batch=4)
 fn = evaluate.evaluator(p, shard=True)
-print(json.dumps([type(fn).__name__, a.best_return, b.best_return, a.history.tolist() == b.history.tolist(), a.num_evaluations == b.num_evaluations]))
+same = a.history.tolist() == b.history.tolist()
+print(json.dumps([type(fn).__name__, a.best_return, b.best_return, same, a.num_evaluations == b.num_evaluations]))
 """
 
 

@@ -35,7 +35,7 @@ class Dataset(NamedTuple):
     def __len__(self) -> int:
         return len(self.depth)
 
-    def where(self, mask: np.ndarray) -> "Dataset":
+    def where(self, mask: np.ndarray) -> Dataset:
         return Dataset(*(a[mask] for a in self))
 
 
@@ -64,7 +64,7 @@ def concat(parts: list[Dataset]) -> Dataset:
     widths = {p.features.shape[1] for p in parts}
     if len(widths) > 1 or len({p.kappa.shape[1] for p in parts}) > 1:
         raise ValueError("concat: datasets of different feature or κ widths cannot be joined")
-    return Dataset(*(np.concatenate(cols) for cols in zip(*parts)))
+    return Dataset(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
 
 
 def save(path: str | Path, data: Dataset, config: dict) -> None:

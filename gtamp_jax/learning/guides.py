@@ -11,7 +11,8 @@ with a controlled error (the §5 experiments) and learned checkpoints plug in th
 from __future__ import annotations
 
 import functools
-from typing import Any, Callable, Protocol
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp

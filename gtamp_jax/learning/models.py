@@ -41,7 +41,7 @@ def init(key: jax.Array, spec: Spec) -> list[tuple[jax.Array, jax.Array]]:
     out = 1 if spec.kind == "q" else spec.components * (1 + 2 * spec.kappa_dim)
     sizes = [width, *spec.hidden, out]
     params = []
-    for k, (a, b) in zip(jax.random.split(key, len(sizes) - 1), zip(sizes[:-1], sizes[1:])):
+    for k, (a, b) in zip(jax.random.split(key, len(sizes) - 1), zip(sizes[:-1], sizes[1:], strict=True), strict=True):
         lim = math.sqrt(6.0 / (a + b))
         params.append((jax.random.uniform(k, (a, b), minval=-lim, maxval=lim), jnp.zeros(b)))
     return params
@@ -78,7 +78,10 @@ def sampler_sample(spec: Spec, params, key: jax.Array, features: jax.Array, dept
     log_w, mean, log_std = _mixture(spec, params, features, depth)
     k_comp, k_noise = jax.random.split(key)
     comp = jax.random.categorical(k_comp, log_w)
-    pick = lambda a: jnp.take_along_axis(a, comp[..., None, None], axis=-2)[..., 0, :]
+
+    def pick(a):
+        return jnp.take_along_axis(a, comp[..., None, None], axis=-2)[..., 0, :]
+
     x = pick(mean) + jnp.exp(pick(log_std)) * jax.random.normal(k_noise, pick(mean).shape)
     return jnp.clip(x, 0.0, 1.0)
 

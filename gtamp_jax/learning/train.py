@@ -2,7 +2,8 @@
 
 The sampler learns from the feasible edges whose Q is in the top `top` fraction of their depth (the κ
 the search found good); Q learns from every edge, infeasible ones included, on targets standardised
-by the training set's mean and spread (kept in the checkpoint). Adam, or AdamW with `weight_decay`. Each epoch is one jitted `lax.scan`
+by the training set's mean and spread (kept in the checkpoint). Adam, or AdamW with `weight_decay`. Each epoch
+is one jitted `lax.scan`
 over shuffled minibatches; the parameters of the best validation loss are kept, and training stops
 after `patience` epochs without improvement.
 """
@@ -106,13 +107,16 @@ def fit(
     )
     shift = float(np.mean(train.q)) if cfg.kind == "q" else 0.0
     scale = float(np.std(train.q) + 1e-6) if cfg.kind == "q" else 1.0
-    arrays = lambda d: (
-        jnp.asarray(d.features),
-        jnp.asarray(d.depth),
-        jnp.asarray(d.kappa),
-        jnp.asarray(d.q),
-        jnp.asarray(used[d.depth]),
-    )
+
+    def arrays(d):
+        return (
+            jnp.asarray(d.features),
+            jnp.asarray(d.depth),
+            jnp.asarray(d.kappa),
+            jnp.asarray(d.q),
+            jnp.asarray(used[d.depth]),
+        )
+
     tr, va = arrays(train), arrays(val)
     key = jax.random.key(cfg.seed)
     key, k_init = jax.random.split(key)

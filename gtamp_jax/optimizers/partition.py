@@ -8,7 +8,8 @@ is the same tree the sequential algorithm would grow, one split at a time.
 from __future__ import annotations
 
 import functools
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

@@ -4,10 +4,9 @@ puts the geoms, never "clear" where the engine finds a collision, and the same m
 import mujoco
 import numpy as np
 import pytest
+from test_world import carrying_queries
 
 from envs import broadphase, checks, gtamp, scene, spec
-
-from test_world import carrying_queries
 
 
 def crowded_spec() -> spec.Spec:

@@ -5,7 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from envs import chain, operators, spec as specs
+from envs import chain, operators
+from envs import spec as specs
 from envs.decompose import decompose
 from envs.gtamp import GTAMP
 from envs.operators import World
@@ -21,7 +22,10 @@ def _search(problem, budget, seed):
 def test_a_small_spec_decomposes_into_clearing_and_packing_per_object_in_task_order():
     sp = specs.load("configs/problems/two_regions_blocked.toml")
     names = [s.name for s in decompose(sp)]
-    per = lambda b, r: [f"clear-reach({b})", f"clear-place({b}, {r})", f"pack({b}, {r})"]
+
+    def per(b, r):
+        return [f"clear-reach({b})", f"clear-place({b}, {r})", f"pack({b}, {r})"]
+
     # table is ordered (a1, a2); bin is unordered, so its larger object c1 (0.09 m²) goes before c2 (0.06 m²)
     assert names == per("a1", "table") + per("a2", "table") + per("c1", "bin") + per("c2", "bin")
     ahead = {s.name: s.ahead for s in decompose(sp) if s.kind == "pack"}

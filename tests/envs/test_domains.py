@@ -130,7 +130,10 @@ def test_screened_voot_places_more_boxes_than_unscreened_at_the_same_simulations
     p = Packing("tight", num_big=1, num_small=5, per_node=3)
     plain = voot.search(p, 24, seed=0, batch=8)
     screened = voot.search(p, 24, seed=0, batch=8, attempts=50)
-    count = lambda res: int(p.num_placed(p.replay(res.best_plan)[-1].state)[0]) if res.best_plan else 0
+
+    def count(res):
+        return int(p.num_placed(p.replay(res.best_plan)[-1].state)[0]) if res.best_plan else 0
+
     assert screened.num_infeasible < plain.num_infeasible and count(screened) > count(plain)
 
 

@@ -36,9 +36,9 @@ def test_the_packing_instance_is_the_references(packing):
     assert inner.center[0] == -4.0 and inner.center[1] - inner.size[1] / 2 == pytest.approx(-5.5)
     assert inner.center[1] - inner.size[1] / 2 - spec.workspace.lo[1] == pytest.approx(2.0)  # the gap
     sizes = np.array([o.size for o in spec.objects])
-    assert len(sizes) == 20 and np.all(sizes[:2, 0] == 0.7) and np.all((0.6 <= sizes[:2, 1]) & (sizes[:2, 1] <= 0.7))
-    assert np.all((0.5 <= sizes[2:, 0]) & (sizes[2:, 0] <= 0.6) & (0.4 <= sizes[2:, 1]) & (sizes[2:, 1] <= 0.5))
-    assert np.all((0.7 <= sizes[:, 2]) & (sizes[:, 2] <= 1.0))
+    assert len(sizes) == 20 and np.all(sizes[:2, 0] == 0.7) and np.all((sizes[:2, 1] >= 0.6) & (sizes[:2, 1] <= 0.7))
+    assert np.all((sizes[2:, 0] >= 0.5) & (sizes[2:, 0] <= 0.6) & (sizes[2:, 1] >= 0.4) & (sizes[2:, 1] <= 0.5))
+    assert np.all((sizes[:, 2] >= 0.7) & (sizes[:, 2] <= 1.0))
     assert reference_sizes(1) != reference_sizes(0) == [tuple(s) for s in sizes.tolist()]
     assert (
         packing.horizon == 7 and packing.kappa_dim == 9 and packing.describe()[0] == "kplace(box0, box1, box2, loading)"

@@ -57,9 +57,10 @@ def test_the_scene_compiles_with_one_body_per_object_and_only_robot_pairs(rooms)
         "object:b2",
         "object:crate",
     ]
-    can = lambda a, b: (
-        bool(m.geom_contype[a] & m.geom_conaffinity[b]) or bool(m.geom_contype[b] & m.geom_conaffinity[a])
-    )
+
+    def can(a, b):
+        return bool(m.geom_contype[a] & m.geom_conaffinity[b]) or bool(m.geom_contype[b] & m.geom_conaffinity[a])
+
     for a in range(m.ngeom):
         for b in range(a + 1, m.ngeom):
             robot = a in sc.robot_geoms or b in sc.robot_geoms
@@ -118,7 +119,10 @@ def test_native_verdicts_match_plain_mj_collision(rooms):
 def test_a_known_clear_plan_scores_as_computed_and_blocked_ones_fail(rooms, native):
     s0 = native.init_state()
     step = jax.jit(native.step)
-    k = lambda v: jnp.asarray(np.pad(v, (0, native.kappa_dim - len(v))), jnp.float32)
+
+    def k(v):
+        return jnp.asarray(np.pad(v, (0, native.kappa_dim - len(v))), jnp.float32)
+
     picked = step(s0, jnp.int32(0), k(PICK_B1))
     assert bool(picked.feasible) and int(picked.state.held) == 0
     # the base stands west of b1, its front edge 0.3 × reach beyond b1's bounding circle; the motion from the start
@@ -203,7 +207,8 @@ def test_a_held_object_collides_along_the_path():
 
 
 def test_k_place_places_k_objects_with_fixed_picks(rooms):
-    data = copy.deepcopy(tomllib.load(open(TWO_ROOMS, "rb")))
+    with open(TWO_ROOMS, "rb") as fh:
+        data = copy.deepcopy(tomllib.load(fh))
     p = gtamp.GTAMP(
         spec.parse(data),
         engine="mujoco",
