@@ -76,6 +76,7 @@ def test_run_writes_results_plot_and_summary(tmp_path):
 )
 def test_a_malformed_config_exits_with_one_line_naming_the_key(tmp_path, capsys, edit, message):
     cfg = tmp_path / "bad.toml"
+    assert edit[0] in TINY.format(out=tmp_path), edit
     cfg.write_text(TINY.format(out=tmp_path).replace(*edit))
     code, _, err = gtamp_here(capsys, "run", cfg)
     assert code == 2
@@ -159,7 +160,7 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
 @pytest.mark.parametrize(
     "edit, message",
     [
-        (('proposer = "uniform"', 'proposer = "cma"'), "methods[1].options: VOOT: proposer must be"),
+        (("{{ c = 0.1 }}", '{{ c = 0.1, proposer = "cma" }}'), "methods[1].options: VOOT: proposer must be"),
         (("dim = 3", "dim = 7"), "problem: Synthetic: no threshold for griewank-7"),
         (
             ('{{ batch = 4 }}\n\n[[methods]]\nlabel = "pw', '{{ bacth = 4 }}\n\n[[methods]]\nlabel = "pw'),
@@ -173,6 +174,7 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
 )
 def test_a_malformed_planning_config_names_the_key(tmp_path, capsys, edit, message):
     cfg = tmp_path / "bad.toml"
+    assert edit[0] in PLANNING, edit
     cfg.write_text(PLANNING.replace(*edit).format(out=tmp_path))
     code, _, err = gtamp_here(capsys, "run", cfg)
     assert code == 2 and message in err, err
