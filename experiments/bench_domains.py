@@ -145,18 +145,19 @@ def _cell(values) -> str:
 
 
 def chosen(rows: list[dict], domain: str, method: str) -> dict:
-    """The setting of `method` with the best mean return over the tuning seeds of `domain` (the first of
-    the grid when nothing was tuned)."""
-    scores = {}
-    for setting in GRIDS[method]:
-        mine = [
-            r["best_return"]
-            for r in rows
-            if r["stage"] == "tune" and r["domain"] == domain and r["method"] == method and r["setting"] == setting
-        ]
-        if mine:
-            scores[json.dumps(setting, sort_keys=True)] = np.mean(mine)
-    return json.loads(max(scores, key=scores.get)) if scores else GRIDS[method][0]
+    """The setting of `method` with the best mean return over the tuning seeds of `domain` that every
+    tuned setting ran (the first of the grid when nothing was tuned)."""
+    tuned = [r for r in rows if r["stage"] == "tune" and r["domain"] == domain and r["method"] == method]
+    by_setting = {
+        json.dumps(s, sort_keys=True): {r["seed"]: r["best_return"] for r in tuned if r["setting"] == s}
+        for s in GRIDS[method]
+    }
+    by_setting = {s: seeds for s, seeds in by_setting.items() if seeds}
+    if not by_setting:
+        return GRIDS[method][0]
+    shared = set.intersection(*(set(seeds) for seeds in by_setting.values()))
+    scores = {s: np.mean([seeds[i] for i in shared]) if shared else -np.inf for s, seeds in by_setting.items()}
+    return json.loads(max(scores, key=scores.__getitem__))
 
 
 def at_seconds(row: dict, seconds: float) -> float:
@@ -177,7 +178,8 @@ def summarise(rows: list[dict], command: str) -> str:
         + ". Tuning seeds start at 100, evaluation seeds at 0; "
         "mean ± 95% CI over the evaluation seeds.",
         "",
-        "Settings chosen on the tuning seeds (mean best return per setting):",
+        "Settings chosen on the tuning seeds (mean best return per setting over the seeds it ran; the choice "
+        "compares settings on the seeds all of them ran):",
         "",
         "| domain | method | setting | tuning seeds | mean best return |",
         "|---|---|---|---|---|",
