@@ -35,7 +35,7 @@ import numpy as np
 
 from experiments import bench, plots, results
 from experiments.bench_blackbox import write_section
-from experiments.planning import ProblemConfig, _domain_counts, cost, count_curve, count_plots, curve
+from experiments.planning import ProblemConfig, _domain_counts, cost, count_curve, count_plots, curve, depth_profile
 
 HOUSE = "configs/problems/fetch_house.toml"
 DOMAINS = {
@@ -120,6 +120,7 @@ def one_run(stage: str, domain: str, method: str, setting: dict, seed: int, budg
         "history": hist,
         "seconds": seconds[np.asarray(at) - 1].tolist(),
         **cost(res),
+        **depth_profile(res),
         "num_screened": res.num_screened,
         **results.provenance(),
         "versions": results.versions(),

@@ -321,6 +321,30 @@ def cost(res: voot.SearchResult) -> dict:
     }
 
 
+def depth_profile(res: voot.SearchResult) -> dict:
+    """Where a tree spent its κ, per node depth: κ evaluated, their feasible share, the nodes holding
+    them, and the spread of a node's κ (the per-dimension standard deviation of its κ, in κ's units,
+    averaged over nodes with two or more), so a reader sees at which depth runs die and how wide each
+    node searched."""
+    tree = res.tree
+    n_e = tree.num_edges
+    depth = tree.node_depth[tree.edge_node[:n_e]]
+    kappa, feasible, nodes, spread = [], [], [], []
+    for d in range(int(depth.max()) + 1 if n_e else 0):
+        at = np.flatnonzero(depth == d)
+        kappa.append(len(at))
+        feasible.append(float(tree.edge_feasible[at].mean()) if len(at) else 0.0)
+        owners = np.unique(tree.edge_node[at])
+        nodes.append(len(owners))
+        stds = [
+            float(tree.edge_kappa[at[tree.edge_node[at] == o]].std(0).mean())
+            for o in owners
+            if np.sum(tree.edge_node[at] == o) > 1
+        ]
+        spread.append(float(np.mean(stds)) if stds else 0.0)
+    return {"depth_kappa": kappa, "depth_feasible": feasible, "depth_nodes": nodes, "depth_spread": spread}
+
+
 def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver, started: float) -> dict:
     """A spec solved by subproblems: the chained plan, its operations and each subproblem's statistics.
     `history` counts task objects packed against the simulations spent over all subproblems."""
