@@ -230,6 +230,7 @@ def summarise(rows: list[dict], command: str) -> str:
                 f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | "
                 f"{np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
+    out += depth_table(rows)
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
         out += [
@@ -270,6 +271,39 @@ def summarise(rows: list[dict], command: str) -> str:
                     f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
                 )
     return "\n".join(out)
+
+
+def depth_table(rows: list[dict], depths: int = 6) -> list[str]:
+    """Where each method's κ went by node depth in the evaluation runs: the mean over seeds of κ
+    evaluated, their feasible share, and the spread of a node's κ (per-dimension standard deviation)."""
+    have = [r for r in rows if r["stage"] == "eval" and "depth_kappa" in r]
+    if not have:
+        return []
+    out = [
+        "",
+        "Where the κ went, per node depth (evaluation runs, mean over seeds): κ evaluated at that depth, their "
+        "feasible share, and the spread of a node's κ (per-dimension standard deviation in κ's units).",
+        "",
+        "| domain | method | " + " | ".join(f"depth {d}" for d in range(depths)) + " |",
+        "|---|---|" + "---|" * depths,
+    ]
+    for domain in DOMAINS:
+        for method in [*GRIDS, OURS]:
+            mine = [r for r in have if r["domain"] == domain and r["method"] == method]
+            if not mine:
+                continue
+            cells = []
+            for d in range(depths):
+                at = [r for r in mine if len(r["depth_kappa"]) > d]
+                if not at:
+                    cells.append("–")
+                    continue
+                n = np.sum([r["depth_kappa"][d] for r in at]) / len(mine)
+                feasible = np.mean([r["depth_feasible"][d] for r in at])
+                spread = np.mean([r["depth_spread"][d] for r in at])
+                cells.append(f"{n:.0f} κ, {feasible:.0%}, {spread:.2f}")
+            out.append(f"| {domain} | {method} | " + " | ".join(cells) + " |")
+    return out
 
 
 def render(rows: list[dict], domain: str, out: Path) -> None:
