@@ -18,8 +18,11 @@ is largest, or extending by κ_{d+1} (a uniform sample; the new cell is the whol
 Several skeletons share one queue; a skeleton whose best bound falls below the best complete return
 found is pruned. The search stops at the budget, or when the best complete return is within
 `tolerance` of every open bound: a certificate of optimality when ĥ is admissible and the radii hold
-the Lipschitz slack. Plain best-first (`use_radius = False`) has no bound on unexplored cells, so it
-neither certifies nor prunes; it spends the budget.
+the Lipschitz slack — claimed (`certificate`) only where the bound can be one: λ absolute (a range of
+rewards seen so far is no Lipschitz constant) and every operator's radii exact (Monte-Carlo radii
+underestimate a cell); otherwise the stop is a heuristic and `certificate` is None. Plain best-first
+(`use_radius = False`) has no bound on unexplored cells, so it neither certifies nor prunes; it spends
+the budget.
 """
 
 from __future__ import annotations
@@ -275,6 +278,7 @@ def search(
     history = np.full(budget, -np.inf)
     best, best_at, incumbent = -np.inf, (0, -1), -np.inf
     done, certificate, compile_s = 0, None, 0.0
+    proven = cfg.lam_units == "absolute" and all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
     t0 = time.perf_counter()
     while done < budget:
         live = [r for r in runs if r.pruned is None]
@@ -286,7 +290,7 @@ def search(
         last = np.concatenate([e for _, e in open_])
         top = float(bound.max())
         if cfg.use_radius and incumbent >= top - cfg.tolerance:
-            certificate = top - incumbent
+            certificate = top - incumbent if proven else None
             break
         k = min(cfg.batch, budget - done, bound.size)
         order = np.argsort(-bound, kind="stable")[:k]
@@ -366,5 +370,5 @@ def search(
         certificate=certificate,
         pruned=[{"skeleton": r.index, **r.pruned} for r in runs if r.pruned is not None],
         evaluations_per_skeleton=[r.evaluations for r in runs],
-        evaluations=np.arange(1, budget + 1),
+        evaluations=np.minimum(np.arange(1, budget + 1), done),
     )

@@ -19,8 +19,20 @@ def test_a_true_lipschitz_bound_certifies_the_optimum():
     res = sequence_search.search(Vee(), 400, seed=0, lam=1.0, lam_units="absolute", tolerance=0.01, batch=1)
     assert res.certificate is not None and 0 <= res.certificate <= 0.01
     assert res.best_return >= -0.01 and res.num_evaluations < 400
+    assert (
+        res.evaluations[-1] == res.num_evaluations and res.evaluations[res.num_evaluations - 1] == res.num_evaluations
+    )
     plain = sequence_search.search(Vee(), 50, seed=0, use_radius=False)  # no bound on unexplored cells
     assert plain.certificate is None and plain.num_evaluations == 50
+
+
+def test_no_certificate_where_the_bound_may_not_hold():
+    mc = sequence_search.search(
+        Vee(), 400, seed=0, lam=1.0, lam_units="absolute", tolerance=0.01, batch=1, exact_max_dim=0
+    )
+    assert mc.num_evaluations < 400 and mc.certificate is None  # stopped, but Monte-Carlo radii underestimate a cell
+    relative = sequence_search.search(Vee(), 400, seed=0, lam=1.0, tolerance=0.01, batch=1)
+    assert relative.num_evaluations < 400 and relative.certificate is None  # λ in reward-range units bounds nothing
 
 
 def test_a_strictly_worse_skeleton_is_pruned_and_the_budget_moves_on():
