@@ -57,12 +57,12 @@ class BlackboxConfig:
     methods: list[MethodConfig]
     budget: int = 500
     seeds: int = 5
-    batch_size: int = 1
+    batch: int = 1
     output_dir: str = "results"
     seeds_in_parallel: bool = False  # all seeds of a method in one vmapped call (JAX objectives, jit-able methods)
 
     def validate(self, prefix: str) -> None:
-        for key in ("budget", "seeds", "batch_size"):
+        for key in ("budget", "seeds", "batch"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
         if not self.methods:
@@ -83,7 +83,7 @@ def run(cfg: BlackboxConfig, raw: dict, show_progress: bool = True) -> Path:
         for m in tqdm(cfg.methods, desc=cfg.name, unit="method", disable=not show_progress, leave=False):
             started = time.time()
             runs = maximize_seeds(
-                obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method, batch_size=cfg.batch_size, **m.options
+                obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method, batch=cfg.batch, **m.options
             )
             for seed, res in enumerate(runs):
                 writer.append(row(cfg, m, seed, raw, res, started))
@@ -103,7 +103,7 @@ def one_run(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict) -> dict:
     """One method × seed of `cfg`: its results row."""
     obj = objectives.get(cfg.objective.name, cfg.objective.dim)
     started = time.time()
-    res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch_size=cfg.batch_size, **m.options)
+    res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch=cfg.batch, **m.options)
     return row(cfg, m, seed, raw, res, started)
 
 
@@ -118,7 +118,7 @@ def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started
         "best_y": res.best_y,
         "best_x": res.best_x.tolist(),
         "history": res.history.tolist(),
-        "n_evals": res.n_evals,
+        "num_evaluations": res.num_evaluations,
         "num_nonfinite": res.num_nonfinite,
         "wall_s": res.wall_s,
         "compile_s": res.compile_s,

@@ -27,7 +27,7 @@ class MaximizeResult:
     best_x: np.ndarray  # [d] best point (the first evaluated point if none was finite)
     best_y: float  # its value; −inf when every evaluation was non-finite
     history: np.ndarray  # [budget] best finite value after each evaluation (−inf before the first)
-    n_evals: int
+    num_evaluations: int
     num_nonfinite: int  # evaluations that returned NaN or ±inf (ranked worst)
     wall_s: float  # seconds of the run itself, compile excluded
     compile_s: float  # seconds spent tracing and compiling in this call (0 if cached or on the host path)
@@ -67,7 +67,7 @@ def _result(points: np.ndarray, values: np.ndarray, wall_s: float, compile_s: fl
         best_x=points[best],
         best_y=float(ranked[best]),
         history=history,
-        n_evals=int(values.size),
+        num_evaluations=int(values.size),
         num_nonfinite=int(np.sum(~finite)),
         wall_s=wall_s,
         compile_s=compile_s,
@@ -83,11 +83,11 @@ def maximize(
     budget: int,
     method: str = "voo",
     seed: int = 0,
-    batch_size: int = 1,
+    batch: int = 1,
     jax_objective: bool | None = None,
     **options: Any,
 ) -> MaximizeResult:
-    """Maximise `f` over `space` with `budget` evaluations asked `batch_size` at a time.
+    """Maximise `f` over `space` with `budget` evaluations asked `batch` at a time.
 
     `f` maps `[n, d] -> [n]`: a vectorised JAX function (detected by tracing it, or forced with
     `jax_objective`) or any Python callable on NumPy arrays. `options` go to the optimizer's
@@ -96,17 +96,17 @@ def maximize(
     if not isinstance(space, Box):
         raise ValueError(f"space must be a gtamp_jax.Box, got {type(space).__name__}")
     budget = _positive_int(budget, "budget")
-    batch_size = _positive_int(batch_size, "batch_size")
+    batch = _positive_int(batch, "batch")
     if not callable(f):
         raise ValueError("f must be callable: [n, d] -> [n]")
     opt = optimizers.make(method, space, budget, **options)
     key = jax.random.key(int(seed))
-    use_jax = _traces_as_jax(f, batch_size, space.dim) if jax_objective is None else bool(jax_objective)
-    if use_jax and not _traces_as_jax(f, batch_size, space.dim):
+    use_jax = _traces_as_jax(f, batch, space.dim) if jax_objective is None else bool(jax_objective)
+    if use_jax and not _traces_as_jax(f, batch, space.dim):
         raise ValueError("jax_objective=True but f does not trace as a JAX function [n, d] -> [n]")
     if use_jax and opt.jittable:
-        return _maximize_jit(f, opt, space, budget, batch_size, key)
-    return _maximize_host(f, opt, space, budget, batch_size, key)
+        return _maximize_jit(f, opt, space, budget, batch, key)
+    return _maximize_host(f, opt, space, budget, batch, key)
 
 
 def maximize_seeds(
@@ -115,7 +115,7 @@ def maximize_seeds(
     budget: int,
     seeds: Sequence[int],
     method: str = "voo",
-    batch_size: int = 1,
+    batch: int = 1,
     jax_objective: bool | None = None,
     **options: Any,
 ) -> list[MaximizeResult]:
@@ -126,13 +126,13 @@ def maximize_seeds(
     if not seeds:
         raise ValueError("seeds must hold at least one seed")
     budget = _positive_int(budget, "budget")
-    batch_size = _positive_int(batch_size, "batch_size")
+    batch = _positive_int(batch, "batch")
     opt = optimizers.make(method, space, budget, **options)
-    use_jax = _traces_as_jax(f, batch_size, space.dim) if jax_objective is None else bool(jax_objective)
+    use_jax = _traces_as_jax(f, batch, space.dim) if jax_objective is None else bool(jax_objective)
     if not (use_jax and opt.jittable):
-        return [maximize(f, space, budget, method, s, batch_size, jax_objective, **options) for s in seeds]
+        return [maximize(f, space, budget, method, s, batch, jax_objective, **options) for s in seeds]
     t0 = time.perf_counter()
-    compiled, fresh = _compiled_loop(f, opt, space, budget, batch_size, len(seeds))
+    compiled, fresh = _compiled_loop(f, opt, space, budget, batch, len(seeds))
     compile_s = time.perf_counter() - t0 if fresh else 0.0
     keys = jax.vmap(jax.random.key)(jnp.asarray(seeds))
     t0 = time.perf_counter()

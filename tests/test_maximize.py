@@ -17,7 +17,7 @@ def f(x):
     [
         ({"budget": 0}, "budget must be an integer >= 1"),
         ({"budget": 2.5}, "budget must be"),
-        ({"batch_size": 0}, "batch_size must be"),
+        ({"batch": 0}, "batch must be"),
         ({"omega": 2.0}, "omega must be a probability"),
     ],
 )
@@ -33,9 +33,9 @@ def test_space_must_be_a_box():
 
 
 @pytest.mark.parametrize("batch", [1, 4, 7])
-def test_budget_is_spent_exactly_in_any_batch_size(batch):
-    res = maximize(f, SPACE, 30, batch_size=batch)
-    assert res.n_evals == 30 and res.points.shape == (30, 2) and res.history.shape == (30,)
+def test_budget_is_spent_exactly_in_any_batch(batch):
+    res = maximize(f, SPACE, 30, batch=batch)
+    assert res.num_evaluations == 30 and res.points.shape == (30, 2) and res.history.shape == (30,)
     assert np.all(np.diff(res.history) >= 0)
     assert res.best_y == pytest.approx(float(f(jnp.asarray(res.best_x[None]))[0]), rel=1e-5)
 
@@ -48,7 +48,7 @@ def test_python_objectives_run_on_the_host():
         calls.append(len(x))
         return -np.sum(x**2, axis=1)
 
-    res = maximize(host, SPACE, 50, batch_size=8, jax_objective=False)
+    res = maximize(host, SPACE, 50, batch=8, jax_objective=False)
     assert sum(calls) == 50 and res.best_y > -1.0 and res.compile_s == 0.0 and res.path == "host"
 
 
@@ -60,22 +60,22 @@ def test_jax_path_compiles_once_then_reuses_the_loop():
 
 def test_wrong_objective_shape_is_reported():
     with pytest.raises(ValueError, match=r"f must return shape \[4\]"):
-        maximize(lambda x: np.zeros((len(x), 2)), SPACE, 8, batch_size=4)
+        maximize(lambda x: np.zeros((len(x), 2)), SPACE, 8, batch=4)
     with pytest.raises(ValueError, match="does not trace as a JAX function"):
         maximize(lambda x: np.zeros(len(x)) + float(np.sum(x)), SPACE, 8, jax_objective=True)
 
 
 def test_seeds_in_parallel_give_the_per_seed_numbers():
     obj = g.objectives.get("griewank", 3)
-    together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch_size=4, quadratic=0.0)
+    together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch=4, quadratic=0.0)
     for seed, res in zip([0, 1, 5], together, strict=True):
-        alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch_size=4, quadratic=0.0)
+        alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch=4, quadratic=0.0)
         np.testing.assert_allclose(res.history, alone.history, rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(res.best_x, alone.best_x, rtol=1e-5, atol=1e-5)
     # the quadratic model's fit rounds differently batched and alone (float32), so paths may drift
-    together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch_size=4)
+    together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch=4)
     for seed, res in zip([0, 1, 5], together, strict=True):
-        alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch_size=4)
+        alone = g.maximize(obj.fn, obj.space, 120, method="voo", seed=seed, batch=4)
         np.testing.assert_allclose(res.history, alone.history, rtol=1e-2, atol=1e-2)
 
     def on_host(x):
@@ -94,7 +94,7 @@ def test_a_buggy_jax_objective_raises_instead_of_running_on_the_host():
         return jnp.dot(x, jnp.ones(3))
 
     with pytest.raises(ValueError, match="failed while traced as a JAX function .*TypeError"):
-        maximize(buggy, SPACE, 8, batch_size=4)
-    jitted = maximize(lambda x: -jnp.sum(x**2, -1), SPACE, 8, batch_size=4)
-    host = maximize(lambda x: -np.sum(np.asarray(x) ** 2, -1), SPACE, 8, batch_size=4)
+        maximize(buggy, SPACE, 8, batch=4)
+    jitted = maximize(lambda x: -jnp.sum(x**2, -1), SPACE, 8, batch=4)
+    host = maximize(lambda x: -np.sum(np.asarray(x) ** 2, -1), SPACE, 8, batch=4)
     assert jitted.path == "jit" and host.path == "host"

@@ -47,6 +47,6 @@ def test_an_objective_fetched_again_is_the_same_compiled_function():
 
     a, b = objectives.get("rastrigin", 5), objectives.get("rastrigin", 5)
     assert a is b and a.fn is b.fn
-    first = g.maximize(a.fn, a.space, 40, method="uniform", seed=0, batch_size=8)
-    again = g.maximize(objectives.get("rastrigin", 5).fn, a.space, 40, method="uniform", seed=1, batch_size=8)
+    first = g.maximize(a.fn, a.space, 40, method="uniform", seed=0, batch=8)
+    again = g.maximize(objectives.get("rastrigin", 5).fn, a.space, 40, method="uniform", seed=1, batch=8)
     assert first.compile_s > 0 and again.compile_s == 0

@@ -26,7 +26,7 @@ def test_each_method_beats_uniform_on_a_smooth_function(method):
 @pytest.mark.parametrize("method", ["doo", "soo"])
 @pytest.mark.parametrize("batch", [1, 3, 8])
 def test_partition_methods_evaluate_distinct_cell_centres(method, batch):
-    res = maximize(smooth, SPACE, 40, method=method, batch_size=batch)
+    res = maximize(smooth, SPACE, 40, method=method, batch=batch)
     assert len(np.unique(res.points, axis=0)) == 40
     assert np.all(res.points >= SPACE.lo) and np.all(res.points <= SPACE.hi)
 
