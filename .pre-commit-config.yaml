@@ -1,4 +1,4 @@
-# pre-commit install   # then `ruff check` and `ruff format --check` run on every commit
+# pre-commit install   # then `ruff check`, `ruff format --check` and `pyright` run on every commit
 repos:
   - repo: local
     hooks:
@@ -12,3 +12,9 @@ repos:
         entry: ruff format --check
         language: system
         types: [python]
+      - id: pyright
+        name: pyright
+        entry: pyright
+        language: system
+        types: [python]
+        pass_filenames: false

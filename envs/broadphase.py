@@ -96,7 +96,7 @@ def separated(scene: Scene, c: Configs) -> np.ndarray:
     px, py = centres[..., None, 0] + cos * hx - sin * hy, centres[..., None, 1] + sin * hx + cos * hy
     (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
     inside = ((px > x0 + GAP) & (px < x1 - GAP) & (py > y0 + GAP) & (py < y1 - GAP)).all(-1)
-    ok = (inside | ~present).all(-1)
+    ok = np.asarray((inside | ~present).all(-1))
     oc, oy, sizes, on = _obstacles(scene, c)
     reach = np.linalg.norm(halves, axis=-1)[:, :, None] + np.linalg.norm(sizes, axis=-1)[None, None] + GAP
     d = centres[:, :, None] - oc[:, None]

@@ -22,10 +22,11 @@ from envs.fetching import Fetching
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
 from envs.spec import Spec
+from gtamp_jax.voot import SearchResult
 
 __all__ = ["Chained", "Solver", "solve"]
 
-Search = Callable[[GTAMP, int, int], "object"]  # (problem, budget, seed) -> voot.SearchResult
+Search = Callable[[GTAMP, int, int], SearchResult]  # (problem, budget, seed) -> the search's result
 
 
 @dataclasses.dataclass
@@ -226,9 +227,9 @@ def _why(problem: GTAMP, res) -> str:
         f"no goal in {res.num_simulations} simulations; the deepest feasible prefix has {depth} of "
         f"{problem.horizon} steps, and {step} failed after it"
     )
-    if getattr(problem, "num_no_room", 0):
-        names = ", ".join(problem.spec.objects[o].name for o in problem.ahead)
-        why += f" ({problem.num_no_room} placements fit but left no room for {names})"
+    if no_room := getattr(problem, "num_no_room", 0):
+        names = ", ".join(problem.spec.objects[o].name for o in getattr(problem, "ahead", ()))
+        why += f" ({no_room} placements fit but left no room for {names})"
     return why
 
 

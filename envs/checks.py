@@ -20,6 +20,8 @@ walls and the floor collide and the robot takes no part, `steps` MuJoCo steps fr
 how far each configuration's object `obj[b]` moved — a placed object that slides or is pushed is unstable.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (MuJoCo's compiled bindings ship no type stubs, so its enums and classes look unknown to the checker.)
 from __future__ import annotations
 
 import os

@@ -23,7 +23,7 @@ to be packed; objects already packed are never moved.
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -184,7 +184,7 @@ def subproblem(
     placement). `options`: `GTAMP` keyword arguments (rewards, settle, estimate_motion)."""
     spec = base.spec
     obj = spec.index(sub.obj)
-    common = dict(init=world, share=base, **options)
+    common: dict[str, Any] = dict(init=world, share=base, **options)
     if sub.kind == "pack":
         ahead = tuple(spec.index(o) for o in sub.ahead) if lookahead else ()
         return Pack(spec, obj, sub.region, ahead, **common)

@@ -120,7 +120,7 @@ class GTAMP:
         op = self.skeleton[depth]
         if op.kind == "pick":
             return Box(*operators.PICK_BOX)
-        lo, hi = operators.place_box(self.spec, op.region)
+        lo, hi = operators.place_box(self.spec, op.into)
         k = len(op.objects) if op.kind == "kplace" else 1
         return Box(np.tile(lo, k), np.tile(hi, k))
 
@@ -257,7 +257,7 @@ class GTAMP:
                 obj = np.full(n, o)
                 s = self.arrive(s, obj)
                 s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, np.tile(self.pick_kappa, (n, 1))), ok)
-                place = self._place(s, obj, op.region, k[:, 3 * j : 3 * j + 3])
+                place = self._place(s, obj, op.into, k[:, 3 * j : 3 * j + 3])
                 s, ok = decide("place", obj, s, place, ok)
                 passed += ok
         else:
@@ -266,7 +266,7 @@ class GTAMP:
                 s = self.arrive(s, obj)
                 s, ok = decide("pick", obj, s, operators.pick(self.spec, s, obj, k[:, :6]), ok & (obj >= 0))
             else:
-                place = self._place(s, obj, op.region, k[:, :3])
+                place = self._place(s, obj, op.into, k[:, :3])
                 s, ok = decide("place", obj, s, place, ok & (obj >= 0))
             passed += ok
         return decided, s, ok, passed
@@ -295,7 +295,9 @@ class GTAMP:
     ) -> np.ndarray:
         """The reward of an operator from its steps `(kind, object, newly placed, motion length)` and the
         states before and after it."""
-        return sum(self.rewards.placed * placed - self.rewards.length * length for _, _, placed, length in steps)
+        return np.asarray(
+            sum(self.rewards.placed * placed - self.rewards.length * length for _, _, placed, length in steps)
+        )
 
     def after(self, op: Operator, before: World, after: World, ok: np.ndarray) -> World:
         """The state an operator leaves (domains may keep notes in it, as fetching's `cleared`)."""
@@ -308,6 +310,8 @@ class GTAMP:
     def clear_of_volume(self, objects: np.ndarray, held: np.ndarray) -> np.ndarray:
         """`[B, N]` bool: object n stands clear of every rectangle of `volume` (a held object counts as
         not clear: it is still to be put down)."""
+        if self.volume is None:
+            raise ValueError("clear_of_volume: this problem has no volume")
         half = np.array([o.size[:2] for o in self.spec.objects]) / 2
         quads = corners(objects[..., :2], objects[..., 2], np.broadcast_to(half, objects.shape[:-1] + (2,)))
         hit = overlap(quads[:, :, None], self.volume[None, None]).any(-1)

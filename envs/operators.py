@@ -21,7 +21,7 @@ objects stand on the floor and keep their height; the base moves in (x, y, yaw).
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -48,15 +48,15 @@ PICK_BOX = (PICK_LO, PICK_HI)
 
 
 class World(NamedTuple):
-    """A G-TAMP state, batched along a leading axis on the host and single inside JAX."""
+    """A G-TAMP state, batched along a leading axis on the host (NumPy) and single inside JAX (traced)."""
 
-    robot: np.ndarray  # [3] base x, y, yaw
-    arm: np.ndarray  # [3] gripper yaw, extension, height (zeros: retracted)
-    objects: np.ndarray  # [N, 3] x, y, yaw
-    held: np.ndarray  # [] int32, -1 when the hand is empty
-    carry: np.ndarray  # [3] the held object's pose in the base frame
-    placed: np.ndarray  # [N] bool: in its key region by a place of the plan
-    cleared: np.ndarray  # [] bool: the last place took its object out of the problem's volume (fetching)
+    robot: Any  # [3] base x, y, yaw
+    arm: Any  # [3] gripper yaw, extension, height (zeros: retracted)
+    objects: Any  # [N, 3] x, y, yaw
+    held: Any  # [] int32, -1 when the hand is empty
+    carry: Any  # [3] the held object's pose in the base frame
+    placed: Any  # [N] bool: in its key region by a place of the plan
+    cleared: Any  # [] bool: the last place took its object out of the problem's volume (fetching)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +66,13 @@ class Operator:
     kind: str
     objects: tuple[int, ...]
     region: str | None = None
+
+    @property
+    def into(self) -> str:
+        """The region a place or k-place sets its objects down in."""
+        if self.region is None:
+            raise ValueError(f"{self.kind}{self.objects}: a {self.kind} needs a region")
+        return self.region
 
     @property
     def dim(self) -> int:
@@ -244,10 +251,11 @@ def room(
     for o in objects:
         flat = World(*(np.repeat(np.asarray(a), c, 0) for a in state))
         _, fits = fit(spec, flat, np.full(b * c, o), region, np.tile(grid, (b, 1)), margin)
-        fits = fits.reshape(b, c)
-        ok &= fits.any(-1)
+        fits = np.asarray(fits, bool).reshape(b, c)
+        fitted = np.any(fits, axis=-1)
+        ok &= fitted
         first = np.argmax(fits, -1)
         objects_now = state.objects.copy()
-        objects_now[np.arange(b), o] = np.where(fits.any(-1)[:, None], grid[first], objects_now[np.arange(b), o])
+        objects_now[np.arange(b), o] = np.where(fitted[:, None], grid[first], objects_now[np.arange(b), o])
         state = state._replace(objects=objects_now)
     return ok

@@ -228,7 +228,7 @@ class Packing(GTAMP):
         total = 0.0
         for (_, _, _, pick_len), (_, _, placed, place_len) in zip(steps[::2], steps[1::2], strict=True):
             total = total + placed * np.exp(-self.decay * (pick_len + place_len))
-        return total
+        return np.asarray(total)
 
     def num_placed(self, s: World) -> np.ndarray:
         """Boxes in the loading area `[B]`."""

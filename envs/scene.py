@@ -12,6 +12,8 @@ and what it carries among objects that are already valid, so object–object, ob
 static–static pairs are never computed.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (MuJoCo's compiled bindings ship no type stubs, so its enums and classes look unknown to the checker.)
 from __future__ import annotations
 
 import dataclasses
@@ -26,7 +28,7 @@ __all__ = ["PARK_Z", "Scene", "build", "free_carry", "yaw_quat"]
 PARK_Z = -20.0  # where parked bodies and the empty carry box wait, far from everything
 
 
-def yaw_quat(yaw: np.ndarray) -> np.ndarray:
+def yaw_quat(yaw: np.ndarray | float) -> np.ndarray:
     """MuJoCo (w, x, y, z) quaternions of rotations by `yaw` about z: `[..., 4]`."""
     yaw = np.asarray(yaw, np.float64)
     z = np.zeros_like(yaw)

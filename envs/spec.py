@@ -20,13 +20,13 @@ class Region:
     """An axis-aligned box on the floor, `lo`/`hi` its (x, y) corners."""
 
     name: str
-    lo: tuple[float, float]
-    hi: tuple[float, float]
+    lo: tuple[float, ...]  # (x, y)
+    hi: tuple[float, ...]
 
     def contains(self, points: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """Whether every point of `points [..., m, 2]` lies inside: `[...]` bool."""
         inside = (points >= np.asarray(self.lo) - tol) & (points <= np.asarray(self.hi) + tol)
-        return inside.all(axis=(-1, -2))
+        return np.asarray(inside.all(axis=(-1, -2)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,8 +34,8 @@ class Object:
     """A movable box: full `size` (x, y, z) and start `pose` (x, y, yaw) on the floor."""
 
     name: str
-    size: tuple[float, float, float]
-    pose: tuple[float, float, float]
+    size: tuple[float, ...]  # (x, y, z)
+    pose: tuple[float, ...]  # (x, y, yaw)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,8 +43,8 @@ class Wall:
     """A static box of full `size` (x, y, z) at `center` (x, y) turned by `yaw`."""
 
     name: str
-    center: tuple[float, float]
-    size: tuple[float, float, float]
+    center: tuple[float, ...]  # (x, y)
+    size: tuple[float, ...]  # (x, y, z)
     yaw: float = 0.0
 
 
@@ -70,8 +70,8 @@ class Robot:
     """A holonomic base (x, y, yaw) with a rectangular `footprint` (length along its heading, width)
     and `height`, and a telescoping gripper of fixed `reach` from the middle of its front edge."""
 
-    start: tuple[float, float, float]
-    footprint: tuple[float, float] = (0.5, 0.4)
+    start: tuple[float, ...]  # (x, y, yaw)
+    footprint: tuple[float, ...] = (0.5, 0.4)
     height: float = 0.6
     reach: float = 0.45
 

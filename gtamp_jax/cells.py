@@ -120,4 +120,5 @@ def radii(
         sq = np.sum(np.asarray(space.weights) * (points[:, None] - points[None]) ** 2, -1)
         np.fill_diagonal(sq, np.inf)
         nearest = np.sqrt(np.min(sq, axis=1)) if n > 1 else np.zeros(n)
-    return np.maximum(estimate, np.where(np.isfinite(nearest), nearest / 2, 0.0))
+    floor = np.asarray(nearest, np.float64)
+    return np.maximum(estimate, np.where(np.isfinite(floor), floor / 2, 0.0))

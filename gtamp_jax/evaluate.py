@@ -25,12 +25,17 @@ def pad(a: np.ndarray, size: int) -> np.ndarray:
     return a if a.shape[0] == size else np.concatenate([a, np.repeat(a[:1], size - a.shape[0], axis=0)])
 
 
+def compiled(fn) -> int:
+    """How many compiled versions the jitted `fn` holds; a call that grows the count compiled."""
+    return fn._cache_size()  # pyright: ignore[reportAttributeAccessIssue] (jax's jit wrapper keeps it private)
+
+
 def timed(fn, *args, **kwargs):
     """`fn(*args)` and the seconds it took if it had to compile, else 0."""
-    before = fn._cache_size()
+    before = compiled(fn)
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn(*args, **kwargs))
-    return out, (time.perf_counter() - t0 if fn._cache_size() > before else 0.0)
+    return out, (time.perf_counter() - t0 if compiled(fn) > before else 0.0)
 
 
 _EVALUATORS: dict = {}
@@ -54,7 +59,7 @@ class Sharded:
         return (self.split if n % self.num_devices == 0 else self.whole)(*args)
 
     def _cache_size(self) -> int:
-        return self.split._cache_size() + self.whole._cache_size()
+        return compiled(self.split) + compiled(self.whole)
 
 
 def evaluator(problem: Problem, shard: bool = False, method: str = "step"):

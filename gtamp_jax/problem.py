@@ -22,9 +22,9 @@ class Transition(NamedTuple):
     """What one operator does to a state: `step(state, depth, κ) -> Transition`."""
 
     state: Any  # the next state pytree (the unchanged state when infeasible)
-    reward: jax.Array  # [] float32
-    feasible: jax.Array  # [] bool; an infeasible κ is a dead end (§3.1), never an error
-    goal: jax.Array  # [] bool; the next state satisfies the goal
+    reward: Any  # [] float32 (a jax.Array in traced code; NumPy `[B]` from host-side batches)
+    feasible: Any  # [] bool; an infeasible κ is a dead end (§3.1), never an error
+    goal: Any  # [] bool; the next state satisfies the goal
 
 
 @runtime_checkable

@@ -10,7 +10,7 @@ compiles a handful of shapes, not one per node.
 from __future__ import annotations
 
 import functools
-from typing import Protocol
+from typing import Any, Literal, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -31,15 +31,18 @@ __all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "m
 class Proposer(Protocol):
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         """Unit-cube κ `[len(nodes), kappa_dim]` for `nodes` (a node may repeat), and compile seconds."""
+        ...
 
     def propose_many(
         self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
     ) -> tuple[np.ndarray, float]:
         """`n` candidates `[len(nodes), n, kappa_dim]` per node, of which one will become the node's
         new κ (`added`); the first is what `propose` would give."""
+        ...
 
     def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
         """The κ last proposed for `nodes` became `edges`."""
+        ...
 
 
 def _repeated(proposer, key, tree, nodes, depth, n):
@@ -50,7 +53,13 @@ def _repeated(proposer, key, tree, nodes, depth, n):
 
 @functools.partial(jax.jit, static_argnames=("omega", "form", "lam"))
 def _voo_propose(
-    keys: jax.Array, points: jax.Array, values: jax.Array, count: jax.Array, omega: float, form: str, lam: float
+    keys: jax.Array,
+    points: jax.Array,
+    values: jax.Array,
+    count: jax.Array,
+    omega: float,
+    form: Literal["sampling", "optimistic"],
+    lam: float,
 ) -> jax.Array:
     """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
     voo = VOO(
@@ -190,7 +199,7 @@ class PartitionProposer:
         cells = max(t["value"].shape[0] for t in trees)
         size = bucket(len(unique))
         trees += [trees[0]] * (size - len(unique))
-        batch = {k: np.stack([_padded(t[k], cells, k) for t in trees]) for k in trees[0]}
+        batch: dict[str, Any] = {k: np.stack([_padded(t[k], cells, k) for t in trees]) for k in trees[0]}
         leaf = batch["status"] == LEAF
         batch["value"] = np.where(leaf, tree.edge_q[np.maximum(batch["edge"], 0)], -np.inf).astype(np.float32)
         state = PartitionState(**{k: batch[k] for k in PartitionState._fields})

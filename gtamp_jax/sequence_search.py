@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gtamp_jax import cells
-from gtamp_jax.evaluate import StateTable, bucket, evaluator, pad, timed
+from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, timed
 from gtamp_jax.problem import Problem, check, padded
 from gtamp_jax.spaces import Box
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, ROOT_INDEX, Tree
@@ -265,7 +265,7 @@ def search(
     cfg.validate()
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ValueError(f"sequence search: budget must be an integer >= 1, got {budget!r}")
-    skeletons = [problems] if not isinstance(problems, (list, tuple)) else list(problems)
+    skeletons: list[Problem] = list(problems) if isinstance(problems, (list, tuple)) else [problems]  # pyright: ignore[reportAssignmentType] (a Problem is a Protocol, not a Sequence)
     if not skeletons:
         raise ValueError("sequence search: give at least one problem (skeleton)")
     runs = [
@@ -316,10 +316,10 @@ def search(
             mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
             run = runs[s]
             first = run.tree.num_edges
-            before = run.evaluate._cache_size() + cells.mc_radii._cache_size()
+            before = compiled(run.evaluate) + compiled(cells.mc_radii)
             t_eval = time.perf_counter()
             run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
-            if run.evaluate._cache_size() + cells.mc_radii._cache_size() > before:  # a call that compiled
+            if compiled(run.evaluate) + compiled(cells.mc_radii) > before:  # a call that compiled
                 compile_s += time.perf_counter() - t_eval
             new = np.arange(first, run.tree.num_edges)
             for i, e in enumerate(new):

@@ -29,6 +29,7 @@ class Box:
     hi: np.ndarray
     weights: np.ndarray
     angle_dims: tuple[int, ...]
+    _identity: tuple = dataclasses.field(init=False, repr=False)
 
     def __init__(
         self,

@@ -22,6 +22,7 @@ from typing import Literal, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
 from gtamp_jax.cells import cell_radii
 from gtamp_jax.quadratic import num_neighbours, quadratic_step
@@ -134,7 +135,7 @@ class VOO:
         y = jnp.asarray(y, jnp.float32)
         if x.ndim != 2 or x.shape[1] != self.space.dim or y.shape != (x.shape[0],):
             raise ValueError(f"VOO.tell: x must be [n, {self.space.dim}] and y [n]; got x {x.shape} and y {y.shape}")
-        if not isinstance(state.count, jax.core.Tracer) and int(state.count) + x.shape[0] > self.capacity:
+        if not isinstance(state.count, Tracer) and int(state.count) + x.shape[0] > self.capacity:
             raise ValueError(
                 f"VOO.tell: capacity {self.capacity} exceeded ({int(state.count)} told + {x.shape[0]} new); "
                 "construct VOO with a larger capacity"
@@ -224,17 +225,16 @@ class VOO:
             "mixed": jax.random.bernoulli(k_kind, 0.5, (n, 1, 1)),
         }[self.proposal]
 
-        if step is not None:
-            along_rows = model_rows[:, None, None] & jnp.any(step != 0)
-            noise = 0.1 * jnp.sqrt(jnp.sum(step**2) / d)
+        model = jnp.zeros(d) if step is None else step
+        rows = jnp.ones(n, bool) if model_rows is None else model_rows
+        along_rows = rows[:, None, None] & jnp.any(model != 0)
+        noise = 0.1 * jnp.sqrt(jnp.sum(model**2) / d)
 
         def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [chunk] -> [n, chunk, d]
             shrink = jnp.exp(-levels.astype(jnp.float32))[None, :, None]
             k_normal, k_uniform = jax.random.split(step_key)
-            if self.proposal != "centered_uniform" or step is not None:
-                normal = jax.random.normal(k_normal, (n, chunk, d))
-            if self.proposal != "gaussian":
-                uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
+            normal = jax.random.normal(k_normal, (n, chunk, d))  # a draw the proposal does not use is compiled away
+            uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
             if self.proposal == "centered_uniform":
                 x = uniform
             elif self.proposal == "gaussian":
@@ -243,7 +243,7 @@ class VOO:
                 x = jnp.where(gaussian_rows, normal * (hi - lo) * shrink, uniform)
             if step is None:
                 return x
-            return jnp.where(along_rows, (step + noise * normal) * shrink * np.e, x)
+            return jnp.where(along_rows, (model + noise * normal) * shrink * np.e, x)
 
         def cond(carry):
             level, done, _, _ = carry

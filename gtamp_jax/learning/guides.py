@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Protocol
 
 import jax
@@ -33,12 +34,12 @@ class Prior(Protocol):
     def value(self, states: Any, depth: np.ndarray, kappa: np.ndarray) -> np.ndarray: ...
 
 
-def _checked(problem, ckpt: Checkpoint | str, kind: str) -> Checkpoint:
+def _checked(problem, ckpt: Checkpoint | str | Path, kind: str) -> Checkpoint:
     if not hasattr(problem, "features"):
         raise ValueError(f"{type(problem).__name__} has no features(states): a learned {kind} cannot read its states")
     width = np.asarray(problem.features(jax.tree.map(lambda a: np.asarray(a)[None], problem.init_state()))).shape[-1]
     expect = dict(kind=kind, features=width, horizon=problem.horizon, kappa_dim=problem.kappa_dim)
-    if isinstance(ckpt, (str, bytes)) or hasattr(ckpt, "__fspath__"):
+    if not isinstance(ckpt, Checkpoint):
         return load_checkpoint(ckpt, **expect)
     for name, want in expect.items():
         if getattr(ckpt.spec, name) != want:
@@ -49,7 +50,7 @@ def _checked(problem, ckpt: Checkpoint | str, kind: str) -> Checkpoint:
 class Sampler:
     """π_θ from a sampler checkpoint (or its path) for `problem`."""
 
-    def __init__(self, problem, ckpt: Checkpoint | str):
+    def __init__(self, problem, ckpt: Checkpoint | str | Path):
         self.problem, self.ckpt = problem, _checked(problem, ckpt, "sampler")
         self.used = padded(problem).used
         self._sample = jax.jit(functools.partial(models.sampler_sample, self.ckpt.spec))
@@ -63,7 +64,7 @@ class Sampler:
 class QPrior:
     """Q_α from a Q checkpoint (or its path) for `problem`."""
 
-    def __init__(self, problem, ckpt: Checkpoint | str):
+    def __init__(self, problem, ckpt: Checkpoint | str | Path):
         self.problem, self.ckpt = problem, _checked(problem, ckpt, "q")
         c = self.ckpt
         self._q = jax.jit(lambda params, f, d, k: c.shift + c.scale * models.q_value(c.spec, params, f, d, k))

@@ -170,7 +170,7 @@ def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> None:
     """Parameters as arrays plus the model spec and metadata as JSON, written through a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {f"w{i}": np.asarray(w) for i, (w, _) in enumerate(ckpt.params)}
+    arrays: dict[str, Any] = {f"w{i}": np.asarray(w) for i, (w, _) in enumerate(ckpt.params)}
     arrays |= {f"b{i}": np.asarray(b) for i, (_, b) in enumerate(ckpt.params)}
     head = {
         "spec": ckpt.spec._asdict(),

@@ -49,7 +49,7 @@ class CMAES:
     def init(self, key: jax.Array) -> CMAESState:
         return CMAESState(int(jax.random.randint(key, (), 1, 2**31 - 1)))
 
-    def _start(self, state: CMAESState, n: int) -> None:
+    def _start(self, state: CMAESState, n: int) -> cma.CMAEvolutionStrategy:
         default = 4 + int(3 * math.log(self.space.dim))
         popsize = self.popsize or n * math.ceil(max(default, 2) / n)
         opts = {
@@ -66,16 +66,16 @@ class CMAES:
         }
         x0 = np.random.default_rng(state.seed).uniform(0.25, 0.75, self.space.dim)
         state.es = cma.CMAEvolutionStrategy(x0, self.sigma0, opts)
+        return state.es
 
     def ask(self, key: jax.Array, state: CMAESState, n: int) -> tuple[np.ndarray, CMAESState]:
         """`n` points `[n, d]` of the current pycma generation (a new one once the last is told)."""
         del key
-        if state.es is None:
-            self._start(state, n)
+        es = state.es if state.es is not None else self._start(state, n)
         if state.handed == len(state.members):
             if len(state.values) < len(state.members):
                 raise ValueError("CMAES.ask: tell the previous proposals before asking for more")
-            state.members, state.values, state.handed = [np.asarray(u) for u in state.es.ask()], [], 0
+            state.members, state.values, state.handed = [np.asarray(u) for u in es.ask()], [], 0
         if state.handed + n > len(state.members):
             raise ValueError(
                 f"CMAES.ask: n={n} crosses a generation of {len(state.members)}; use a popsize that is a multiple of n"
@@ -86,6 +86,8 @@ class CMAES:
 
     def tell(self, state: CMAESState, x: np.ndarray, y: np.ndarray) -> CMAESState:
         """Record `y` for the last ask; a generation with all its values goes back to pycma."""
+        if state.es is None:
+            raise ValueError("CMAES.tell: ask for proposals before telling their values")
         state.values.extend(np.asarray(y, dtype=np.float64).tolist())
         if len(state.values) == len(state.members) == state.handed:
             scores = np.asarray(state.values)

@@ -19,7 +19,7 @@ from gtamp_jax.spaces import Box
 __all__ = ["DOO", "doo_step"]
 
 
-def doo_step(s: PartitionState, weights: jax.Array, lam: float, diameter: jax.Array) -> PartitionState:
+def doo_step(s: PartitionState, weights: jax.Array, lam: float, diameter: float | jax.Array) -> PartitionState:
     """Split the leaf with the largest Lipschitz bound under the metric `weights [d]`."""
     leaf = s.status == LEAF
     finite = leaf & jnp.isfinite(s.value)

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from gtamp_jax.spaces import Box
 
@@ -54,7 +55,7 @@ def half_diagonal(weights: jax.Array, state: PartitionState) -> jax.Array:
     return 0.5 * jnp.sqrt(jnp.sum(jnp.asarray(weights, jnp.float32) * width**2, -1))
 
 
-def split(weights: jax.Array, state: PartitionState, i: jax.Array) -> PartitionState:
+def split(weights: ArrayLike, state: PartitionState, i: jax.Array) -> PartitionState:
     """Replace cell `i` by its two halves along its widest dimension under the metric `weights [d]`
     (a dimension of weight 0 is never split); a no-op when the tree is full."""
     capacity = state.value.shape[0]
@@ -82,8 +83,8 @@ def grow(
     n: int,
     step: Callable[[PartitionState], PartitionState],
     max_steps: int,
-    weights: jax.Array | None = None,
-    count: jax.Array | None = None,
+    weights: ArrayLike | None = None,
+    count: jax.Array | int | None = None,
 ) -> tuple[jax.Array, PartitionState]:
     """Run `step` (one move of the tree algorithm) until `n` cells are pending; return their centres.
 
@@ -92,28 +93,28 @@ def grow(
     are not tracked. `weights` is the metric of the splits (the space's by default); `count ≤ n`, a
     traced number, asks for only the first `count` cells (the rest of the `n` rows are not tracked).
     """
-    weights = space.weights if weights is None else weights
-    count = n if count is None else count
+    metric = space.weights if weights is None else weights
+    wanted = n if count is None else count
 
     def pending(s: PartitionState) -> jax.Array:
         return jnp.sum(s.status == PENDING)
 
     def cond(carry):
         s, steps = carry
-        return (pending(s) < count) & (steps < max_steps) & (s.size + 2 <= s.value.shape[0])
+        return (pending(s) < wanted) & (steps < max_steps) & (s.size + 2 <= s.value.shape[0])
 
     def body(carry):
         s, steps = carry
         no_leaf = ~jnp.any(s.status == LEAF)
         shallowest = jnp.argmin(jnp.where(s.status == PENDING, s.depth, jnp.iinfo(jnp.int32).max))
-        s = jax.lax.cond(no_leaf, lambda t: split(weights, t, shallowest), step, s)
+        s = jax.lax.cond(no_leaf, lambda t: split(metric, t, shallowest), step, s)
         return s, steps + 1
 
     state, _ = jax.lax.while_loop(cond, body, (state, jnp.zeros((), jnp.int32)))
     capacity = state.value.shape[0]
     order = jnp.where(state.status == PENDING, jnp.arange(capacity), capacity)
     slots = jnp.sort(order)[:n]
-    tracked = (slots < capacity) & (jnp.arange(n) < count)
+    tracked = (slots < capacity) & (jnp.arange(n) < wanted)
     safe = jnp.minimum(slots, capacity - 1)
     centres = 0.5 * (state.lo[safe] + state.hi[safe])
     x = jnp.where(tracked[:, None], centres, space.sample(key, n))
@@ -139,6 +140,8 @@ class PartitionOptimizer:
     """`init / ask / tell` of a partition-tree optimizer; a subclass (a frozen dataclass with `space`
     and `capacity`) defines one move of its algorithm, `step`, and a bound on moves per ask."""
 
+    space: Box
+    capacity: int
     jittable = True
 
     def init(self, key: jax.Array | None = None) -> PartitionState:
