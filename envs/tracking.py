@@ -78,7 +78,7 @@ class Tracking:
         )
         return TrackingState(jnp.zeros((), jnp.int32), jnp.asarray(start, jnp.float32))
 
-    def optimum_unit(self, last):
+    def optimum_unit(self, last: np.ndarray | jax.Array) -> np.ndarray | jax.Array:
         """u*(s) `[..., dim]` from the states' last κ `[..., dim]` (unit cube); NumPy or JAX arrays."""
         xp = jnp if isinstance(last, jax.Array) else np
         return 0.5 + 0.3 * xp.sin(2 * np.pi * xp.roll(last, -1, axis=-1) + self.phase)

@@ -5,6 +5,7 @@ and compile-time accounting."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -30,7 +31,7 @@ def compiled(fn) -> int:
     return fn._cache_size()  # pyright: ignore[reportAttributeAccessIssue] (jax's jit wrapper keeps it private)
 
 
-def timed(fn, *args, **kwargs):
+def timed(fn: Callable, *args, **kwargs) -> tuple[Any, float]:
     """`fn(*args)` and the seconds it took if it had to compile, else 0."""
     before = compiled(fn)
     t0 = time.perf_counter()
@@ -62,7 +63,7 @@ class Sharded:
         return compiled(self.split) + compiled(self.whole)
 
 
-def evaluator(problem: Problem, shard: bool = False, method: str = "step"):
+def evaluator(problem: Problem, shard: bool = False, method: str = "step") -> Callable:
     """`jit(vmap(problem.step))` (or of another method with `step`'s signature, such as `screen`), kept
     per problem so that repeated searches compile once; with `shard` and more than one JAX device, the
     batch is split over the devices (`Sharded`)."""

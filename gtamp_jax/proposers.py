@@ -84,7 +84,7 @@ class VOOProposer:
     def __init__(self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5):
         self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
 
-    def propose(self, key, tree, nodes, depth):
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         m, kd = len(nodes), tree.kappa_dim
         size = bucket(m)
         table, mask = tree.edges_of(nodes)
@@ -110,10 +110,12 @@ class VOOProposer:
         )
         return np.asarray(u)[:m], spent
 
-    def propose_many(self, key, tree, nodes, depth, n):
+    def propose_many(
+        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
+    ) -> tuple[np.ndarray, float]:
         return _repeated(self, key, tree, nodes, depth, n)
 
-    def added(self, nodes, edges):
+    def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
         pass
 
 
@@ -125,14 +127,16 @@ def _uniform(key: jax.Array, shape: tuple[int, int]) -> jax.Array:
 class UniformProposer:
     """Uniform κ at every node, blind to the node's archive: the proposer of PW-UCT."""
 
-    def propose(self, key, tree, nodes, depth):
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         u, spent = timed(_uniform, key, (bucket(len(nodes)), tree.kappa_dim))
         return np.asarray(u)[: len(nodes)], spent
 
-    def propose_many(self, key, tree, nodes, depth, n):
+    def propose_many(
+        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
+    ) -> tuple[np.ndarray, float]:
         return _repeated(self, key, tree, nodes, depth, n)
 
-    def added(self, nodes, edges):
+    def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
         pass
 
 
@@ -192,7 +196,7 @@ class PartitionProposer:
             t = self.trees[node] = grown
         return t
 
-    def propose(self, key, tree, nodes, depth):
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         kd = tree.kappa_dim
         unique, first, inverse, counts = np.unique(nodes, return_index=True, return_inverse=True, return_counts=True)
         trees = [self._tree(int(node), kd, int(c)) for node, c in zip(unique, counts, strict=True)]
@@ -230,7 +234,9 @@ class PartitionProposer:
         self.asked = [(int(nodes[j]), int(slot[inverse[j], rank[j]])) for j in range(len(nodes))]
         return x[inverse, rank], spent
 
-    def propose_many(self, key, tree, nodes, depth, n):
+    def propose_many(
+        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
+    ) -> tuple[np.ndarray, float]:
         """Randomised DOO: the asked cell's point, then `n − 1` more uniform points in the same cell
         (DOO's cell centre is one point: it takes `n = 1` only)."""
         k_ask, k_more = jax.random.split(key)
@@ -246,7 +252,7 @@ class PartitionProposer:
         more = lo + np.asarray(jax.random.uniform(k_more, (len(nodes), n - 1, x.shape[1]))) * (hi - lo)
         return np.concatenate([x[:, None], more], 1).astype(x.dtype), spent
 
-    def added(self, nodes, edges):
+    def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
         for (node, slot), edge in zip(self.asked, np.asarray(edges).tolist(), strict=True):
             if slot >= 0:
                 t = self.trees[node]

@@ -365,6 +365,9 @@ class _Search:
         """One κ `[m, kd]` per node from its candidates `cand [m, a, kd]`, part by part: the parts that
         pass are kept, and the next part is the first candidate's that passes after them — so each part
         of a multi-part operator (a k-place's boxes) gets its own `a` tries."""
+        screen = self.screen
+        if screen is None:  # `attempts = 1`: the first candidate is the κ
+            return cand[:, 0]
         m, a, kd = cand.shape
         parts = self.parts[depth]
         width = self.geometry.used[depth].sum(1) // parts
@@ -379,7 +382,7 @@ class _Search:
             size = bucket(len(trial))
             at = np.repeat(depth[rows], a)
             passed, spent = timed(
-                self.screen,
+                screen,
                 self.states.gather(pad(np.repeat(nodes[rows], a), size)),
                 pad(at, size).astype(np.int32),
                 pad(self.geometry.from_unit(at, trial), size),

@@ -55,7 +55,7 @@ class Sampler:
         self.used = padded(problem).used
         self._sample = jax.jit(functools.partial(models.sampler_sample, self.ckpt.spec))
 
-    def propose(self, key, states, depth):
+    def propose(self, key: jax.Array, states: Any, depth: np.ndarray) -> np.ndarray:
         feats = jnp.asarray(self.problem.features(states), jnp.float32)
         u = np.asarray(self._sample(self.ckpt.params, key, feats, jnp.asarray(depth, jnp.int32)))
         return np.where(self.used[depth], u, 0.0)
@@ -69,7 +69,7 @@ class QPrior:
         c = self.ckpt
         self._q = jax.jit(lambda params, f, d, k: c.shift + c.scale * models.q_value(c.spec, params, f, d, k))
 
-    def value(self, states, depth, kappa):
+    def value(self, states: Any, depth: np.ndarray, kappa: np.ndarray) -> np.ndarray:
         feats = jnp.asarray(self.problem.features(states), jnp.float32)
         return np.asarray(
             self._q(self.ckpt.params, feats, jnp.asarray(depth, jnp.int32), jnp.asarray(kappa, jnp.float32)), np.float64

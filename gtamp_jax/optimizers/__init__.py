@@ -29,7 +29,7 @@ def options_of(method: str) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(cls) if f.name not in ("space", "capacity"))
 
 
-def make(method: str, space: Box, budget: int, **options: Any):
+def make(method: str, space: Box, budget: int, **options: Any) -> Any:
     """The optimizer `method` over `space`, its archive sized for `budget` evaluations."""
     if method not in METHODS:
         raise ValueError(f"method: unknown {method!r}; choose one of {', '.join(METHODS)}")
