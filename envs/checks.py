@@ -51,7 +51,13 @@ class Configs(NamedTuple):
     touch: np.ndarray  # [B] int, the object the gripper may touch (-1: none)
 
 
-def configs(robot, objects, held=None, carry=None, touch=None) -> Configs:
+def configs(
+    robot: np.ndarray,
+    objects: np.ndarray,
+    held: np.ndarray | None = None,
+    carry: np.ndarray | None = None,
+    touch: np.ndarray | None = None,
+) -> Configs:
     robot = np.asarray(robot, np.float64)
     b = robot.shape[0]
 

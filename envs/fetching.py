@@ -215,7 +215,9 @@ class Fetching(GTAMP):
         inside[rows[held], s.held[held]] = True
         return inside.sum(-1)
 
-    def score(self, steps, before: World, after: World) -> np.ndarray:
+    def score(
+        self, steps: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], before: World, after: World
+    ) -> np.ndarray:
         kind, obj, _, length = steps[0]
         if kind == "pick":
             return np.where(np.asarray(before.cleared, bool), 1.0, 0.0)

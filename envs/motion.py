@@ -23,6 +23,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -97,7 +98,7 @@ class Roadmap:
     def __init__(
         self,
         scene: Scene,
-        check,
+        check: Callable[[Configs], np.ndarray],
         step: float = 0.2,
         n_yaw: int = 8,
         resolution: float = 0.05,

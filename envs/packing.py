@@ -54,7 +54,11 @@ REFERENCE_ROADMAP = {"step": 0.25, "resolution": 0.1, "halo": 3, "per_object": 4
 
 
 def packing_spec(
-    num_big: int = 2, num_small: int = 18, big=(0.6, 0.4, 0.3), small=(0.3, 0.3, 0.3), room=((4.2, 0.6), (6.6, 3.4))
+    num_big: int = 2,
+    num_small: int = 18,
+    big: tuple[float, float, float] = (0.6, 0.4, 0.3),
+    small: tuple[float, float, float] = (0.3, 0.3, 0.3),
+    room: tuple[tuple[float, float], tuple[float, float]] = ((4.2, 0.6), (6.6, 3.4)),
 ) -> Spec:
     """The tight layout: a 7 × 4 m floor, the conveyor's end at `ARRIVAL`, and the loading `room`
     walled on its north, east and south sides."""
@@ -223,7 +227,9 @@ class Packing(GTAMP):
             hit |= overlap(quad, box[None])
         return ~(hit & self.big[obj])
 
-    def score(self, steps, before: World, after: World) -> np.ndarray:
+    def score(
+        self, steps: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], before: World, after: World
+    ) -> np.ndarray:
         """exp(−decay · (pick + place motion)) per box placed (the reference layout's picks do not move)."""
         total = 0.0
         for (_, _, _, pick_len), (_, _, placed, place_len) in zip(steps[::2], steps[1::2], strict=True):

@@ -26,7 +26,7 @@ def pad(a: np.ndarray, size: int) -> np.ndarray:
     return a if a.shape[0] == size else np.concatenate([a, np.repeat(a[:1], size - a.shape[0], axis=0)])
 
 
-def compiled(fn) -> int:
+def compiled(fn: Callable) -> int:
     """How many compiled versions the jitted `fn` holds; a call that grows the count compiled."""
     return fn._cache_size()  # pyright: ignore[reportAttributeAccessIssue] (jax's jit wrapper keeps it private)
 
@@ -46,7 +46,7 @@ class Sharded:
     """`jit(vmap(step))` with the batch axis split over every JAX device, for batches the device count
     divides (others run unsplit); the answers are the unsplit call's."""
 
-    def __init__(self, step):
+    def __init__(self, step: Callable):
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
         devices = np.array(jax.devices())

@@ -109,7 +109,9 @@ class Tree:
         self.num_nodes = 1
         return ROOT_INDEX
 
-    def add_edges(self, nodes, kappa, reward, feasible, goal) -> np.ndarray:
+    def add_edges(
+        self, nodes: np.ndarray, kappa: np.ndarray, reward: np.ndarray, feasible: np.ndarray, goal: np.ndarray
+    ) -> np.ndarray:
         """Add one edge per entry of `nodes [K]` (a node may repeat); returns the edge ids `[K]`."""
         nodes = np.asarray(nodes, np.int64)
         k = nodes.shape[0]
@@ -133,7 +135,7 @@ class Tree:
         np.add.at(self.node_num_feasible, nodes, np.asarray(feasible, bool).reshape(k).astype(np.int64))
         return ids
 
-    def add_children(self, edges) -> np.ndarray:
+    def add_children(self, edges: np.ndarray) -> np.ndarray:
         """A child node under each of `edges [K]`; returns the node ids `[K]`."""
         edges = np.asarray(edges, np.int64)
         k = edges.shape[0]
@@ -146,7 +148,7 @@ class Tree:
         return ids
 
     # -- reading --------------------------------------------------------------------------------
-    def edges_of(self, nodes) -> tuple[np.ndarray, np.ndarray]:
+    def edges_of(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Edge ids `[K, W]` of `nodes [K]` and their validity mask `[K, W]`."""
         table = self.node_edges[np.asarray(nodes, np.int64)]
         return table, table != NO_EDGE
@@ -269,7 +271,7 @@ class Tree:
         return tree, extra
 
     # -- updating -------------------------------------------------------------------------------
-    def set_prior(self, edges, values) -> None:
+    def set_prior(self, edges: np.ndarray, values: np.ndarray) -> None:
         """A prior Q_α for `edges`: their Q starts there and is blended with the Monte-Carlo value at backups."""
         edges = np.asarray(edges, np.int64)
         self.edge_prior[edges] = values
@@ -312,7 +314,7 @@ class Tree:
     def backup_many(
         self,
         paths: list[list[int]],
-        leaf_values,
+        leaf_values: np.ndarray,
         discount: float,
         rule: Literal["mean", "max"] = "mean",
         blend: float = 1.0,

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import jax
 import numpy as np
@@ -24,6 +25,9 @@ from gtamp_jax.evaluate import StateTable, bucket, evaluator, pad, timed
 from gtamp_jax.problem import Padded, Problem, check, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
+
+if TYPE_CHECKING:  # the learned guides import the planners' parts; only their types are needed here
+    from gtamp_jax.learning.guides import Guide, Prior
 
 __all__ = ["PRESETS", "VOOTConfig", "SearchResult", "preset", "search"]
 
@@ -237,7 +241,7 @@ class SearchResult:
         """Simulations that evaluated no new κ (their walk re-used known edges to its end)."""
         return 0 if self.fresh is None else int(np.sum(~self.fresh))
 
-    def save(self, path) -> None:
+    def save(self, path: str | Path) -> None:
         """The tree, its node states and the plan as one `.npz`, for learning from search."""
         extra = {f"state_{i}": leaf for i, leaf in enumerate(jax.tree.leaves(self.states))}
         extra["best_plan"] = np.asarray(self.best_plan, np.float32).reshape(len(self.best_plan), self.tree.kappa_dim)
@@ -589,7 +593,13 @@ class _Search:
 
 
 def search(
-    problem: Problem, budget: int, seed: int = 0, config: VOOTConfig | None = None, guide=None, prior=None, **overrides
+    problem: Problem,
+    budget: int,
+    seed: int = 0,
+    config: VOOTConfig | None = None,
+    guide: Guide | None = None,
+    prior: Prior | None = None,
+    **overrides: Any,
 ) -> SearchResult:
     """Run `budget` simulations of VOOT on `problem`; `overrides` replace fields of `config`.
 

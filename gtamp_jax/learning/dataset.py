@@ -39,7 +39,7 @@ class Dataset(NamedTuple):
         return Dataset(*(a[mask] for a in self))
 
 
-def from_tree(problem, tree: Tree, states: Any, instance: int = 0) -> Dataset:
+def from_tree(problem: Any, tree: Tree, states: Any, instance: int = 0) -> Dataset:
     """Every edge of `tree` (grown on `problem`; `states` the node states, one row per node)."""
     if not hasattr(problem, "features"):
         raise ValueError(f"{type(problem).__name__} has no features(states): it cannot give training data")

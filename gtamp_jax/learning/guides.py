@@ -21,7 +21,7 @@ import numpy as np
 
 from gtamp_jax.learning import models
 from gtamp_jax.learning.train import Checkpoint, load_checkpoint
-from gtamp_jax.problem import padded
+from gtamp_jax.problem import Problem, padded
 
 __all__ = ["Guide", "Prior", "QPrior", "Sampler", "heuristic", "load_guides"]
 
@@ -50,7 +50,7 @@ def _checked(problem, ckpt: Checkpoint | str | Path, kind: str) -> Checkpoint:
 class Sampler:
     """π_θ from a sampler checkpoint (or its path) for `problem`."""
 
-    def __init__(self, problem, ckpt: Checkpoint | str | Path):
+    def __init__(self, problem: Any, ckpt: Checkpoint | str | Path):
         self.problem, self.ckpt = problem, _checked(problem, ckpt, "sampler")
         self.used = padded(problem).used
         self._sample = jax.jit(functools.partial(models.sampler_sample, self.ckpt.spec))
@@ -64,7 +64,7 @@ class Sampler:
 class QPrior:
     """Q_α from a Q checkpoint (or its path) for `problem`."""
 
-    def __init__(self, problem, ckpt: Checkpoint | str | Path):
+    def __init__(self, problem: Any, ckpt: Checkpoint | str | Path):
         self.problem, self.ckpt = problem, _checked(problem, ckpt, "q")
         c = self.ckpt
         self._q = jax.jit(lambda params, f, d, k: c.shift + c.scale * models.q_value(c.spec, params, f, d, k))
@@ -76,7 +76,9 @@ class QPrior:
         )
 
 
-def heuristic(problem, prior: Prior, samples: int = 64, seed: int = 0) -> Callable[[Any, np.ndarray], np.ndarray]:
+def heuristic(
+    problem: Problem, prior: Prior, samples: int = 64, seed: int = 0
+) -> Callable[[Any, np.ndarray], np.ndarray]:
     """ĥ(states, depth) for sequence search: the best prior value over `samples` uniform κ of the next
     operator (0 at the horizon). A learned estimate, so the search's bound is then a heuristic one."""
     rng = np.random.default_rng(seed)
@@ -97,6 +99,6 @@ def heuristic(problem, prior: Prior, samples: int = 64, seed: int = 0) -> Callab
     return h
 
 
-def load_guides(problem, sampler: str = "", q: str = "") -> tuple[Sampler | None, QPrior | None]:
+def load_guides(problem: Problem, sampler: str = "", q: str = "") -> tuple[Sampler | None, QPrior | None]:
     """The guides named by checkpoint paths ("" for none)."""
     return (Sampler(problem, sampler) if sampler else None), (QPrior(problem, q) if q else None)

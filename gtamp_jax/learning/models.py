@@ -18,6 +18,7 @@ import jax.numpy as jnp
 __all__ = ["Spec", "init", "mlp", "q_value", "sampler_log_prob", "sampler_sample"]
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 1.0
+Params = list[tuple[jax.Array, jax.Array]]  # (weights, bias) per layer
 
 
 class Spec(NamedTuple):
@@ -35,7 +36,7 @@ def _inputs(spec: Spec, features: jax.Array, depth: jax.Array) -> jax.Array:
     return jnp.concatenate([features, jax.nn.one_hot(depth, spec.horizon)], -1)
 
 
-def init(key: jax.Array, spec: Spec) -> list[tuple[jax.Array, jax.Array]]:
+def init(key: jax.Array, spec: Spec) -> Params:
     """Glorot-uniform weights for `spec`."""
     width = spec.features + spec.horizon + (spec.kappa_dim if spec.kind == "q" else 0)
     out = 1 if spec.kind == "q" else spec.components * (1 + 2 * spec.kappa_dim)
@@ -47,7 +48,7 @@ def init(key: jax.Array, spec: Spec) -> list[tuple[jax.Array, jax.Array]]:
     return params
 
 
-def mlp(params, x: jax.Array) -> jax.Array:
+def mlp(params: Params, x: jax.Array) -> jax.Array:
     for w, b in params[:-1]:
         x = jax.nn.gelu(x @ w + b)
     w, b = params[-1]
@@ -64,7 +65,7 @@ def _mixture(spec: Spec, params, features, depth):
 
 
 def sampler_log_prob(
-    spec: Spec, params, features: jax.Array, depth: jax.Array, kappa: jax.Array, mask: jax.Array
+    spec: Spec, params: Params, features: jax.Array, depth: jax.Array, kappa: jax.Array, mask: jax.Array
 ) -> jax.Array:
     """log π_θ(κ | s, depth) `[n]` over the dimensions `mask [n, kd]` marks."""
     log_w, mean, log_std = _mixture(spec, params, features, depth)
@@ -73,7 +74,7 @@ def sampler_log_prob(
     return jax.nn.logsumexp(log_w + jnp.sum(jnp.where(mask[..., None, :], per, 0.0), -1), -1)
 
 
-def sampler_sample(spec: Spec, params, key: jax.Array, features: jax.Array, depth: jax.Array) -> jax.Array:
+def sampler_sample(spec: Spec, params: Params, key: jax.Array, features: jax.Array, depth: jax.Array) -> jax.Array:
     """One κ `[n, kd]` per row from π_θ, clipped to the unit cube."""
     log_w, mean, log_std = _mixture(spec, params, features, depth)
     k_comp, k_noise = jax.random.split(key)
@@ -86,6 +87,6 @@ def sampler_sample(spec: Spec, params, key: jax.Array, features: jax.Array, dept
     return jnp.clip(x, 0.0, 1.0)
 
 
-def q_value(spec: Spec, params, features: jax.Array, depth: jax.Array, kappa: jax.Array) -> jax.Array:
+def q_value(spec: Spec, params: Params, features: jax.Array, depth: jax.Array, kappa: jax.Array) -> jax.Array:
     """Q_α(s, κ) `[n]`."""
     return mlp(params, jnp.concatenate([_inputs(spec, features, depth), kappa], -1))[..., 0]

@@ -66,7 +66,7 @@ class Checkpoint:
     scale: float = 1.0
     meta: dict = dataclasses.field(default_factory=dict)  # train config, data config, losses
 
-    def q(self, features, depth, kappa) -> jax.Array:
+    def q(self, features: jax.Array, depth: jax.Array, kappa: jax.Array) -> jax.Array:
         return self.shift + self.scale * models.q_value(self.spec, self.params, features, depth, kappa)
 
 
