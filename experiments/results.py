@@ -68,22 +68,31 @@ def fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
-def provenance() -> dict[str, str]:
-    """The commit (with `+dirty` when the tree has uncommitted changes) and the UTC date a row was made."""
-    import datetime
+def _code_commit() -> str:
+    """The commit of the code this process loaded, `+dirty` when the code (not the results under
+    `benchmarks/` or `results/`) had uncommitted changes."""
     import subprocess
 
     def git(*args: str) -> str:
         try:
             return subprocess.run(
-                ["git", *args], capture_output=True, text=True, check=True, cwd=Path(__file__).resolve().parent
+                ["git", *args], capture_output=True, text=True, check=True, cwd=Path(__file__).resolve().parents[1]
             ).stdout.strip()
         except (OSError, subprocess.CalledProcessError):
             return ""
 
     commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
-    return {
-        "commit": commit + ("+dirty" if dirty else ""),
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d"),
-    }
+    dirty = bool(
+        git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)benchmarks", ":(exclude)results")
+    )
+    return commit + ("+dirty" if dirty else "")
+
+
+_LOADED = _code_commit()  # taken at import: a long benchmark's rows name the code they ran, not a later HEAD
+
+
+def provenance() -> dict[str, str]:
+    """The commit of the code that made a row (as loaded by this process) and the UTC date it was made."""
+    import datetime
+
+    return {"commit": _LOADED, "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d")}
