@@ -12,6 +12,7 @@ of 1024 proposals against 5000 evaluated points in 20-D (compile reported apart)
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import re
@@ -38,13 +39,13 @@ METHODS = {
     "gpucb": ("gpucb", {}),
     "cmaes": ("cmaes", {}),
 }
-# The original implementation's VOO (ω = 0.001, centered uniform), measured at these budgets.
+# The original implementation's VOO (ω = 0.001, centered uniform) at these budgets, with its source and
+# settings, from benchmarks/original/blackbox.json.
 TARGETS = {
-    ("griewank", 10): -0.29,
-    ("griewank", 20): -1.00,
-    ("rastrigin", 20): -96.0,
-    ("rosenbrock", 3): -0.25,
-    ("rosenbrock", 10): -3.3,
+    (cell.rsplit("-", 1)[0], int(cell.rsplit("-", 1)[1])): value
+    for cell, value in json.loads(
+        (Path(__file__).resolve().parents[1] / "benchmarks" / "original" / "blackbox.json").read_text()
+    )["voo"].items()
 }
 REFERENCE_CELLS = (("griewank", 10), ("griewank", 20), ("rastrigin", 20), ("rosenbrock", 3), ("rosenbrock", 10))
 
@@ -141,8 +142,9 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         out.append("| " + " | ".join(line) + " |")
     out += [
         "",
-        "Against the original implementation's VOO (ω = 0.001, centered uniform). `numpy reference` is "
-        "that sampler re-run here, one candidate at a time, with its seconds per run beside ours:",
+        "Against the original implementation's VOO (ω = 0.001, centered uniform; its figures and their source "
+        "in `benchmarks/original/blackbox.json`). `numpy reference` is that sampler re-run here, one candidate "
+        "at a time, with its seconds per run beside ours:",
         "",
         "| cell | budget | original's result | voo | voo no model | voo ω=0.001 | voo-optimistic | numpy reference | "
         "reference s/run | voo ω=0.001 s/run | speed-up |",
