@@ -22,13 +22,25 @@ def bands(histories: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(n > 1, t * std / np.sqrt(np.maximum(n, 1)), 0.0)
 
 
+def aligned(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """Runs' curves `[S, T]` on the union of their x (`curve_at`, else 1, 2, …): a run that stopped early
+    (at its goal) holds its last value, and −inf stands before a run's first point."""
+    xs = [np.asarray(r["curve_at"] if "curve_at" in r else np.arange(1, len(r["history"]) + 1)) for r in rows]
+    x = np.unique(np.concatenate(xs))
+    hist = []
+    for at, r in zip(xs, rows, strict=True):
+        h = np.asarray(r["history"], np.float64)
+        i = np.searchsorted(at, x, side="right") - 1
+        hist.append(np.where(i >= 0, h[np.maximum(i, 0)], -np.inf))
+    return x, np.stack(hist)
+
+
 def draw(ax, rows: list[dict], label_of=lambda r: r["method"]) -> None:
     """One mean curve with its band per label on `ax`; rows with `curve_at` are plotted at those x."""
     for label in dict.fromkeys(label_of(r) for r in rows):
         mine = [r for r in rows if label_of(r) == label]
-        hist = np.asarray([r["history"] for r in mine], dtype=np.float64)
+        x, hist = aligned(mine)
         mean, half = bands(hist)
-        x = np.asarray(mine[0]["curve_at"]) if "curve_at" in mine[0] else np.arange(1, hist.shape[1] + 1)
         ax.plot(x, mean, label=label)
         ax.fill_between(x, mean - half, mean + half, alpha=0.2)
     low, high = ax.get_ylim()
