@@ -124,6 +124,7 @@ def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started
         "compile_s": res.compile_s,
         "started_at": started,
         "versions": results.versions(),
+        **results.provenance(),
     }
 
 

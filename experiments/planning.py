@@ -297,6 +297,7 @@ def one_run(
         **cost(res),
         "started_at": started,
         "versions": results.versions(),
+        **results.provenance(),
     }
 
 
@@ -377,6 +378,7 @@ def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver
         "total_s": out.total_s,
         "started_at": started,
         "versions": results.versions(),
+        **results.provenance(),
     }
 
 
