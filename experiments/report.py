@@ -25,8 +25,13 @@ def _problem(row: dict) -> str:
     if "objective" in row:
         return f"{row['objective']}-{row['dim']}"
     p = row.get("problem", {})
-    if p.get("domain") == "gtamp":
-        return Path(p.get("spec", "gtamp")).stem
+    domain = p.get("domain", "synthetic")
+    if domain in ("gtamp", "spec"):
+        return Path(p.get("spec", domain)).stem
+    if domain == "packing":
+        return f"packing ({p.get('layout', 'reference')})"
+    if domain == "fetching":
+        return f"fetching ({Path(p.get('spec', 'fetching')).stem})"
     return f"{p.get('objective', '?')}-{p.get('dim', '?')}, horizon {p.get('horizon', '?')}"
 
 

@@ -16,3 +16,16 @@ def test_runs_that_stopped_at_their_goal_hold_their_best_on_the_common_axis(tmp_
     np.testing.assert_array_equal(hist[2], [-np.inf, 5.0, 5.0, 5.0, 6.0])
     plots.best_so_far(rows, tmp_path / "curve.png", title="stopped early")
     assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def test_the_report_names_robot_domains_by_their_problem():
+    from experiments.report import _problem
+
+    assert _problem({"problem": {"domain": "packing", "discount": 0.98}}) == "packing (reference)"
+    assert _problem({"problem": {"domain": "packing", "layout": "tight"}}) == "packing (tight)"
+    assert _problem({"problem": {"domain": "fetching", "spec": "configs/problems/fetch_house.toml"}}) == (
+        "fetching (fetch_house)"
+    )
+    assert _problem({"problem": {"domain": "synthetic", "objective": "griewank", "dim": 10, "horizon": 20}}) == (
+        "griewank-10, horizon 20"
+    )
