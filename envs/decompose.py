@@ -189,33 +189,14 @@ def subproblem(
         ahead = tuple(spec.index(o) for o in sub.ahead) if lookahead else ()
         return Pack(spec, obj, sub.region, ahead, **common)
     keep = _open_regions(spec, done)
-    movable = _movable(spec, world, obj)
+    clearing = dict(target=sub.obj, region=park, movable=_movable(spec, world, obj), keep_clear=keep, fetch=False)
     try:
-        reach = Fetching(
-            spec,
-            target=sub.obj,
-            region=park,
-            movable=movable,
-            keep_clear=keep,
-            fetch=False,
-            approach=APPROACH,
-            **common,
-        )
+        reach = Fetching(spec, approach=APPROACH, **clearing, **common)
     except ValueError as err:
         raise Unsolvable(f"{sub.name}: {err}") from None
     clear = reach
     if sub.kind == "clear-place":
         path, local = _placing_path(base, world, obj, sub.region, reach, np.random.default_rng(seed))
-        clear = Fetching(
-            spec,
-            target=sub.obj,
-            region=park,
-            movable=movable,
-            keep_clear=keep,
-            fetch=False,
-            path=path,
-            carried=(obj, local),
-            **common,
-        )
+        clear = Fetching(spec, path=path, carried=(obj, local), **clearing, **common)
     s0 = World(*(np.asarray(a)[None] for a in world))
     return clear if clear.obstacles_remaining(s0)[0] > 0 else None

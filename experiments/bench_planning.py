@@ -25,6 +25,7 @@ import numpy as np
 from experiments import bench, results
 from experiments.bench_blackbox import write_section
 from experiments.planning import cost, curve
+from gtamp_jax import voot
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
 REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver, uncapped
@@ -35,17 +36,7 @@ METHODS = {
     "doot": {"proposer": "doo"},
 }
 METHODS |= {
-    f"pw-uct δ={d} c={c}": {
-        "proposer": "uniform",
-        "widening": "seed",
-        "alpha": 1.0,
-        "delta": d,
-        "c": c,
-        "graft": False,
-        "widen_last": False,
-    }  # voot.PRESETS["pw-uct"] at (δ, c)
-    for d in (0.3, 0.8)
-    for c in (0.1, 1.0)
+    f"pw-uct δ={d} c={c}": {**voot.PRESETS["pw-uct"], "delta": d, "c": c} for d in (0.3, 0.8) for c in (0.1, 1.0)
 }
 BATCHED = (8, 32)  # `voot` with K lanes, run for three times the budget and read at the K = 1 run's seconds too
 CHECKPOINTS = (500, 1000, 2000, 5000, 10000)

@@ -21,6 +21,7 @@ import numpy as np
 
 from experiments import bench, results
 from experiments.bench_blackbox import write_section
+from gtamp_jax import voot
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (10, 20)]
 METHODS = {
@@ -29,22 +30,14 @@ METHODS = {
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
         "voot",
-        {
-            "proposer": "uniform",
-            "widening": "seed",
-            "alpha": 1.0,
-            "delta": 0.5,
-            "c": 0.1,
-            "graft": False,
-            "widen_last": False,
-        },
+        voot.PRESETS["pw-uct"],
     ),
 }
 
 
 def one_run(name: str, dim: int, label: str, seed: int, budget: int) -> dict:
     from envs.synthetic import Synthetic
-    from gtamp_jax import sequence_search, voot
+    from gtamp_jax import sequence_search
 
     planner, options = METHODS[label]
     search = sequence_search.search if planner == "sequence" else voot.search
