@@ -1,7 +1,7 @@
 """Learning-guided VOOT (seed §4–§5): learned models on held-out instances, and the seed's two questions.
 
-    python -m experiments.bench_learning [--checkpoints results/learning] [--seeds 5] [--jobs 2]
-        [--domains tracking fetching packing]
+    python -m experiments.bench_learning [--checkpoints results/learning] [--seeds 10] [--jobs 2]
+        [--domains tracking fetching packing] [--parts heldout questions]
 
 `heldout`: on instances 1001.. of each domain (never trained or validated on; `gtamp train
 configs/learning/DOMAIN.toml` makes the checkpoints under `--checkpoints/DOMAIN`), VOOT without
@@ -13,7 +13,11 @@ optimum plus Gaussian noise of std δ on the unit cube) mixed with VOO at probab
 with error δ (a deterministic perturbation of at most δ × the best one-step reward) blended at q: regret (the
 optimal return minus the best found) vs simulations, and
 its empirical rate — the slope of log regret against log simulations over the second half of the
-budget. Writes `OUT/*.jsonl`, PNGs and the `learning` section of `benchmarks/RESULTS.md`.
+budget. Question 2 runs on tracking with a trap (`envs.tracking`: the best rewards of a step doom the
+plan's last step), because without one Q* ranks siblings exactly as their rewards do and a perfect Q
+can change no greedy choice. Question seeds start at `QUESTION_SEEDS`; seeds 0–4 chose the trap.
+`--parts questions` reruns the questions alone (no checkpoints needed), keeping `OUT/heldout.jsonl`.
+Writes `OUT/*.jsonl`, PNGs and the `learning` section of `benchmarks/RESULTS.md`.
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ DOMAINS = {  # problem config, simulations, batch, instances
 }
 DELTAS_PI, P_QUESTION = (0.0, 0.05, 0.1, 0.2), (0.1, 0.3, 0.5, 0.9)
 DELTAS_Q, Q_QUESTION = (0.0, 0.1, 0.3), (0.1, 0.5, 0.9)
+TRAP = dict(trap=150.0, threshold=-50.0)  # question 2: ρ about where 300 simulations get, feasibility loose
+QUESTION_SEEDS = 10  # the first evaluation seed of the questions
 
 
 class NoisyOptimum:
@@ -82,8 +88,8 @@ def _row(part: str, label: str, instance: int, res, problem, extra: dict) -> dic
     if res.first_goal is not None:
         row["first_goal_s"] = float(res.wall_s * res.first_goal / len(res.history))
     history = np.where(np.isfinite(res.history), res.history, np.nan)
-    if hasattr(problem, "best_reward"):
-        optimal = problem.horizon * problem.best_reward
+    if hasattr(problem, "optimal_return"):
+        optimal = problem.optimal_return
         history = optimal - np.where(np.isfinite(res.history), res.history, -problem.horizon * 2.0)
         row["regret"] = float(history[-1])
     row["curve_at"], row["history"] = curve(history)
@@ -109,7 +115,7 @@ def question_run(kind: str, delta: float, weight: float, seed: int, budget: int)
     from envs.tracking import Tracking
     from gtamp_jax import voot
 
-    problem = Tracking("griewank", 3, 5, instance=2000 + seed)
+    problem = Tracking("griewank", 3, 5, instance=2000 + seed, **(TRAP if kind == "q" else {}))
     if kind == "policy":
         guide = NoisyOptimum(problem, delta) if weight < 1.0 else None
         res = voot.search(problem, budget, seed=seed, batch=BATCH, guide=guide, p=weight)
@@ -118,7 +124,9 @@ def question_run(kind: str, delta: float, weight: float, seed: int, budget: int)
         prior = NoisyQ(problem, delta) if weight < 1.0 else None
         res = voot.search(problem, budget, seed=seed, batch=BATCH, prior=prior, q_blend=weight)
         label = f"δ={delta:g}, q={weight:g}"
-    return _row(kind, label, seed, res, problem, {"delta": delta, "weight": weight})
+    return _row(
+        kind, label, seed, res, problem, {"delta": delta, "weight": weight, "optimal_return": problem.optimal_return}
+    )
 
 
 def rate(rows: list[dict]) -> float:
@@ -136,12 +144,19 @@ def _cell(values) -> str:
     return f"{results.fmt(mean)} ± {results.fmt(half)}"
 
 
+def _optimal(asked: list[dict], part: str) -> str:
+    values = {r["optimal_return"] for r in asked if r["part"] == part and "optimal_return" in r}
+    return f"{values.pop():.2f}" if len(values) == 1 else "–"
+
+
 def summarise(held: list[dict], asked: list[dict], command: str) -> str:
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
         'VOO proposals; mean ± 95% CI over instances. "first plan": simulations (and search seconds) to the '
         "first complete plan, over the runs that found one (their count in brackets). Tracking: "
-        f"`envs/tracking.py`, Griewank-3, horizon 5 (optimal return 500), batch {BATCH}; fetching: "
+        f"`envs/tracking.py`, Griewank-3, horizon 5 (optimal return 500), batch {BATCH}; question 2 adds a trap of "
+        f"radius {TRAP['trap']:g} with feasibility at f ≥ {TRAP['threshold']:g} (optimal return "
+        f"{_optimal(asked, 'q')}): there a perfect Q ranks siblings differently from their rewards; fetching: "
         "fetch_corridor with moved obstacles; packing: 1 + 5 boxes of drawn sizes, 3 to a node; both batch 8."
     ]
     for domain in dict.fromkeys(r["domain"] for r in held):
@@ -190,14 +205,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoints", default="results/learning")
     parser.add_argument("--domains", nargs="*", default=list(DOMAINS), choices=list(DOMAINS))
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=10, help="question seeds")
+    parser.add_argument("--parts", nargs="*", default=["heldout", "questions"], choices=["heldout", "questions"])
     parser.add_argument("--budget", type=int, default=300, help="simulations per question run")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/learning")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
-    for domain in args.domains:
+    for domain in args.domains if "heldout" in args.parts else []:
         for name in ("sampler.npz", "q.npz"):
             if not (Path(args.checkpoints) / domain / name).is_file():
                 parser.error(
@@ -205,7 +221,9 @@ def main(argv: list[str] | None = None) -> int:
                 )
     out = Path(args.out)
     held, done = bench.resumable(
-        out / "heldout.jsonl", lambda r: (r["domain"], r["method"], r["instance"]), args.resume
+        out / "heldout.jsonl",
+        lambda r: (r["domain"], r["method"], r["instance"]),
+        args.resume or "heldout" not in args.parts,
     )
     jobs, orders = [], {}
     for domain in args.domains:
@@ -219,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
             (domain, label, 1001 + i, args.checkpoints, p, q)
             for label, p, q in methods
             for i in range(instances)
-            if (domain, label, 1001 + i) not in done
+            if (domain, label, 1001 + i) not in done and "heldout" in args.parts
         ]
     bench.run_all(
         heldout_run,
@@ -231,13 +249,16 @@ def main(argv: list[str] | None = None) -> int:
         ),
     )
     asked, done = bench.resumable(
-        out / "questions.jsonl", lambda r: (r["part"], r["method"], r["instance"]), args.resume
+        out / "questions.jsonl",
+        lambda r: (r["part"], r["method"], r["instance"]),
+        args.resume or "questions" not in args.parts,
     )
     grid = {
         "policy": [(0.0, 1.0)] + [(d, p) for d in DELTAS_PI for p in P_QUESTION],  # (0, 1): VOO alone
         "q": [(0.0, 1.0)] + [(d, q) for d in DELTAS_Q for q in Q_QUESTION],
     }  # (0, 1): Monte-Carlo values alone
-    jobs = [(kind, d, w, s, args.budget) for kind, pairs in grid.items() for d, w in pairs for s in range(args.seeds)]
+    seeds = range(QUESTION_SEEDS, QUESTION_SEEDS + args.seeds) if "questions" in args.parts else []
+    jobs = [(kind, d, w, s, args.budget) for kind, pairs in grid.items() for d, w in pairs for s in seeds]
     labels = {
         (kind, d, w): f"δ={d:g}, {'p' if kind == 'policy' else 'q'}={w:g}"
         for kind, pairs in grid.items()
@@ -280,6 +301,8 @@ def main(argv: list[str] | None = None) -> int:
         f"python -m experiments.bench_learning --checkpoints {args.checkpoints} --domains {' '.join(args.domains)} "
         f"--seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
     )
+    if "heldout" not in args.parts:
+        command += f" --parts {' '.join(args.parts)} (heldout rows kept from an earlier run)"
     write_section(Path(args.results), "learning", summarise(held_rows, asked_rows, command))
     print(f"wrote {args.results} and {out}/")
     return 0
