@@ -15,6 +15,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection
 
+from gtamp_jax.evaluate import bucket, quick_jit
 from gtamp_jax.spaces import Box
 
 __all__ = ["cell_radii", "exact_radii", "mc_radii", "radii"]
@@ -37,7 +38,7 @@ def cell_radii(key: jax.Array, space: Box, points: jax.Array, valid: jax.Array, 
     return jnp.where(valid, jnp.maximum(radii, 0.0), 0.0)
 
 
-mc_radii = jax.jit(cell_radii, static_argnames=("space", "num_samples"))
+mc_radii = quick_jit(cell_radii, static_argnames=("space", "num_samples"))
 
 
 def exact_radii(space: Box, points: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
@@ -111,7 +112,7 @@ def radii(
     n = points.shape[0]
     if space.dim <= exact_max_dim and space.is_linear:
         return exact_radii(space, points)
-    size = 1 << max(n - 1, 0).bit_length()
+    size = bucket(n, 16, growth=4)
     padded = np.zeros((size, space.dim), np.float32)
     padded[:n] = points
     valid = np.arange(size) < n

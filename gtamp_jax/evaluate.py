@@ -4,6 +4,7 @@ and compile-time accounting."""
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -13,12 +14,17 @@ import numpy as np
 
 from gtamp_jax.problem import Problem
 
-__all__ = ["Sharded", "StateTable", "bucket", "evaluator", "pad", "timed"]
+__all__ = ["QuickJit", "Sharded", "StateTable", "bucket", "evaluator", "pad", "quick_jit", "timed"]
 
 
-def bucket(n: int, least: int = 1) -> int:
-    """The power of two ≥ `max(n, least)`: padded sizes keep the number of compiled shapes small."""
-    return 1 << (max(n, least) - 1).bit_length()
+def bucket(n: int, least: int = 1, growth: int = 2) -> int:
+    """The first of `least`, `least·growth`, `least·growth²`, … that is ≥ `n` (`least` a power of two):
+    padded sizes keep the number of compiled shapes small; `growth = 4` halves it again for arrays
+    whose padding costs little, such as a node's archive."""
+    size = 1 << (max(least, 1) - 1).bit_length()
+    while size < n:
+        size *= growth
+    return size
 
 
 def pad(a: np.ndarray, size: int) -> np.ndarray:
@@ -37,6 +43,46 @@ def timed(fn: Callable, *args, **kwargs) -> tuple[Any, float]:
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn(*args, **kwargs))
     return out, (time.perf_counter() - t0 if compiled(fn) > before else 0.0)
+
+
+QUICK_COMPILE = {"xla_backend_optimization_level": 1}
+
+
+class QuickJit:
+    """`jax.jit(fn, **options)` that compiles with LLVM at -O1 when the backend is the CPU.
+
+    The proposers' vmapped rejection chains are small programs that XLA's CPU backend spends seconds
+    optimising (a VOO proposal batch: 8.8 s at the default level, 1.6 s at -O1, the same draws and no
+    slower a call), and a search compiles one per archive width. Other backends get plain jit. The
+    backend is looked up at the first call, not at import.
+    """
+
+    def __init__(self, fn: Callable, **options: Any):
+        self.fn, self.options = fn, options
+        self.jitted: Any = None
+        functools.update_wrapper(self, fn)
+
+    def _get(self) -> Any:
+        if self.jitted is None:
+            cpu = jax.default_backend() == "cpu"
+            self.jitted = jax.jit(self.fn, compiler_options=QUICK_COMPILE if cpu else None, **self.options)
+        return self.jitted
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self._get()(*args, **kwargs)
+
+    def lower(self, *args: Any, **kwargs: Any) -> Any:
+        return self._get().lower(*args, **kwargs)
+
+    def _cache_size(self) -> int:
+        return self._get()._cache_size()
+
+
+def quick_jit(fn: Callable | None = None, **options: Any) -> Any:
+    """`QuickJit` as a decorator, bare (`@quick_jit`) or with jit's options (`@quick_jit(static_argnames=…)`)."""
+    if fn is None:
+        return lambda f: QuickJit(f, **options)
+    return QuickJit(fn, **options)
 
 
 _EVALUATORS: dict = {}

@@ -9,14 +9,13 @@ compiles a handful of shapes, not one per node.
 
 from __future__ import annotations
 
-import functools
 from typing import Any, Literal, Protocol
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gtamp_jax.evaluate import bucket, timed
+from gtamp_jax.evaluate import bucket, quick_jit, timed
 from gtamp_jax.optimizers import partition
 from gtamp_jax.optimizers.doo import doo_step
 from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState
@@ -51,9 +50,9 @@ def _repeated(proposer, key, tree, nodes, depth, n):
     return u.reshape(len(nodes), n, -1), spent
 
 
-@functools.partial(jax.jit, static_argnames=("omega", "form", "lam"))
+@quick_jit(static_argnames=("omega", "form", "lam"))
 def _voo_propose(
-    keys: jax.Array,
+    key: jax.Array,
     points: jax.Array,
     values: jax.Array,
     count: jax.Array,
@@ -61,7 +60,8 @@ def _voo_propose(
     form: Literal["sampling", "optimistic"],
     lam: float,
 ) -> jax.Array:
-    """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`."""
+    """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`;
+    node i draws from `split(key, K)[i]`."""
     voo = VOO(
         Box([0.0] * points.shape[2], [1.0] * points.shape[2]),
         omega=omega,
@@ -75,7 +75,7 @@ def _voo_propose(
     def one(key, p, v, n):
         return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
 
-    return jax.vmap(one)(keys, points, values, count)
+    return jax.vmap(one)(jax.random.split(key, points.shape[0]), points, values, count)
 
 
 class VOOProposer:
@@ -88,7 +88,7 @@ class VOOProposer:
         m, kd = len(nodes), tree.kappa_dim
         size = bucket(m)
         table, mask = tree.edges_of(nodes)
-        wide = bucket(int(tree.node_num_edges[nodes].max()), 16)
+        wide = bucket(int(tree.node_num_edges[nodes].max()), 16, growth=4)
         table, mask = table[:, :wide], mask[:, :wide]
         pad = np.where(mask, table, 0)
         points = np.full((size, wide, kd), np.nan, np.float32)
@@ -100,7 +100,7 @@ class VOOProposer:
         count[:m] = tree.node_num_edges[nodes]
         u, spent = timed(
             _voo_propose,
-            jax.random.split(key, size),
+            key,
             points,
             values,
             count,
@@ -119,7 +119,7 @@ class VOOProposer:
         pass
 
 
-@functools.partial(jax.jit, static_argnames=("shape",))
+@quick_jit(static_argnames=("shape",))
 def _uniform(key: jax.Array, shape: tuple[int, int]) -> jax.Array:
     return jax.random.uniform(key, shape)
 
@@ -145,7 +145,7 @@ def _fresh(cells: int, kd: int) -> dict[str, np.ndarray]:
     return {k: np.array(v) for k, v in state._asdict().items()} | {"edge": np.full(cells, -1, np.int64)}
 
 
-@functools.partial(jax.jit, static_argnames=("n", "lam", "randomized"))
+@quick_jit(static_argnames=("n", "lam", "randomized"))
 def _partition_propose(keys, state: PartitionState, count, weights, n: int, lam: float, randomized: bool):
     """`count ≤ n` κ per node from its own partition tree: the centres (DOO) or uniform points
     (randomised DOO) of its next cells; returns κ `[K, n, kd]`, the trees, and the asked cells `[K, n]`

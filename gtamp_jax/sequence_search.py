@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gtamp_jax import cells
-from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, timed
+from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, quick_jit, timed
 from gtamp_jax.problem import Problem, check, padded
 from gtamp_jax.spaces import Box
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, ROOT_INDEX, Tree
@@ -80,7 +80,7 @@ class SequenceConfig:
             raise ValueError("sequence search: exact_max_dim must be >= 0 and mc_samples >= 1")
 
 
-@jax.jit
+@quick_jit
 def _cut(keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Array, extend: jax.Array) -> jax.Array:
     """Per lane a unit-cube κ: uniform when extending, else inside the cell of `points[generator]`."""
     voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), capacity=points.shape[1], quadratic=0.0)
@@ -297,9 +297,9 @@ def search(
         chosen = [(float(bound[i]), int(owner[i]), int(last[i])) for i in order]
         lanes = [(s, *runs[s].plan_cut(e)) for _, s, e in chosen]
         m = len(lanes)
-        size = bucket(m)
+        size = bucket(m, cfg.batch)  # one lane count for the whole search: the cut compiles once per width
         kd = max(r.tree.kappa_dim for r in runs)
-        wide = bucket(max(int(runs[s].tree.node_num_edges[n]) for s, n, _, _ in lanes), 16)
+        wide = bucket(max(int(runs[s].tree.node_num_edges[n]) for s, n, _, _ in lanes), 16, growth=4)
         points = np.zeros((size, wide, kd), np.float32)
         valid = np.zeros((size, wide), bool)
         generator = np.zeros(size, np.int32)
