@@ -9,6 +9,7 @@ compiles a handful of shapes, not one per node.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Literal, Protocol
 
 import jax
@@ -140,9 +141,15 @@ class UniformProposer:
         pass
 
 
-def _fresh(cells: int, kd: int) -> dict[str, np.ndarray]:
+@functools.cache
+def _empty(cells: int, kd: int) -> dict[str, np.ndarray]:
     state = partition.new_tree(Box([0.0] * kd, [1.0] * kd), cells)
     return {k: np.array(v) for k, v in state._asdict().items()} | {"edge": np.full(cells, -1, np.int64)}
+
+
+def _fresh(cells: int, kd: int) -> dict[str, np.ndarray]:
+    """An empty partition tree on the host (a copy of one built once per shape)."""
+    return {k: v.copy() for k, v in _empty(cells, kd).items()}
 
 
 @quick_jit(static_argnames=("n", "lam", "randomized"))
@@ -170,7 +177,7 @@ def _partition_propose(keys, state: PartitionState, count, weights, n: int, lam:
 class PartitionProposer:
     """DOO (cell centres) or randomised DOO (uniform in the cell) with a binary partition tree per node.
 
-    A node's tree lives on the host between asks and grows in power-of-two capacities; its leaf
+    A node's tree lives on the host between asks and grows in capacities 4, 16, 64, …; its leaf
     values are refreshed from the current Q of the κ evaluated in each cell before every ask. A node
     asked several times in one batch asks for that many cells at once, as batched DOO does.
     """
@@ -186,7 +193,7 @@ class PartitionProposer:
             t = self.trees[node] = _fresh(4, kd)
         need = int(t["size"]) + 2 * asks + 2
         if need > t["value"].shape[0]:
-            grown = _fresh(bucket(need), kd)
+            grown = _fresh(bucket(need, growth=4), kd)
             n = t["value"].shape[0]
             for k, v in t.items():
                 if v.ndim:
@@ -201,7 +208,7 @@ class PartitionProposer:
         unique, first, inverse, counts = np.unique(nodes, return_index=True, return_inverse=True, return_counts=True)
         trees = [self._tree(int(node), kd, int(c)) for node, c in zip(unique, counts, strict=True)]
         cells = max(t["value"].shape[0] for t in trees)
-        size = bucket(len(unique))
+        size = bucket(len(nodes))  # lanes and asks per lane padded to the batch: one compile per capacity
         trees += [trees[0]] * (size - len(unique))
         batch: dict[str, Any] = {k: np.stack([_padded(t[k], cells, k) for t in trees]) for k in trees[0]}
         leaf = batch["status"] == LEAF
@@ -215,17 +222,17 @@ class PartitionProposer:
             state,
             count,
             weights,
-            n=bucket(int(counts.max())),
+            n=bucket(len(nodes)),
             lam=self.lam,
             randomized=self.randomized,
         )
         x, slot = np.asarray(x), np.asarray(slot)
+        new = {k: np.asarray(getattr(new, k)) for k in PartitionState._fields}  # one transfer, then host slices
         for i, node in enumerate(unique.tolist()):
             t = self.trees[node]
             n = t["value"].shape[0]
-            for k in PartitionState._fields:
-                v = np.array(getattr(new, k)[i])
-                t[k] = v[:n] if v.ndim else v
+            for k, v in new.items():
+                t[k] = v[i, :n].copy() if v.ndim > 1 else v[i].copy()
         rank = np.zeros(len(nodes), np.int64)
         seen: dict[int, int] = {}
         for j, node in enumerate(nodes.tolist()):
