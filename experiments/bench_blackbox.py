@@ -121,8 +121,7 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
             if not mine:
                 line.append("—")
                 continue
-            mean, half = results.mean_ci([r["best_y"] for r in mine])
-            line.append(f"{results.fmt(mean)} ± {results.fmt(half)}")
+            line.append(results.cell([r["best_y"] for r in mine]))
         out.append("| " + " | ".join(line) + " |")
     out += [
         "",
@@ -154,8 +153,7 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         budget = budget_of(name, dim)
         cols = []
         for m in ("voo", "voo no model", "voo ω=0.001", "voo-optimistic"):
-            mean, half = results.mean_ci([r["best_y"] for r in by.get((name, dim, m), [])])
-            cols.append(f"{results.fmt(mean)} ± {results.fmt(half)}")
+            cols.append(results.cell([r["best_y"] for r in by.get((name, dim, m), [])]))
         ref = [r for r in reference if r["objective"] == name and r["dim"] == dim]
         ours = np.mean([r["wall_s"] for r in by.get((name, dim, "voo ω=0.001"), [])])
         if ref:

@@ -138,13 +138,6 @@ def key(row: dict) -> tuple:
     )
 
 
-def _cell(values) -> str:
-    v = np.asarray(values, np.float64)
-    mean, half = results.mean_ci(v)
-    dropped = int(np.sum(~np.isfinite(v)))
-    return f"{results.fmt(mean)} ± {results.fmt(half)}" + (f" ({dropped} non-finite left out)" if dropped else "")
-
-
 def chosen(rows: list[dict], domain: str, method: str) -> dict:
     """The setting of `method` with the best mean return over the tuning seeds of `domain` that every
     tuned setting ran (the first of the grid when nothing was tuned)."""
@@ -225,8 +218,8 @@ def summarise(rows: list[dict], command: str) -> str:
                 success += f" ({np.mean([r[count] > 10 for r in mine]):.0%} < 10 left)"
             out.append(
                 f"| {domain} ({mine[0]['budget']} sims) | {method} | {len(mine)} | "
-                f"{_cell([r['best_return'] for r in mine])} "
-                f"| {success} | {_cell([r[count] for r in mine])} "
+                f"{results.cell([r['best_return'] for r in mine])} "
+                f"| {success} | {results.cell([r[count] for r in mine])} "
                 f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | "
                 f"{np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
@@ -267,7 +260,8 @@ def summarise(rows: list[dict], command: str) -> str:
                     for r in mine
                 ]
                 out.append(
-                    f"| {domain} | {k} | {len(mine)} | {_cell(wall)} | {_cell(sims)} | {np.mean(reached):.0f} "
+                    f"| {domain} | {k} | {len(mine)} | {results.cell(wall)} | {results.cell(sims)} "
+                    f"| {np.mean(reached):.0f} "
                     f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
                 )
     return "\n".join(out)

@@ -139,11 +139,6 @@ def rate(rows: list[dict]) -> float:
     return float(np.polyfit(np.log(at[keep]), np.log(mean[keep]), 1)[0])
 
 
-def _cell(values) -> str:
-    mean, half = results.mean_ci(values)
-    return f"{results.fmt(mean)} ± {results.fmt(half)}"
-
-
 def _optimal(asked: list[dict], part: str) -> str:
     values = {r["optimal_return"] for r in asked if r["part"] == part and "optimal_return" in r}
     return f"{values.pop():.2f}" if len(values) == 1 else "–"
@@ -180,7 +175,7 @@ def summarise(held: list[dict], asked: list[dict], command: str) -> str:
             secs = f"{np.mean([r['first_goal_s'] for r in found]):.2f}" if found else "–"
             out.append(
                 f"| {label} | {mine[0]['p']:g} | {mine[0]['q']:g} | {len(mine)} | {first} | {secs} "
-                f"| {_cell([r['best_return'] for r in mine])} | {np.mean([r['wall_s'] for r in mine]):.1f} |"
+                f"| {results.cell([r['best_return'] for r in mine])} | {np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
     for kind, weight in (("policy", "p"), ("q", "q")):
         out += [
@@ -195,7 +190,7 @@ def summarise(held: list[dict], asked: list[dict], command: str) -> str:
             mine = [r for r in asked if r["part"] == kind and r["method"] == label]
             delta = "– (no guide)" if mine[0]["weight"] == 1.0 else f"{mine[0]['delta']:g}"
             out.append(
-                f"| {delta} | {mine[0]['weight']:g} | {len(mine)} | {_cell([r['regret'] for r in mine])} "
+                f"| {delta} | {mine[0]['weight']:g} | {len(mine)} | {results.cell([r['regret'] for r in mine])} "
                 f"| {rate(mine):.2f} |"
             )
     return "\n".join(out)

@@ -95,11 +95,6 @@ def at_seconds(row: dict, seconds: float) -> float:
     return float(h[done[-1]]) if len(done) else -np.inf
 
 
-def _cell(values) -> str:
-    mean, half = results.mean_ci(values)
-    return f"{results.fmt(mean)} ± {results.fmt(half)}"
-
-
 def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
     base = [r for r in rows if r["batch"] == 1]
     by: dict = {}
@@ -123,7 +118,9 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         "`voot`'s driver. PW-UCT: uniform proposals, widening |A| ≤ δ·N(s) uncapped, UCB weight c, no graft.",
         "",
     ]
-    out += bench.table(base, domains, methods, lambda runs: _cell([r["best_return"] for r in runs]) + f" ({len(runs)})")
+    out += bench.table(
+        base, domains, methods, lambda runs: results.cell([r["best_return"] for r in runs]) + f" ({len(runs)})"
+    )
     out += [
         "",
         "Best return at 2000 simulations → at the budget, and the share of simulations that evaluated a new κ "
@@ -163,7 +160,7 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
     for m in methods:
         mine = by.get(("griewank", 10, m))
         if mine:
-            cols = [_cell([r["at_checkpoints"][i] for r in mine]) for i in range(len(marks))]
+            cols = [results.cell([r["at_checkpoints"][i] for r in mine]) for i in range(len(marks))]
             out.append(f"| {m} | " + " | ".join(cols) + " |")
     batched = [r for r in rows if r["batch"] > 1]
     if batched:
@@ -186,9 +183,10 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
                     continue
                 wall = [at_seconds(r, ones[r["seed"]]["wall_s"]) for r in mine]
                 sims = [r["at_checkpoints"][len(marks) - 1] for r in mine]
+                alone = results.cell([ones[r["seed"]]["best_return"] for r in mine])
                 out.append(
-                    f"| {name}-{dim} | {k} | {len(mine)} | {_cell([ones[r['seed']]['best_return'] for r in mine])} "
-                    f"| {_cell(wall)} | {_cell(sims)} | {np.mean([r['evaluations_per_s'] for r in mine]):.0f} "
+                    f"| {name}-{dim} | {k} | {len(mine)} | {alone} | {results.cell(wall)} | {results.cell(sims)} "
+                    f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} "
                     f"({np.mean([ones[r['seed']]['evaluations_per_s'] for r in mine]):.0f}) |"
                 )
     return "\n".join(out)

@@ -104,8 +104,9 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
     ]
 
     def best(runs):
-        mean, half = results.mean_ci([r["best_return"] for r in runs])
-        return f"{results.fmt(mean)} ± {results.fmt(half)} ({np.mean([r['num_evaluations'] for r in runs]):.0f})"
+        return (
+            results.cell([r["best_return"] for r in runs]) + f" ({np.mean([r['num_evaluations'] for r in runs]):.0f})"
+        )
 
     out += bench.table(rows, DOMAINS, methods, best)
     out += ["", "Wall seconds per run after compile:", ""]

@@ -59,8 +59,7 @@ def summarise(rows: list[dict], command: str) -> str:
             ops = f"{np.mean([r['num_operations'] for r in solved]):.1f}" if solved else "–"
             ret = "–"
             if solved:
-                mean, half = results.mean_ci([r["best_return"] for r in solved])
-                ret = f"{results.fmt(mean)} ± {results.fmt(half)}"
+                ret = results.cell([r["best_return"] for r in solved])
             worst = f"{fails.most_common(1)[0][0]} ({fails.most_common(1)[0][1]})" if fails else "–"
             out.append(
                 f"| {name} | {method} | {mine[0]['budget']} | {len(solved)}/{len(mine)} | {ops} | {ret} "

@@ -79,7 +79,7 @@ def render(rows: list[dict]) -> tuple[str, list[tuple[str, list[dict]]]]:
     best: dict = {}
     for (problem, method, setting), mine in sorted(groups.items(), key=lambda kv: kv[0]):
         mean, half = results.mean_ci([_score(r) for r in mine])
-        lines.append(f"| {problem} | {method} | {setting} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} |")
+        lines.append(f"| {problem} | {method} | {setting} | {len(mine)} | {results.cell([_score(r) for r in mine])} |")
         if (problem, method) not in best or mean > best[(problem, method)][0]:
             best[(problem, method)] = (mean, half, setting, mine)
     lines += [
@@ -90,8 +90,8 @@ def render(rows: list[dict]) -> tuple[str, list[tuple[str, list[dict]]]]:
         "|---|---|---|---|",
     ]
     panels: dict = {}
-    for (problem, method), (mean, half, setting, mine) in best.items():
-        lines.append(f"| {problem} | {method} | {setting} | {results.fmt(mean)} ± {results.fmt(half)} |")
+    for (problem, method), (_mean, _half, setting, mine) in best.items():
+        lines.append(f"| {problem} | {method} | {setting} | {results.cell([_score(r) for r in mine])} |")
         panels.setdefault(problem, []).extend(
             {**r, "label": f"{method} ({setting})" if setting != "—" else method} for r in mine
         )

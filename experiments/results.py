@@ -64,6 +64,14 @@ def mean_ci(values) -> tuple[float, float]:
     return float(v.mean()), float(half)
 
 
+def cell(values) -> str:
+    """`mean ± half-width` of the finite values, saying how many non-finite ones it left out."""
+    v = np.asarray(values, dtype=np.float64)
+    mean, half = mean_ci(v)
+    dropped = int(np.sum(~np.isfinite(v)))
+    return f"{fmt(mean)} ± {fmt(half)}" + (f" ({dropped} non-finite left out)" if dropped else "")
+
+
 def fmt(x: float) -> str:
     return f"{x:.4g}"
 

@@ -1,0 +1,19 @@
+"""Result cells: the mean and interval of the finite values, and a count of those left out."""
+
+import numpy as np
+import pytest
+
+from experiments import results
+
+
+def test_a_cell_counts_what_it_leaves_out():
+    assert results.cell([1.0, 2.0, 3.0]) == f"2 ± {results.fmt(results.mean_ci([1.0, 2.0, 3.0])[1])}"
+    with_bad = results.cell([1.0, 2.0, 3.0, np.nan, -np.inf])
+    assert with_bad.startswith("2 ± ") and with_bad.endswith("(2 non-finite left out)")
+    assert results.cell([5.0]) == "5 ± 0"
+    assert results.cell([np.nan]) == "-inf ± 0 (1 non-finite left out)"
+
+
+def test_the_interval_is_students_t():
+    mean, half = results.mean_ci([1.0, 3.0])
+    assert mean == 2.0 and half == pytest.approx(12.706, rel=1e-3)  # t(0.975, 1) · std / √2, std = √2
