@@ -362,6 +362,7 @@ def search(
         num_screened=0,
         num_grafted=0,
         root_switches=[],
+        root_backs=[],
         wall_s=time.perf_counter() - t0 - compile_s,
         compile_s=compile_s,
         tree=t,

@@ -62,7 +62,10 @@ class VOOTConfig:
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
-    that many feasible κ (the reference's root switching). `attempts`: candidates a node tries for each
+    that many feasible κ (the reference's root switching); `n_back` > 0 undoes a switch that stalls: a
+    root that has gone `n_back` simulations without the best return rising hands the root back to its
+    parent and closes the edge into it (its Q −∞), so that the next switch commits to another child.
+    `attempts`: candidates a node tries for each
     new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
     configurations, no motion), part by part: the parts that pass are kept and the next part gets its
     own `attempts` tries; the first candidate stands where no part passes. One simulation however many
@@ -106,6 +109,7 @@ class VOOTConfig:
     max_depth: int = 0
     rollout: int = 0
     n_switch: int = 0
+    n_back: int = 0
     stop_at_goal: bool = False
     graft: bool = True
     widen_last: bool = True
@@ -121,10 +125,12 @@ class VOOTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
-        for name in ("max_width", "max_depth", "rollout", "n_switch", "dead_end"):
+        for name in ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
+        if self.n_back and not self.n_switch:
+            raise ValueError(f"VOOT: n_back={self.n_back} undoes root switches and needs n_switch >= 1")
         if not self.dead_end_scale >= 0 or (self.dead_end_scale > 0 and not self.dead_end):
             raise ValueError(
                 f"VOOT: dead_end_scale must be >= 0 and needs dead_end >= 1, got "
@@ -222,6 +228,7 @@ class SearchResult:
     num_screened: int  # candidate κ screened (`attempts` > 1), the one kept included
     num_grafted: int  # transitions evaluated to continue fresh nodes with the best plan (`graft`)
     root_switches: list[int]  # simulations after which the root moved down
+    root_backs: list[int]  # simulations after which a stalled root moved back up (`n_back`)
     wall_s: float  # search seconds, compiles excluded
     compile_s: float
     tree: Tree
@@ -537,14 +544,16 @@ class _Search:
         ends = np.full(budget, -1, np.int64)
         seconds = np.zeros(budget)
         best_return, best_path = -np.inf, []
-        root, prefix, switches = ROOT_INDEX, [], []
-        done, first_goal = 0, None
+        root, prefix, switches, backs = ROOT_INDEX, [], [], []
+        done, first_goal, stalled = 0, None, 0
         t0 = time.perf_counter()
         while done < budget:
             k = min(cfg.batch, budget - done)
+            stalled += k
             for i, (path, _) in enumerate(self.simulate(root, k)):
                 value = self.plan_return(prefix + path)
                 if path and value > best_return:
+                    stalled = 0
                     best_return, best_path = value, prefix + path
                     self.incumbent = [t.edge_kappa[e] for e in best_path if t.edge_feasible[e]]
                 history[done + i] = best_return
@@ -556,13 +565,18 @@ class _Search:
                 first_goal = done
             if self.reached_goal and cfg.stop_at_goal:
                 break
+            if cfg.n_back and prefix and stalled >= cfg.n_back:
+                gone = prefix.pop()
+                t.edge_q[gone] = -np.inf
+                root, stalled = int(t.edge_node[gone]), 0
+                backs.append(done)
             if cfg.n_switch and done < budget:
                 n = int(t.node_num_edges[root])
                 edges = t.node_edges[root, :n]
-                grown = edges[t.edge_child[edges] != NO_CHILD]
+                grown = edges[(t.edge_child[edges] != NO_CHILD) & np.isfinite(t.edge_q[edges])]
                 if len(grown) and int(t.edge_feasible[edges].sum()) >= cfg.n_switch:
                     best = int(grown[np.argmax(t.edge_q[grown])])
-                    prefix, root = prefix + [best], int(t.edge_child[best])
+                    prefix, root, stalled = prefix + [best], int(t.edge_child[best]), 0
                     switches.append(done)
         wall = time.perf_counter() - t0 - self.compile_s
         plan = [e for e in best_path if t.edge_feasible[e]]
@@ -580,6 +594,7 @@ class _Search:
             num_screened=self.num_screened,
             num_grafted=self.num_grafted,
             root_switches=switches,
+            root_backs=backs,
             wall_s=wall,
             compile_s=self.compile_s,
             tree=t,

@@ -23,7 +23,8 @@ def _known(problem: Tracking, n: int, seed: int, noise: float = 0.02) -> Dataset
     bad = rng.uniform(size=last.shape)
     unit = np.concatenate([good, bad]).astype(np.float32)
     states = jax.tree.map(
-        lambda a: np.concatenate([a, a]), problem.init_state()._replace(depth=np.zeros(n, np.int32), last=last, doomed=np.zeros(n, bool))
+        lambda a: np.concatenate([a, a]),
+        problem.init_state()._replace(depth=np.zeros(n, np.int32), last=last, doomed=np.zeros(n, bool)),
     )
     box = problem.space(0)
     q = problem.q_star(states, states.depth, box.lo + unit * (box.hi - box.lo))

@@ -248,6 +248,24 @@ def test_root_switching_commits_to_the_best_child():
     np.testing.assert_array_equal(res.best_plan[0], t.edge_kappa[first])
 
 
+def test_a_stalled_root_switch_is_undone_and_its_edge_closed():
+    escaped = trapped = 0
+    for seed in range(8):
+        kept = voot.search(Trap(), 200, seed=seed, omega=0.0, n_switch=2, **REFERENCE)
+        back = voot.search(Trap(), 200, seed=seed, omega=0.0, n_switch=2, n_back=20, **REFERENCE)
+        assert kept.root_backs == [] and back.root_backs
+        t = back.tree
+        root = t.node_edges[0, : t.node_num_edges[0]]
+        assert np.sum(np.isneginf(t.edge_q[root])) >= 1  # the edges given up stay closed
+        assert all(b - s >= 20 for s, b in zip(back.root_switches, back.root_backs, strict=False))
+        if kept.status == "feasible":  # switched into the dead end's side and stayed there
+            trapped += 1
+            escaped += back.status == "goal" and back.best_return == pytest.approx(1.9)
+    assert trapped >= 2 and escaped >= trapped - 1
+    with pytest.raises(ValueError, match="n_back=5 undoes root switches and needs n_switch >= 1"):
+        voot.search(Trap(), 10, n_back=5)
+
+
 def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
     trapped = 0
     for seed in range(6):
