@@ -196,6 +196,7 @@ class PlanningConfig:
     methods: list[SearchConfig]
     budget: int = 1000  # simulations for VOOT, evaluations for sequence search
     seeds: int = 5
+    first_seed: int = 0  # seeds first_seed … first_seed + seeds − 1 (tuning runs take their own, e.g. 100)
     output_dir: str = "results"
     save_trees: bool = False
     instance_per_seed: bool = False  # seed s searches problem instance s (as the reference builds packing per seed)
@@ -209,6 +210,8 @@ class PlanningConfig:
         for key in ("budget", "seeds"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
+        if self.first_seed < 0:
+            raise ConfigError(f"first_seed: must be >= 0, got {self.first_seed}")
         if not self.methods:
             raise ConfigError("methods: give at least one [[methods]] table")
         labels = [m.label for m in self.methods]
@@ -229,7 +232,7 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     out = Path(cfg.output_dir) / cfg.name
     problems = {}
     writer = results.Writer(out / "runs.jsonl")
-    jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
+    jobs = [(m, s) for m in cfg.methods for s in range(cfg.first_seed, cfg.first_seed + cfg.seeds)]
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
         instance = seed if cfg.instance_per_seed else cfg.problem.instance
         if instance not in problems:
