@@ -64,7 +64,9 @@ class VOOTConfig:
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
     that many feasible κ (the reference's root switching); `n_back` > 0 undoes a switch that stalls: a
     root that has gone `n_back` simulations without the best return rising hands the root back to its
-    parent and closes the edge into it (its Q −∞), so that the next switch commits to another child.
+    parent and closes the edge into it (its Q −∞), so that the next switch commits to another child;
+    each further stall before the best return rises undoes one level more (two, three, …), so a
+    commitment made high in the tree is undone too.
     `attempts`: candidates a node tries for each
     new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
     configurations, no motion), part by part: the parts that pass are kept and the next part gets its
@@ -545,7 +547,7 @@ class _Search:
         seconds = np.zeros(budget)
         best_return, best_path = -np.inf, []
         root, prefix, switches, backs = ROOT_INDEX, [], [], []
-        done, first_goal, stalled = 0, None, 0
+        done, first_goal, stalled, in_a_row = 0, None, 0, 0
         t0 = time.perf_counter()
         while done < budget:
             k = min(cfg.batch, budget - done)
@@ -553,7 +555,7 @@ class _Search:
             for i, (path, _) in enumerate(self.simulate(root, k)):
                 value = self.plan_return(prefix + path)
                 if path and value > best_return:
-                    stalled = 0
+                    stalled = in_a_row = 0
                     best_return, best_path = value, prefix + path
                     self.incumbent = [t.edge_kappa[e] for e in best_path if t.edge_feasible[e]]
                 history[done + i] = best_return
@@ -566,9 +568,10 @@ class _Search:
             if self.reached_goal and cfg.stop_at_goal:
                 break
             if cfg.n_back and prefix and stalled >= cfg.n_back:
-                gone = prefix.pop()
+                levels = min(len(prefix), in_a_row + 1)  # each further stall in a row undoes one level more
+                gone, prefix = prefix[-levels], prefix[:-levels]
                 t.edge_q[gone] = -np.inf
-                root, stalled = int(t.edge_node[gone]), 0
+                root, stalled, in_a_row = int(t.edge_node[gone]), 0, in_a_row + 1
                 backs.append(done)
             if cfg.n_switch and done < budget:
                 n = int(t.node_num_edges[root])
