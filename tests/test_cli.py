@@ -157,6 +157,17 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     ]
 
 
+def test_first_seed_moves_the_seeds_of_a_planning_run(tmp_path, capsys):
+    cfg = tmp_path / "plan.toml"
+    cfg.write_text(PLANNING.format(out=tmp_path / "results"))
+    code, _, err = gtamp_here(capsys, "run", cfg, "--quiet", "first_seed=100", "budget=10")
+    assert code == 0, err
+    rows = [json.loads(line) for line in (tmp_path / "results/tiny-plan/runs.jsonl").read_text().splitlines()]
+    assert sorted({r["seed"] for r in rows}) == [100, 101]
+    code, _, err = gtamp_here(capsys, "run", cfg, "first_seed=-1")
+    assert code == 2 and "first_seed: must be >= 0, got -1" in err, err
+
+
 @pytest.mark.parametrize(
     "edit, message",
     [

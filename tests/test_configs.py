@@ -10,13 +10,13 @@ from experiments.planning import PlanningConfig
 
 ROOT = Path(__file__).parent.parent / "configs"
 SCHEMAS = {"blackbox": BlackboxConfig, "planning": PlanningConfig}
-CONFIGS = sorted(p for kind in SCHEMAS for p in (ROOT / kind).glob("*.toml"))  # problems/: tests/envs/test_spec.py
+CONFIGS = sorted(p for kind in SCHEMAS for p in (ROOT / kind).rglob("*.toml"))  # problems/: tests/envs/test_spec.py
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=[f"{p.parent.name}/{p.stem}" for p in CONFIGS])
+@pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(ROOT).with_suffix("")) for p in CONFIGS])
 def test_shipped_configs_validate(path):
     raw = read(path)
-    assert raw["kind"] == path.parent.name
+    assert raw["kind"] == path.relative_to(ROOT).parts[0]
     cfg = from_dict(SCHEMAS[raw["kind"]], raw)
     assert cfg.methods and cfg.budget >= 1
 
