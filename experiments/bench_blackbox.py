@@ -157,10 +157,9 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         ref = [r for r in reference if r["objective"] == name and r["dim"] == dim]
         ours = np.mean([r["wall_s"] for r in by.get((name, dim, "voo ω=0.001"), [])])
         if ref:
-            mean, half = results.mean_ci([r["best_y"] for r in ref])
             ref_s = np.mean([r["wall_s"] for r in ref])
             cols += [
-                f"{results.fmt(mean)} ± {results.fmt(half)}",
+                results.cell([r["best_y"] for r in ref]),
                 f"{ref_s:.2f}",
                 f"{ours:.3f}",
                 f"{ref_s / ours:.0f}×",

@@ -133,10 +133,8 @@ def summary_table(rows: list[dict]) -> str:
     lines = ["| method | runs | final best (mean ± 95% CI) | wall s/run | compile s (once) |", "|---|---|---|---|---|"]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
-        mean, half = results.mean_ci([r["best_y"] for r in mine])
+        best = results.cell([r["best_y"] for r in mine])
         wall = np.mean([r["wall_s"] for r in mine])
         comp = np.sum([r["compile_s"] for r in mine])
-        lines.append(
-            f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {wall:.3f} | {comp:.2f} |"
-        )
+        lines.append(f"| {method} | {len(mine)} | {best} | {wall:.3f} | {comp:.2f} |")
     return "\n".join(lines)

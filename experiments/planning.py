@@ -435,7 +435,7 @@ def summary_table(rows: list[dict]) -> str:
     ]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
-        mean, half = results.mean_ci([r["best_return"] for r in mine])
+        best = results.cell([r["best_return"] for r in mine])
         length = np.mean([r["plan_length"] for r in mine])
         wall = max(np.sum([r["wall_s"] for r in mine]), 1e-9)
         rate = np.sum([r["budget"] for r in mine]) / wall
@@ -443,8 +443,7 @@ def summary_table(rows: list[dict]) -> str:
         fresh = np.mean([r.get("fresh_share", 1.0) for r in mine])
         comp = np.sum([r["compile_s"] for r in mine])
         lines.append(
-            f"| {method} | {len(mine)} | {results.fmt(mean)} ± {results.fmt(half)} | {length:.1f} "
-            f"| {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp:.2f} |"
+            f"| {method} | {len(mine)} | {best} | {length:.1f} | {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp:.2f} |"
         )
     return "\n".join(lines)
 
@@ -459,10 +458,10 @@ def spec_table(rows: list[dict]) -> str:
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
         solved = [r for r in mine if r["status"] == "solved"]
-        mean, half = results.mean_ci([r["best_return"] for r in solved]) if solved else (float("nan"), float("nan"))
+        ret = results.cell([r["best_return"] for r in solved]) if solved else "–"
         ops = f"{np.mean([r['num_operations'] for r in solved]):.1f}" if solved else "–"
         lines.append(
-            f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {results.fmt(mean)} ± {results.fmt(half)} "
+            f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {ret} "
             f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
             f"| {np.mean([r['total_s'] for r in mine]):.1f} |"
         )
