@@ -22,7 +22,7 @@ from pathlib import Path
 
 import jax
 
-from experiments import results
+from experiments import bench, results
 from experiments.bench_blackbox import write_section
 
 METHODS = ("sequence", "voot", "voot K=8", "randdoot K=8", "doot K=8")
@@ -63,9 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="benchmarks/compile/runs.jsonl")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     args = parser.parse_args(argv)
-    writer = results.Writer(Path(args.out))
-    for row in results.read(Path(args.out)) if Path(args.out).exists() else []:
-        writer.rows.append(row)  # earlier commits' rows stay, to compare with
+    # earlier commits' rows stay, to compare with
+    writer, _ = bench.resumable(Path(args.out), lambda r: (r["commit"], r["method"], r["seed"]), True)
     for method in args.methods:  # a fresh process per method, so that no compile is shared
         code = f"import json, experiments.bench_compile as b; print(json.dumps(b.run({method!r}, {args.budget})))"
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
