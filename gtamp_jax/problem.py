@@ -2,7 +2,8 @@
 
 A plan skeleton fixes one operator per depth; each leaves continuous parameters κ open. A problem
 gives the κ space at each depth and a pure, vmap-able transition. κ of different operators share one
-array padded to the widest operator (`kappa_dim`); `space(depth)` says how many entries are real.
+array padded to the widest operator (`kappa_dim`, by default the widest `space(depth)`); `space(depth)`
+says how many entries are real.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from gtamp_jax.spaces import Box
 
-__all__ = ["Padded", "Problem", "Transition", "check", "padded"]
+__all__ = ["Padded", "Problem", "Transition", "check", "kappa_dim", "padded"]
 
 
 class Transition(NamedTuple):
@@ -31,9 +32,9 @@ class Transition(NamedTuple):
 class Problem(Protocol):
     """A skeleton's continuous search problem.
 
-    `horizon`: number of operators. `discount`: γ in `Σ γ^t r_t`. `kappa_dim`: width of the padded κ
-    array. `space(depth)`: the `Box` of the operator at `depth` (its `dim` ≤ `kappa_dim`; entries past
-    it are ignored). `init_state()`: the root state pytree. `step(state, depth, kappa)`: pure JAX,
+    `horizon`: number of operators. `discount`: γ in `Σ γ^t r_t`. `space(depth)`: the `Box` of the
+    operator at `depth`. Optional `kappa_dim`: width of the padded κ array, at least every `space(depth)`'s
+    `dim` (entries past an operator's dims are ignored); without it, the widest `space(depth)`. `init_state()`: the root state pytree. `step(state, depth, kappa)`: pure JAX,
     traceable with `depth` a traced int32 and `kappa` of shape `[kappa_dim]`, so planners can
     `vmap` it over a batch of leaves.
 
@@ -45,7 +46,6 @@ class Problem(Protocol):
 
     horizon: int
     discount: float
-    kappa_dim: int
 
     def space(self, depth: int) -> Box: ...
 
@@ -69,8 +69,24 @@ class Padded(NamedTuple):
         return np.where(self.used[depth], self.lo[depth] + u * self.width[depth], 0.0).astype(np.float32)
 
 
+def kappa_dim(problem: Problem) -> int:
+    """The padded κ width: `problem.kappa_dim` where the problem gives one, else its widest operator."""
+    given = getattr(problem, "kappa_dim", None)
+    if given is not None:
+        if isinstance(given, bool) or not isinstance(given, (int, np.integer)) or given < 1:
+            raise ValueError(f"problem.kappa_dim must be an integer >= 1 (or left out), got {given!r}")
+        return int(given)
+    widths = []
+    for t in range(problem.horizon):
+        box = problem.space(t)
+        if not isinstance(box, Box):
+            raise ValueError(f"problem.space({t}) must return a gtamp_jax.Box, got {type(box).__name__}")
+        widths.append(box.dim)
+    return max(widths)
+
+
 def padded(problem: Problem) -> Padded:
-    h, kd = problem.horizon, problem.kappa_dim
+    h, kd = problem.horizon, kappa_dim(problem)
     lo = np.zeros((h, kd), np.float32)
     width = np.ones((h, kd), np.float32)
     used = np.zeros((h, kd), bool)
@@ -90,22 +106,22 @@ def padded(problem: Problem) -> Padded:
 
 def check(problem: Problem) -> None:
     """Fail at the boundary, naming the field, when `problem` does not follow the protocol."""
-    for name in ("horizon", "kappa_dim"):
-        value = getattr(problem, name, None)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"problem.{name} must be an integer >= 1, got {value!r}")
+    value = getattr(problem, "horizon", None)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"problem.horizon must be an integer >= 1, got {value!r}")
     discount = getattr(problem, "discount", None)
     if isinstance(discount, bool) or not isinstance(discount, (int, float)) or not 0.0 <= discount <= 1.0:
         raise ValueError(f"problem.discount must be a number in [0, 1], got {discount!r}")
+    kd = padded(problem).lo.shape[1]  # every space(depth) a Box that fits the width
     state = problem.init_state()
-    kappa = jax.ShapeDtypeStruct((problem.kappa_dim,), jnp.float32)
+    kappa = jax.ShapeDtypeStruct((kd,), jnp.float32)
     depth = jax.ShapeDtypeStruct((), jnp.int32)
     try:
         out = jax.eval_shape(problem.step, state, depth, kappa)
     except Exception as err:
         raise ValueError(
             f"problem.step(state, depth, kappa) failed on init_state(), an int32 depth and "
-            f"float32 kappa[{problem.kappa_dim}]: {type(err).__name__}: {err}"
+            f"float32 kappa[{kd}]: {type(err).__name__}: {err}"
         ) from None
     if not isinstance(out, Transition):
         raise ValueError(

@@ -39,7 +39,7 @@ import numpy as np
 
 from gtamp_jax import cells
 from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, quick_jit, timed
-from gtamp_jax.problem import Problem, check, padded
+from gtamp_jax.problem import Problem, check, kappa_dim, padded
 from gtamp_jax.spaces import Box
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, ROOT_INDEX, Tree
 from gtamp_jax.voo import VOO
@@ -101,7 +101,7 @@ class _Skeleton:
         self.index, self.problem, self.heuristic, self.cfg = index, problem, heuristic, cfg
         self.geometry = padded(problem)
         self.horizon, self.gamma = problem.horizon, float(problem.discount)
-        self.tree = Tree(problem.kappa_dim)
+        self.tree = Tree(kappa_dim(problem))
         self.tree.add_root()
         self.states = StateTable(problem.init_state())
         self.evaluate = evaluator(problem)

@@ -22,7 +22,7 @@ import numpy as np
 
 from gtamp_jax import proposers
 from gtamp_jax.evaluate import StateTable, bucket, evaluator, pad, timed
-from gtamp_jax.problem import Padded, Problem, check, padded
+from gtamp_jax.problem import Padded, Problem, check, kappa_dim, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
 
@@ -271,7 +271,7 @@ class _Search:
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
         parts = getattr(problem, "parts", lambda depth: 1)
         self.parts = np.array([int(parts(t)) for t in range(self.horizon)], np.int64)
-        self.tree = Tree(problem.kappa_dim)
+        self.tree = Tree(kappa_dim(problem))
         self.tree.add_root()
         self.states = StateTable(problem.init_state())
         self.key = jax.random.key(seed)

@@ -4,11 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from toy_problems import Bullseye, Corners, Needle, Ones, Trap, TwoStep, Walls
+from toy_problems import Bullseye, Corners, Needle, Ones, Trap, TwoStep, Unpadded, Walls
 
 from envs.synthetic import Synthetic
-from gtamp_jax import proposers, voot
-from gtamp_jax.problem import Transition, padded
+from gtamp_jax import proposers, sequence_search, voot
+from gtamp_jax.problem import Transition, kappa_dim, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
 
@@ -20,7 +20,7 @@ def sequential(problem, budget, seed, cfg):
     driver's uncapped widening rules, `widen_last` and `graft`."""
     geometry = padded(problem)
     proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam)
-    tree = Tree(problem.kappa_dim)
+    tree = Tree(kappa_dim(problem))
     tree.add_root()
     states = {0: problem.init_state()}
     key = jax.random.key(seed)
@@ -371,6 +371,21 @@ def test_a_problem_with_wrong_shapes_fails_naming_the_field(fault, match):
         voot.search(Broken(fault=fault), 10)
     with pytest.raises(ValueError, match="discount must be"):
         voot.search(dataclasses.replace(Walls(), discount=-0.1), 10)
+
+
+def test_a_problem_without_kappa_dim_is_padded_to_its_widest_operator():
+    res = voot.search(Unpadded(), 200, seed=0)
+    assert res.tree.kappa_dim == 3 and res.status == "goal"
+    assert res.best_return > 1.8
+    seq = sequence_search.search(Unpadded(), 200, seed=0)
+    assert seq.tree.kappa_dim == 3 and seq.best_return > 0.9
+    with pytest.raises(ValueError, match=r"problem.space\(1\) has 3 dims but problem.kappa_dim is 2; raise kappa_dim"):
+        voot.search(Narrow(), 10)
+
+
+@dataclasses.dataclass(frozen=True)
+class Narrow(Unpadded):
+    kappa_dim: int = 2
 
 
 SHARDED = """

@@ -186,3 +186,25 @@ class Bullseye:
     def step(self, state, depth, kappa):
         miss = jnp.linalg.norm(kappa - jnp.array([0.37, 0.61, 0.2, 0.8, 0.55, 0.44]))
         return Transition(state + 1, (-miss).astype(jnp.float32), jnp.bool_(True), miss < self.radius)
+
+
+@dataclasses.dataclass(frozen=True)
+class Unpadded:
+    """A 1-D operator then a 3-D one, written without `kappa_dim`: the planners pad κ to the widest, 3.
+    Depth 0 wants κ near 0.5, depth 1 near (0.2, 0.4, 0.6); feasible within 0.5."""
+
+    horizon: int = 2
+    discount: float = 1.0
+
+    def space(self, depth):
+        return Box([0.0], [1.0]) if depth == 0 else Box([0.0] * 3, [1.0] * 3)
+
+    def init_state(self):
+        return jnp.zeros((), jnp.float32)
+
+    def step(self, state, depth, kappa):
+        target = jnp.where(depth == 0, jnp.array([0.5, 0.0, 0.0]), jnp.array([0.2, 0.4, 0.6]))
+        used = jnp.where(depth == 0, jnp.array([1.0, 0.0, 0.0]), 1.0)
+        sq = jnp.sum(used * (kappa - target) ** 2)
+        feasible = sq <= 0.25
+        return Transition(state + 1.0, (1.0 - sq).astype(jnp.float32), feasible, feasible & (depth == 1))

@@ -21,7 +21,7 @@ import numpy as np
 
 from gtamp_jax.learning import models
 from gtamp_jax.learning.train import Checkpoint, load_checkpoint
-from gtamp_jax.problem import Problem, padded
+from gtamp_jax.problem import Problem, kappa_dim, padded
 
 __all__ = ["Guide", "Prior", "QPrior", "Sampler", "heuristic", "load_guides"]
 
@@ -38,7 +38,7 @@ def _checked(problem, ckpt: Checkpoint | str | Path, kind: str) -> Checkpoint:
     if not hasattr(problem, "features"):
         raise ValueError(f"{type(problem).__name__} has no features(states): a learned {kind} cannot read its states")
     width = np.asarray(problem.features(jax.tree.map(lambda a: np.asarray(a)[None], problem.init_state()))).shape[-1]
-    expect = dict(kind=kind, features=width, horizon=problem.horizon, kappa_dim=problem.kappa_dim)
+    expect = dict(kind=kind, features=width, horizon=problem.horizon, kappa_dim=kappa_dim(problem))
     if not isinstance(ckpt, Checkpoint):
         return load_checkpoint(ckpt, **expect)
     for name, want in expect.items():
@@ -91,7 +91,7 @@ def heuristic(
         if len(live):
             rows = np.repeat(live, samples)
             d = depth[rows]
-            u = np.where(used[d], rng.uniform(size=(len(rows), problem.kappa_dim)), 0.0)
+            u = np.where(used[d], rng.uniform(size=(len(rows), kappa_dim(problem))), 0.0)
             s = jax.tree.map(lambda a: np.asarray(a)[rows], states)
             out[live] = np.asarray(prior.value(s, d, u)).reshape(len(live), samples).max(-1)
         return out
