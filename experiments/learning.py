@@ -90,7 +90,7 @@ def collect(cfg: TrainRunConfig, show_progress: bool = True):
         res = voot.search(problem, c.budget, seed=i, **c.options)
         parts.append(dataset.from_tree(problem, res.tree, res.states, instance=i))
     meta = {
-        "problem": dataclasses.asdict(cfg.problem),
+        "problem": cfg.problem.resolved(),
         "collect": dataclasses.asdict(c),
         "train_instances": list(c.train_instances),
         "val_instances": list(c.val_instances),

@@ -142,6 +142,19 @@ class ProblemConfig:
             )
         return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
 
+    def resolved(self) -> dict[str, Any]:
+        """The keys its domain reads, with their values: what a results row records of the problem."""
+        world = ("engine", "settle", "estimate_motion")
+        keys = {
+            "synthetic": ("objective", "dim", "horizon", "discount"),
+            "tracking": ("objective", "dim", "horizon", "discount", "instance"),
+            "gtamp": ("spec", "discount", *world),
+            "packing": ("layout", "num_big", "num_small", "per_node", "instance", "discount", *world),
+            "fetching": ("spec", "target", "forbidden", "instance", "discount", *world),
+            "spec": ("spec", "park", "lookahead", "retries", *world),
+        }[self.domain]
+        return {"domain": self.domain} | {k: getattr(self, k) for k in keys}
+
     @property
     def title(self) -> str:
         if self.domain == "gtamp":
@@ -286,7 +299,7 @@ def one_run(
         "config": raw,
         "seed": seed,
         "method": m.label,
-        "problem": dataclasses.asdict(cfg.problem) | {"instance": instance},
+        "problem": dataclasses.replace(cfg.problem, instance=instance).resolved(),
         "budget": cfg.budget,
         "best_return": res.best_return,
         "status": res.status,
@@ -358,7 +371,7 @@ def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver
         "config": raw,
         "seed": seed,
         "method": m.label,
-        "problem": dataclasses.asdict(cfg.problem),
+        "problem": cfg.problem.resolved(),
         "budget": cfg.budget,
         "best_return": out.best_return,
         "status": out.status,

@@ -146,6 +146,7 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     out = tmp_path / "results/tiny-plan"
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
+    assert rows[0]["problem"] == {"domain": "synthetic", "objective": "griewank", "dim": 3, "horizon": 3, "discount": 1.0}
     assert (out / "best_return.png").stat().st_size > 1000
     assert sorted(p.name for p in (out / "trees").iterdir()) == [
         "pw-uct-seed0.npz",
@@ -225,6 +226,7 @@ def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path,
     row = json.loads((rooms.parent / "results/rooms/runs.jsonl").read_text().splitlines()[0])
     assert row["operators"] == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"][: row["plan_length"]]
     assert row["plan_length"] >= 1
+    assert sorted(row["problem"]) == ["discount", "domain", "engine", "estimate_motion", "settle", "spec"]
     bad = tmp_path / "bad.toml"
     bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengine = "bullet"'))
     code, _, err = gtamp_here(capsys, "run", bad)
