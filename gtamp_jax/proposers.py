@@ -51,7 +51,7 @@ def _repeated(proposer, key, tree, nodes, depth, n):
     return u.reshape(len(nodes), n, -1), spent
 
 
-@quick_jit(static_argnames=("omega", "form", "lam"))
+@quick_jit(static_argnames=("omega", "form", "lam", "first_level"))
 def _voo_propose(
     key: jax.Array,
     points: jax.Array,
@@ -60,6 +60,7 @@ def _voo_propose(
     omega: float,
     form: Literal["sampling", "optimistic"],
     lam: float,
+    first_level: int,
 ) -> jax.Array:
     """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`;
     node i draws from `split(key, K)[i]`."""
@@ -68,6 +69,7 @@ def _voo_propose(
         omega=omega,
         form=form,
         lam=lam,
+        first_level=first_level,
         capacity=points.shape[1],
         mc_samples=256,
         quadratic=0.0,
@@ -82,8 +84,11 @@ def _voo_propose(
 class VOOProposer:
     """VOO at every node; stateless beyond the tree."""
 
-    def __init__(self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5):
+    def __init__(
+        self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5, first_level: int = 1
+    ):
         self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
+        self.first_level = int(first_level)
 
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         m, kd = len(nodes), tree.kappa_dim
@@ -108,6 +113,7 @@ class VOOProposer:
             omega=self.omega,
             form=self.form,
             lam=self.lam,
+            first_level=self.first_level,
         )
         return np.asarray(u)[:m], spent
 
@@ -277,9 +283,9 @@ def _padded(a: np.ndarray, cells: int, name: str) -> np.ndarray:
     return out
 
 
-def make(name: str, geometry: Padded, omega: float, form: str, lam: float) -> Proposer:
+def make(name: str, geometry: Padded, omega: float, form: str, lam: float, first_level: int = 1) -> Proposer:
     if name == "voo":
-        return VOOProposer(geometry, omega, form, lam)
+        return VOOProposer(geometry, omega, form, lam, first_level)
     if name == "uniform":
         return UniformProposer()
     if name in ("doo", "randdoo"):

@@ -62,7 +62,10 @@ class VOO:
     objectives of any scale.
     `proposal`: the local proposal around the generator at shrink level `k`: "centered_uniform"
     (the box shrunk by `e^-k` towards the generator), "gaussian" (std `(hi−lo)·e^-k`), or "mixed"
-    (each proposal draws its chain from one of the two at random). `max_levels` bounds the chain;
+    (each proposal draws its chain from one of the two at random). `first_level`: the chain's widest
+    level, 1 as in the reference; 0 starts with draws over the whole box, which, once accepted, are
+    uniform over the cell, so that a young archive's large cells are searched at their own extent
+    rather than at a fixed fraction of the box. `max_levels` bounds the chain;
     each step tests `block // n` levels of all `n` proposals in one matrix product. `mc_samples` uniform points estimate
     the cell radii of the optimistic form. `quadratic`: probability that a cell proposal follows the
     step of a quadratic model fitted to the generator's nearest evaluated points
@@ -83,6 +86,7 @@ class VOO:
     proposal: Literal["centered_uniform", "gaussian", "mixed"] = "mixed"
     capacity: int = 10_000
     block: int = 32
+    first_level: int = 1
     max_levels: int = 16
     mc_samples: int = 2048
     quadratic: float = 0.5
@@ -108,6 +112,12 @@ class VOO:
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"VOO: {name} must be an integer >= 1, got {value!r}")
+        level = self.first_level
+        if not isinstance(level, (int, np.integer)) or isinstance(level, bool) or not 0 <= level <= self.max_levels:
+            raise ValueError(
+                f"VOO: first_level must be an integer in [0, max_levels={self.max_levels}] "
+                f"(0: the whole box first, 1: the reference), got {level!r}"
+            )
 
     def init(self, key: jax.Array | None = None) -> VOOState:
         """An empty archive. `key` is accepted for the common init/ask/tell signature and unused."""
@@ -197,7 +207,8 @@ class VOO:
     ) -> jax.Array:
         """`n` independent points `[n, d]` in the Voronoi cell of `b`.
 
-        Each proposal follows the reference's rejection chain: one draw at shrink level 1, 2, … and
+        Each proposal follows the reference's rejection chain: one draw at shrink level
+        `first_level`, then the next, … and
         the first draw inside the cell is kept. All proposals advance together, `chunk` levels per
         step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`. With a
         model `step` (non-zero), the `model_rows [n]` draw `step·e^(1−k)` plus noise a tenth its
@@ -265,7 +276,7 @@ class VOO:
             return level + chunk, done | accept, chosen, closest
 
         init = (
-            jnp.ones((), jnp.int32),
+            jnp.asarray(self.first_level, jnp.int32),
             jnp.zeros((n,), bool),
             jnp.zeros((n, d), jnp.float32),
             jnp.zeros((n, d), jnp.float32),

@@ -56,7 +56,8 @@ class VOOTConfig:
     `c`: UCB weight among existing κ (0 is greedy). `backup`: "max" (deterministic problems, the
     reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
     "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
-    size in the optimistic VOO and in DOO. The widening rule alone decides when a node adds a κ, for as
+    size in the optimistic VOO and in DOO; `first_level` is VOO's widest in-cell level (`VOO`: 0 draws
+    over the whole cell first, 1 at most `e^-1` of the box from the node's best κ, as the reference). The widening rule alone decides when a node adds a κ, for as
     long as the budget lasts (a node of only infeasible κ always widens: selecting a dead end teaches
     nothing); `max_width` > 0 caps the κ a node may hold once one of them is feasible (0: no cap).
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
@@ -102,6 +103,7 @@ class VOOTConfig:
     proposer: Literal["voo", "uniform", "doo", "randdoo"] = "voo"
     form: Literal["sampling", "optimistic"] = "sampling"
     omega: float = 0.3
+    first_level: int = 1
     lam: float = 0.5
     virtual_loss: float = 1.0
     max_width: int = 0
@@ -127,10 +129,12 @@ class VOOTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
-        for name in ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end"):
+        for name in ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end", "first_level"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
+        if self.first_level > 16:
+            raise ValueError(f"VOOT: first_level must be in [0, 16] (VOO's max_levels), got {self.first_level!r}")
         if self.n_back and not self.n_switch:
             raise ValueError(f"VOOT: n_back={self.n_back} undoes root switches and needs n_switch >= 1")
         if not self.dead_end_scale >= 0 or (self.dead_end_scale > 0 and not self.dead_end):
@@ -176,7 +180,7 @@ class VOOTConfig:
             else {"delta": "widening='seed'", "alpha": "widening='seed'"}
         )
         if self.proposer != "voo":
-            unused |= {"omega": "proposer='voo'", "form": "proposer='voo'"}
+            unused |= {"omega": "proposer='voo'", "form": "proposer='voo'", "first_level": "proposer='voo'"}
         if self.proposer == "uniform" or (self.proposer == "voo" and self.form == "sampling"):
             unused["lam"] = "proposer 'doo' or 'randdoo', or form='optimistic'"
         for name, where in unused.items():
@@ -266,7 +270,7 @@ class _Search:
         self.horizon = problem.horizon
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
-        self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam)
+        self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level)
         self.evaluate = evaluator(problem, shard=cfg.shard)
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
         parts = getattr(problem, "parts", lambda depth: 1)

@@ -103,6 +103,26 @@ def test_first_ask_is_uniform_and_omega_zero_stays_local():
         state = opt.tell(state_after, jnp.asarray(y[:4]), -jnp.sum((jnp.asarray(y[:4]) - 0.7) ** 2, -1))
 
 
+def test_first_level_zero_reaches_the_whole_cell():
+    """In [0, 1] with points 0.2 (best) and 0.8 the best cell is [0, 0.5]. The reference's chain starts at
+    level 1, the box shrunk by e^-1 towards 0.2, and never reaches [0, 0.2 − 0.2/e); started at level 0 its
+    first draw is uniform over the box and kept when it falls in the cell, so that interval gets its
+    uniform share, 0.2 − 0.2/e ≈ 0.126 of the draws, and the draws spread wider."""
+    space = Box([0.0], [1.0])
+    x, y = jnp.asarray([[0.2], [0.8]]), jnp.asarray([1.0, 0.0])
+    edge = 0.2 - 0.2 / np.e
+    draws = {}
+    for level in (0, 1):
+        opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal="centered_uniform", quadratic=0.0, first_level=level)
+        draws[level] = np.asarray(opt.ask(jax.random.key(5), opt.tell(opt.init(), x, y), 4000)[0])[:, 0]
+        assert np.all(draws[level] <= 0.5 + 1e-6)
+    assert np.all(draws[1] >= edge - 1e-6)
+    share = np.mean(draws[0] < edge)
+    assert abs(share - edge) < 4 * np.sqrt(edge * (1 - edge) / 4000)
+    assert stats.kstest(draws[0][draws[0] < edge] / edge, "uniform").pvalue > 0.01
+    assert draws[0].std() > 1.2 * draws[1].std()
+
+
 def test_same_seed_same_result():
     f = lambda x: -jnp.sum((x - 0.3) ** 2, -1)  # noqa: E731
     space = Box([-1.0] * 4, [1.0] * 4)
@@ -247,6 +267,8 @@ def test_defaults_beat_uniform_search_on_a_deceptive_function():
         ({"optimism": "hopeful"}, "optimism must be"),
         ({"lam": -1.0}, "lam must be"),
         ({"capacity": 0}, "capacity must be"),
+        ({"first_level": -1}, r"first_level must be an integer in \[0, max_levels=16\]"),
+        ({"first_level": 17}, r"first_level must be an integer in \[0, max_levels=16\]"),
     ],
 )
 def test_bad_settings_are_value_errors(kwargs, match):

@@ -327,6 +327,8 @@ def test_saved_search_loads_back(tmp_path):
         ({"expansion": "all"}, "expansion must be"),
         ({"rollout": -1}, "rollout must be"),
         ({"dead_end": -1}, "dead_end must be"),
+        ({"first_level": 17}, r"first_level must be in \[0, 16\]"),
+        ({"first_level": 0, "proposer": "uniform"}, "first_level=0 has no effect"),
         ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"),
         ({"attempts": 0}, "attempts must be"),
         ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
