@@ -18,6 +18,8 @@ from gtamp_jax.maximize import maximize_seeds
 
 @dataclasses.dataclass(frozen=True)
 class ObjectiveConfig:
+    """The function maximised: `name`, one of `gtamp_jax.objectives.names()`, in `dim` dimensions."""
+
     name: str
     dim: int
 
@@ -32,6 +34,9 @@ class ObjectiveConfig:
 
 @dataclasses.dataclass(frozen=True)
 class MethodConfig:
+    """One optimizer: `method` names it (`voo`, `uniform`, `doo`, `soo`, `gpucb`, `cmaes`), `label` names
+    its rows and curves (default: the method), `options` are its constructor's fields (below)."""
+
     method: str
     label: str = ""
     options: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -51,7 +56,11 @@ class MethodConfig:
 
 @dataclasses.dataclass(frozen=True)
 class BlackboxConfig:
-    kind: Literal["blackbox"]
+    """Black-box optimizers on one objective: each of `methods` runs `seeds` times (seeds 0 …) for
+    `budget` evaluations, `batch` per ask; `name` names the results folder `output_dir/name`. The
+    `objective` table says what is maximised."""
+
+    kind: Literal["blackbox"]  # which schema the file follows
     name: str
     objective: ObjectiveConfig
     methods: list[MethodConfig]

@@ -27,7 +27,8 @@ INSTANCED = ("tracking", "fetching", "packing")
 @dataclasses.dataclass(frozen=True)
 class CollectConfig:
     """Trees to learn from: VOOT (`options`) with `budget` simulations on each instance, or an existing
-    dataset file `data`."""
+    dataset file `data`. `train_instances` and `val_instances`: the problem instances (seeds) trained
+    and validated on; they must not overlap."""
 
     budget: int = 500
     train_instances: list[int] = dataclasses.field(default_factory=lambda: list(range(1, 9)))
@@ -38,7 +39,11 @@ class CollectConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TrainRunConfig:
-    kind: Literal["train"]
+    """Learning from search: trees collected on the `problem`'s instances (`collect`), then each of
+    `models` (`"sampler"`, `"q"`) trained with the `model` settings; `name` names the folder
+    `output_dir/name` that the checkpoints and the dataset go to."""
+
+    kind: Literal["train"]  # which schema the file follows
     name: str
     problem: ProblemConfig
     collect: CollectConfig = CollectConfig()

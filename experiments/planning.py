@@ -33,7 +33,8 @@ class ProblemConfig:
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
     region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
     fresh searches of a subproblem that ends without its goal. The G-TAMP domains take
-    `engine`, `settle` and `estimate_motion` too."""
+    `engine`, `settle` and `estimate_motion` too. `discount`: γ of the return (synthetic, tracking, G-TAMP
+    and the reference domains)."""
 
     domain: Literal["synthetic", "tracking", "gtamp", "packing", "fetching", "spec"]
     objective: str = "griewank"
@@ -173,8 +174,9 @@ class ProblemConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
-    """`planner`: "voot" (options of `VOOTConfig`, on top of a `preset` of `voot.PRESETS` if given:
-    "pw-uct", "voot-reference", "doot", …) or "sequence" (options of `SequenceConfig`)."""
+    """One planner: `label` names its rows and curves; `planner`: "voot" (options of `VOOTConfig`, on top
+    of a `preset` of `voot.PRESETS` if given: "pw-uct", "voot-reference", "doot", …) or "sequence"
+    (options of `SequenceConfig`); `options`: that config's fields (below)."""
 
     label: str
     planner: Literal["voot", "sequence"] = "voot"
@@ -203,7 +205,10 @@ class SearchConfig:
 
 @dataclasses.dataclass(frozen=True)
 class PlanningConfig:
-    kind: Literal["planning"]
+    """Planners on one problem: each of `methods` searches the `problem` `seeds` times for `budget`;
+    `name` names the results folder `output_dir/name`; `save_trees` keeps every search tree there."""
+
+    kind: Literal["planning"]  # which schema the file follows
     name: str
     problem: ProblemConfig
     methods: list[SearchConfig]

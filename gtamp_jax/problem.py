@@ -33,10 +33,11 @@ class Problem(Protocol):
     """A skeleton's continuous search problem.
 
     `horizon`: number of operators. `discount`: γ in `Σ γ^t r_t`. `space(depth)`: the `Box` of the
-    operator at `depth`. Optional `kappa_dim`: width of the padded κ array, at least every `space(depth)`'s
-    `dim` (entries past an operator's dims are ignored); without it, the widest `space(depth)`. `init_state()`: the root state pytree. `step(state, depth, kappa)`: pure JAX,
-    traceable with `depth` a traced int32 and `kappa` of shape `[kappa_dim]`, so planners can
-    `vmap` it over a batch of leaves.
+    operator at `depth`. Optional `kappa_dim`: width of the padded κ array, at least every
+    `space(depth)`'s `dim` (entries past an operator's dims are ignored); without it, the widest
+    `space(depth)`. `init_state()`: the root state pytree. `step(state, depth, kappa)`: pure JAX,
+    traceable with `depth` a traced int32 and `kappa` of shape `[kappa_dim]`, so planners can `vmap`
+    it over a batch of leaves.
 
     Optional, for searches that try several κ before committing one (`VOOTConfig.attempts`):
     `screen(state, depth, kappa) -> int32[]`, pure like `step`, a cheap necessary condition of

@@ -84,9 +84,7 @@ def _voo_propose(
 class VOOProposer:
     """VOO at every node; stateless beyond the tree."""
 
-    def __init__(
-        self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5, first_level: int = 1
-    ):
+    def __init__(self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5, first_level: int = 1):
         self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
         self.first_level = int(first_level)
 

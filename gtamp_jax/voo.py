@@ -85,7 +85,7 @@ class VOO:
     optimism: Literal["quantile", "lipschitz"] = "quantile"
     proposal: Literal["centered_uniform", "gaussian", "mixed"] = "mixed"
     capacity: int = 10_000
-    block: int = 32
+    block: int = 32  # candidates tested per matrix product of the in-cell chain
     first_level: int = 1
     max_levels: int = 16
     mc_samples: int = 2048

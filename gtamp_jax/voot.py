@@ -57,9 +57,10 @@ class VOOTConfig:
     reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
     "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
     size in the optimistic VOO and in DOO; `first_level` is VOO's widest in-cell level (`VOO`: 0 draws
-    over the whole cell first, 1 at most `e^-1` of the box from the node's best κ, as the reference). The widening rule alone decides when a node adds a κ, for as
-    long as the budget lasts (a node of only infeasible κ always widens: selecting a dead end teaches
-    nothing); `max_width` > 0 caps the κ a node may hold once one of them is feasible (0: no cap).
+    over the whole cell first, 1 at most `e^-1` of the box from the node's best κ, as the reference).
+    The widening rule alone decides when a node adds a κ, for as long as the budget lasts (a node of
+    only infeasible κ always widens: selecting a dead end teaches nothing); `max_width` > 0 caps the κ a
+    node may hold once one of them is feasible (0: no cap).
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
@@ -91,21 +92,21 @@ class VOOTConfig:
     `q_blend` at the first visit, rising to 1 with visits; see `Tree.backup`).
     """
 
-    batch: int = 1
+    batch: int = 1  # simulations per iteration (K lanes, each evaluating one new κ)
     expansion: Literal["chain", "single"] = "single"
     widening: Literal["seed", "reevaluate"] = "seed"
-    delta: float = 1.0
-    alpha: float = 0.5
-    w: float = 5.0
-    decay: float = 0.9
+    delta: float = 1.0  # seed widening: a node adds a κ while |A(s)| ≤ δ·N(s)^α
+    alpha: float = 0.5  # seed widening's exponent α
+    w: float = 5.0  # reevaluate widening: re-evaluations w·decay^depth of a node's κ before it samples again
+    decay: float = 0.9  # reevaluate widening: per-depth factor of w
     c: float = 0.0
     backup: Literal["max", "mean"] = "max"
     proposer: Literal["voo", "uniform", "doo", "randdoo"] = "voo"
     form: Literal["sampling", "optimistic"] = "sampling"
-    omega: float = 0.3
+    omega: float = 0.3  # VOO's probability of a uniform κ
     first_level: int = 1
     lam: float = 0.5
-    virtual_loss: float = 1.0
+    virtual_loss: float = 1.0  # the j-th lane of a batch through an edge sees its Q lowered by this·j/(N + j)
     max_width: int = 0
     attempts: int = 1
     dead_end: int = 0

@@ -146,7 +146,8 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     out = tmp_path / "results/tiny-plan"
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and all(r["curve_at"][-1] == 40 and len(r["curve_at"]) == len(r["history"]) for r in rows)
-    assert rows[0]["problem"] == {"domain": "synthetic", "objective": "griewank", "dim": 3, "horizon": 3, "discount": 1.0}
+    synthetic = {"domain": "synthetic", "objective": "griewank", "dim": 3, "horizon": 3, "discount": 1.0}
+    assert rows[0]["problem"] == synthetic
     assert (out / "best_return.png").stat().st_size > 1000
     assert sorted(p.name for p in (out / "trees").iterdir()) == [
         "pw-uct-seed0.npz",

@@ -32,15 +32,15 @@ __all__ = ["Checkpoint", "TrainConfig", "fit", "load_checkpoint", "save_checkpoi
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     kind: str = "sampler"  # "sampler" or "q"
-    hidden: tuple[int, ...] = (128, 128)
-    components: int = 4
-    lr: float = 1e-3
+    hidden: tuple[int, ...] = (128, 128)  # hidden layer widths
+    components: int = 4  # mixture components of the sampler
+    lr: float = 1e-3  # Adam(W) learning rate
     weight_decay: float = 0.0  # decoupled weight decay (AdamW) against overfitting few instances
-    batch: int = 256
-    epochs: int = 300
-    patience: int = 30
-    seed: int = 0
-    top: float = 0.25
+    batch: int = 256  # minibatch size
+    epochs: int = 300  # most training epochs
+    patience: int = 30  # epochs without a better validation loss before training stops
+    seed: int = 0  # initialisation and shuffling seed
+    top: float = 0.25  # the sampler learns from the feasible edges in this top fraction of Q per depth
 
     def validate(self, prefix: str = "train") -> None:
         """Raises ValueError (a config error at the command line) naming the field under `prefix`."""

@@ -35,8 +35,8 @@ class CMAESState:
 @dataclasses.dataclass(frozen=True)
 class CMAES:
     space: Box
-    sigma0: float = 0.3
-    popsize: int | None = None
+    sigma0: float = 0.3  # initial step size in unit-cube units
+    popsize: int | None = None  # pycma's population (default: its own, rounded up to the ask size)
 
     jittable = False
 

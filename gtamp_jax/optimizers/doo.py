@@ -33,7 +33,7 @@ def doo_step(s: PartitionState, weights: jax.Array, lam: float, diameter: float 
 @dataclasses.dataclass(frozen=True)
 class DOO(PartitionOptimizer):
     space: Box
-    lam: float = 0.1
+    lam: float = 0.1  # weight of a cell's half-diagonal in its optimistic bound
     capacity: int = 10_000
 
     def __post_init__(self):

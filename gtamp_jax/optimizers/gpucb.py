@@ -31,11 +31,11 @@ class GPUCBState(NamedTuple):
 @dataclasses.dataclass(frozen=True)
 class GPUCB:
     space: Box
-    beta: float = 4.0
-    noise: float = 1e-3
+    beta: float = 4.0  # UCB weight: the acquisition is μ + √β·σ
+    noise: float = 1e-3  # observation noise added to the kernel's diagonal
     capacity: int = 1000
-    num_candidates: int = 512
-    num_lengthscales: int = 10
+    num_candidates: int = 512  # uniform and perturbed candidates the acquisition is maximised over
+    num_lengthscales: int = 10  # log-grid points searched when the length scale is refitted
 
     jittable = True
 
