@@ -59,7 +59,8 @@ PAPER = {
     "widen_last": False,
 }
 GRIDS = {  # the paper's methods and the settings tuned for each
-    "voot": [{"proposer": "voo", "omega": w} for w in (0.1, 0.3, 0.5)],
+    "voot": [{"proposer": "voo", "omega": w} for w in (0.1, 0.3, 0.5)]
+    + [{"proposer": "voo", "omega": w, "first_level": 0} for w in (0.1, 0.3, 0.5)],
     "pw-uct": [
         {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": d, "c": c}
         for d in (0.1, 0.3)
@@ -154,6 +155,28 @@ def chosen(rows: list[dict], domain: str, method: str) -> dict:
     return json.loads(max(scores, key=scores.__getitem__))
 
 
+def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
+    """The evaluation rows, a method's at its chosen setting under its own name; rows of a setting chosen
+    before the tuning grid grew are kept beside them as "METHOD, earlier choice {…}" (`earlier`), so
+    that a lever's effect shows on the same evaluation seeds."""
+    out = []
+    for r in rows:
+        if r["stage"] != "eval":
+            continue
+        if r["method"] == OURS or r["setting"] == chosen(rows, r["domain"], r["method"]):
+            out.append(r)
+        elif earlier:
+            out.append({**r, "method": f"{r['method']}, earlier choice {json.dumps(r['setting'])}"})
+    return out
+
+
+def _methods(rows: list[dict], domain: str) -> list[str]:
+    """The method labels of `domain`'s rows, the paper's methods first, then ours, then earlier choices."""
+    names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
+    order = [*GRIDS, OURS]
+    return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
+
+
 def at_seconds(row: dict, seconds: float) -> float:
     """The best return a run had reached after `seconds` of search (−inf before its first point)."""
     t, h = np.asarray(row["seconds"]), np.asarray(row["history"])
@@ -205,11 +228,10 @@ def summarise(rows: list[dict], command: str) -> str:
         "| new κ per simulation | seconds per run |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
+    ev = evaluated(rows)
     for domain in DOMAINS:
-        for method in [*GRIDS, OURS]:
-            mine = [r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == method]
-            if not mine:
-                continue
+        for method in _methods(ev, domain):
+            mine = [r for r in ev if r["domain"] == domain and r["method"] == method]
             count = counted.get(domain, "obstacles_remaining")
             goals = [r["first_goal"] for r in mine if r["first_goal"] is not None]
             first = f"{np.mean(goals):.0f} ({len(goals)} runs)" if goals else "–"
@@ -223,7 +245,7 @@ def summarise(rows: list[dict], command: str) -> str:
                 f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | "
                 f"{np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
-    out += depth_table(rows)
+    out += depth_table(ev)
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
         out += [
@@ -270,7 +292,7 @@ def summarise(rows: list[dict], command: str) -> str:
 def depth_table(rows: list[dict], depths: int = 6) -> list[str]:
     """Where each method's κ went by node depth in the evaluation runs: the mean over seeds of κ
     evaluated, their feasible share, and the spread of a node's κ (per-dimension standard deviation)."""
-    have = [r for r in rows if r["stage"] == "eval" and "depth_kappa" in r]
+    have = [r for r in rows if "depth_kappa" in r]
     if not have:
         return []
     out = [
@@ -282,10 +304,8 @@ def depth_table(rows: list[dict], depths: int = 6) -> list[str]:
         "|---|---|" + "---|" * depths,
     ]
     for domain in DOMAINS:
-        for method in [*GRIDS, OURS]:
+        for method in _methods(have, domain):
             mine = [r for r in have if r["domain"] == domain and r["method"] == method]
-            if not mine:
-                continue
             cells = []
             for d in range(depths):
                 at = [r for r in mine if len(r["depth_kappa"]) > d]
@@ -304,7 +324,7 @@ def render(rows: list[dict], domain: str, out: Path) -> None:
     """`OUT/plan-DOMAIN.png`: the instance and the best plan of the best evaluation run, drawn top-down."""
     from experiments.render import top_down
 
-    mine = [r for r in rows if r["domain"] == domain and r["stage"] == "eval" and "best_plan" in r]
+    mine = [r for r in evaluated(rows, earlier=False) if r["domain"] == domain and "best_plan" in r]
     if not mine:
         return
     best = max(mine, key=lambda r: (r["status"] == "goal", r["best_return"]))
@@ -383,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows = writer.rows
     for domain in DOMAINS:
-        mine = [r for r in rows if r["domain"] == domain and r["stage"] == "eval"]
+        mine = [r for r in evaluated(rows, earlier=False) if r["domain"] == domain]
         if mine:
             plots.best_so_far(
                 mine, out / f"{domain}.png", title=domain, xlabel="simulations", ylabel="best return so far"
