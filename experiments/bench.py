@@ -9,6 +9,8 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import numpy as np
+
 from experiments import plots, results
 
 
@@ -91,3 +93,11 @@ def table(
         cols = [cell(by[(name, dim, m)]) if (name, dim, m) in by else "—" for m in methods]
         lines.append(f"| {name}-{dim} | " + " | ".join(cols) + " |")
     return lines
+
+
+def at_seconds(row: dict, seconds: float) -> float:
+    """The best return a run had reached after `seconds` of search (−inf before its first point): a
+    batched run read at an unbatched run's wall time."""
+    t, h = np.asarray(row["seconds"]), np.asarray(row["history"])
+    done = np.flatnonzero(t <= seconds)
+    return float(h[done[-1]]) if len(done) else -np.inf

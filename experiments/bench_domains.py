@@ -177,13 +177,6 @@ def _methods(rows: list[dict], domain: str) -> list[str]:
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
 
 
-def at_seconds(row: dict, seconds: float) -> float:
-    """The best return a run had reached after `seconds` of search (−inf before its first point)."""
-    t, h = np.asarray(row["seconds"]), np.asarray(row["history"])
-    done = np.flatnonzero(t <= seconds)
-    return float(h[done[-1]]) if len(done) else -np.inf
-
-
 def summarise(rows: list[dict], command: str) -> str:
     counted = {"packing": "objects_placed", "packing-tight": "objects_placed"}
     out = [
@@ -266,7 +259,7 @@ def summarise(rows: list[dict], command: str) -> str:
                 mine = [r for r in batched if r["domain"] == domain and r["batch"] == k and r["seed"] in base]
                 if not mine:
                     continue
-                wall = [at_seconds(r, base[r["seed"]]["wall_s"]) for r in mine]
+                wall = [bench.at_seconds(r, base[r["seed"]]["wall_s"]) for r in mine]
                 sims = [
                     float(
                         np.asarray(r["history"])[

@@ -88,13 +88,6 @@ def key(row: dict) -> tuple:
     )
 
 
-def at_seconds(row: dict, seconds: float) -> float:
-    """The best return a run had after `seconds` of search (−inf before its first point)."""
-    t, h = np.asarray(row["seconds"]), np.asarray(row["history"])
-    done = np.flatnonzero(t <= seconds)
-    return float(h[done[-1]]) if len(done) else -np.inf
-
-
 def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
     base = [r for r in rows if r["batch"] == 1]
     by: dict = {}
@@ -181,7 +174,7 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
                 ]
                 if not mine:
                     continue
-                wall = [at_seconds(r, ones[r["seed"]]["wall_s"]) for r in mine]
+                wall = [bench.at_seconds(r, ones[r["seed"]]["wall_s"]) for r in mine]
                 sims = [r["at_checkpoints"][len(marks) - 1] for r in mine]
                 alone = results.cell([ones[r["seed"]]["best_return"] for r in mine])
                 out.append(

@@ -1,10 +1,12 @@
 import jax
 import numpy as np
+import pytest
 
 from gtamp_jax import Box
 from gtamp_jax.cells import cell_radii, exact_radii, radii
 
 
+@pytest.mark.slow
 def test_exact_and_monte_carlo_radii_agree_in_two_dimensions():
     space = Box([0.0, 0.0], [2.0, 1.0])
     points = np.random.default_rng(0).uniform([0, 0], [2, 1], (20, 2)).astype(np.float32)
@@ -34,6 +36,7 @@ def test_weights_are_a_change_of_coordinates():
     np.testing.assert_allclose(exact_radii(weighted, points), exact_radii(plain, points * [2.0, 1.0]), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_radii_picks_exact_in_few_dimensions_and_floors_the_estimate_elsewhere():
     low = Box([0.0] * 2, [1.0] * 2)
     points = np.random.default_rng(3).uniform(0, 1, (6, 2)).astype(np.float32)

@@ -47,6 +47,7 @@ def gtamp_here(capsys, *args) -> tuple[int, str, str]:
     return code, out, err
 
 
+@pytest.mark.slow
 def test_run_writes_results_plot_and_summary(tmp_path):
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TINY.format(out=tmp_path / "results"))
@@ -85,6 +86,7 @@ def test_a_malformed_config_exits_with_one_line_naming_the_key(tmp_path, capsys,
     assert not (tmp_path / "tiny").exists()
 
 
+@pytest.mark.slow
 def test_a_malformed_config_prints_one_line_and_no_traceback_from_the_command(tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(TINY.format(out=tmp_path).replace("budget = 24", "budget = 24\nbugdet = 3"))
@@ -137,6 +139,7 @@ options = {{ batch = 4 }}
 """
 
 
+@pytest.mark.slow
 def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     cfg = tmp_path / "plan.toml"
     cfg.write_text(PLANNING.format(out=tmp_path / "results"))
@@ -159,6 +162,7 @@ def test_planning_run_writes_results_trees_and_summary(tmp_path, capsys):
     ]
 
 
+@pytest.mark.slow
 def test_first_seed_moves_the_seeds_of_a_planning_run(tmp_path, capsys):
     cfg = tmp_path / "plan.toml"
     cfg.write_text(PLANNING.format(out=tmp_path / "results"))
@@ -223,6 +227,7 @@ def rooms(tmp_path_factory) -> Path:
     return cfg
 
 
+@pytest.mark.slow
 def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path, capsys):
     row = json.loads((rooms.parent / "results/rooms/runs.jsonl").read_text().splitlines()[0])
     assert row["operators"] == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"][: row["plan_length"]]
@@ -234,6 +239,7 @@ def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path,
     assert code == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in err
 
 
+@pytest.mark.slow
 def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TINY.format(out=tmp_path))
@@ -252,6 +258,7 @@ def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
     assert len(ra) == 9 and ra.keys() == rb.keys() and all(abs(ra[k] - rb[k]) < 1e-4 for k in ra)
 
 
+@pytest.mark.slow
 def test_render_draws_a_saved_gtamp_plan(rooms):
     results = rooms.parent / "results/rooms"
     proc = gtamp("render", str(results / "runs.jsonl"), cwd=rooms.parent)

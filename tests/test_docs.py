@@ -106,7 +106,10 @@ def test_every_named_command_parses_and_its_config_validates(command, capsys):
         assert extras and all(f"\n{e} = [" in declared for e in extras.group(1).split(","))
         assert "-c constraints.txt" in command and (ROOT / "constraints.txt").exists()
     elif argv[:3] == ["python", "-m", "pytest"]:
-        assert command in (ROOT / ".ci" / "run").read_text().splitlines(), "the README's test command is CI's"
+        if command in fenced(ROOT / "README.md"):
+            assert command in (ROOT / ".ci" / "run").read_text().splitlines(), "the README's test command is CI's"
+        marks = [w for a, b in itertools.pairwise(argv[3:]) if a == "-m" for w in re.findall(r"\w+", b) if w != "not"]
+        assert all(f'"{m}:' in (ROOT / "pyproject.toml").read_text() for m in marks), marks
     elif argv[:2] == ["python", "-m"]:
         check_module(argv[2:], capsys)
     else:

@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from gtamp_jax.evaluate import bucket, compiled, quick_jit
 
@@ -25,6 +26,7 @@ def _chain(key, x):
     return jax.lax.while_loop(lambda c: (c[0] < 8) & (jnp.sum(c[2]) < 100.0), body, (0, key, x))[2]
 
 
+@pytest.mark.slow
 def test_quick_jit_gives_jits_draws_and_counts_its_compiles():
     quick = quick_jit(_chain)
     keys = jax.random.split(jax.random.key(0), 4)

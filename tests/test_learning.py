@@ -39,6 +39,7 @@ def _known(problem: Tracking, n: int, seed: int, noise: float = 0.02) -> Dataset
     )
 
 
+@pytest.mark.slow
 def test_a_dataset_from_a_tree_round_trips_through_its_file(tmp_path):
     problem = Tracking("griewank", 3, 3)
     res = voot.search(problem, 60, seed=0)
@@ -58,6 +59,7 @@ def test_a_dataset_from_a_tree_round_trips_through_its_file(tmp_path):
         dataset.load(tmp_path / "other.npz")
 
 
+@pytest.mark.slow
 def test_training_learns_where_the_optimum_moves_with_the_state():
     problem = Tracking("griewank", 3, 1)
     train, val = _known(problem, 768, 0), _known(problem, 256, 1)
@@ -131,6 +133,7 @@ def test_a_prior_sets_every_new_edges_q_in_the_search():
     np.testing.assert_allclose(res.tree.edge_q[:n][visited], 0.5 * 7.0 + 0.5 * res.tree.edge_mc[:n][visited])
 
 
+@pytest.mark.slow
 def test_a_missing_or_mismatched_checkpoint_is_a_clear_error(tmp_path):
     small = Tracking("griewank", 3, 1)
     data = _known(small, 64, 0)
@@ -155,6 +158,7 @@ def test_a_missing_or_mismatched_checkpoint_is_a_clear_error(tmp_path):
         QPrior(small, str(tmp_path / "s.npz"))
 
 
+@pytest.mark.slow
 def test_gtamp_train_writes_checkpoints_and_refuses_overlapping_instances(tmp_path, capsys):
     cfg = tmp_path / "t.toml"
     cfg.write_text(f"""
@@ -186,6 +190,7 @@ top = 1.0
     assert "model: lr must be > 0 and weight_decay >= 0" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_prior_serves_as_the_heuristic_of_sequence_search():
     from gtamp_jax import sequence_search
     from gtamp_jax.learning import heuristic

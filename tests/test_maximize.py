@@ -32,6 +32,7 @@ def test_space_must_be_a_box():
         maximize(f, ([0.0], [1.0]), 10)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("batch", [1, 4, 7])
 def test_budget_is_spent_exactly_in_any_batch(batch):
     res = maximize(f, SPACE, 30, batch=batch)
@@ -40,6 +41,7 @@ def test_budget_is_spent_exactly_in_any_batch(batch):
     assert res.best_y == pytest.approx(float(f(jnp.asarray(res.best_x[None]))[0]), rel=1e-5)
 
 
+@pytest.mark.slow
 def test_python_objectives_run_on_the_host():
     calls = []
 
@@ -65,6 +67,7 @@ def test_wrong_objective_shape_is_reported():
         maximize(lambda x: np.zeros(len(x)) + float(np.sum(x)), SPACE, 8, jax_objective=True)
 
 
+@pytest.mark.slow
 def test_seeds_in_parallel_give_the_per_seed_numbers():
     obj = g.objectives.get("griewank", 3)
     together = g.maximize_seeds(obj.fn, obj.space, 120, [0, 1, 5], method="voo", batch=4, quadratic=0.0)

@@ -17,6 +17,7 @@ def mean_best(method: str, budget: int, seeds=range(4), **options) -> float:
     return float(np.mean([maximize(smooth, SPACE, budget, method=method, seed=s, **options).best_y for s in seeds]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["voo", "doo", "soo", "gpucb", "cmaes"])
 def test_each_method_beats_uniform_on_a_smooth_function(method):
     budget = 80

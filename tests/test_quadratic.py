@@ -15,6 +15,7 @@ def around(b: np.ndarray, count: int, radius: float, seed: int) -> np.ndarray:
     return b + radius * np.random.default_rng(seed).uniform(-1, 1, (count, b.size))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim", [3, FULL_MAX_DIM + 2])
 def test_step_of_an_exact_quadratic_reaches_its_maximum_inside_the_trust_region(dim):
     """Neighbours spread over a radius of ~6 around b, maximum 1 away: the step lands on it."""
@@ -41,6 +42,7 @@ def test_step_of_an_exact_quadratic_reaches_its_maximum_inside_the_trust_region(
     np.testing.assert_allclose(np.asarray(step), centre, atol=1e-2)
 
 
+@pytest.mark.slow
 def test_step_is_shortened_to_the_neighbours_spread():
     space = Box([-100.0] * 2, [100.0] * 2)
     f = concave(np.array([50.0, 0.0]), np.eye(2))

@@ -6,6 +6,7 @@ from envs.synthetic import Synthetic
 from gtamp_jax import sequence_search
 
 
+@pytest.mark.slow
 def test_finds_the_two_depth_optimum():
     res = sequence_search.search(TwoStep(), 600, seed=0)
     assert res.status == "goal" and res.best_return > 1.95
@@ -15,6 +16,7 @@ def test_finds_the_two_depth_optimum():
     assert np.all(np.diff(res.history) >= 0) and res.num_evaluations == 600
 
 
+@pytest.mark.slow
 def test_a_true_lipschitz_bound_certifies_the_optimum():
     res = sequence_search.search(Vee(), 400, seed=0, lam=1.0, lam_units="absolute", tolerance=0.01, batch=1)
     assert res.certificate is not None and 0 <= res.certificate <= 0.01
@@ -44,12 +46,14 @@ def test_a_strictly_worse_skeleton_is_pruned_and_the_budget_moves_on():
     assert res.evaluations_per_skeleton[1] > 250
 
 
+@pytest.mark.slow
 def test_plain_best_first_and_batches_still_reach_the_goal():
     for overrides in ({"use_radius": False}, {"batch": 16}):
         res = sequence_search.search(TwoStep(), 400, seed=1, **overrides)
         assert res.status == "goal" and res.best_return > 1.5
 
 
+@pytest.mark.slow
 def test_same_seed_same_search():
     p = Synthetic("griewank", 10, horizon=4)
     a, b = (sequence_search.search(p, 100, seed=5) for _ in range(2))

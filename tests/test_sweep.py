@@ -109,6 +109,7 @@ def rows(folder):
     return {p.stem: json.loads(p.read_text()) for p in sorted(Path(folder).glob("*.json"))}
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_a_killed_sweep_loses_nothing_and_resumes(tmp_path):
     path = config(tmp_path, name="k", budget=400, seeds=4, workers=1)
@@ -142,6 +143,7 @@ def test_a_killed_sweep_loses_nothing_and_resumes(tmp_path):
     assert rows(folder)[other]["best_y"] == final[other]["best_y"]  # same seed, same number
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_ray_gives_the_local_numbers(tmp_path):
     pytest.importorskip("ray")
@@ -158,6 +160,7 @@ def test_ray_gives_the_local_numbers(tmp_path):
     assert by(a) == by(b)
 
 
+@pytest.mark.slow
 def test_without_ray_the_flag_says_how_to_install_it(tmp_path):
     code = (
         "import sys; sys.modules['ray'] = None; from experiments.cli import main; "
@@ -167,6 +170,7 @@ def test_without_ray_the_flag_says_how_to_install_it(tmp_path):
     assert proc.returncode == 2 and "Ray is not installed" in proc.stderr and 'pip install -e ".[ray]"' in proc.stderr
 
 
+@pytest.mark.slow
 def test_the_report_aggregates_a_partial_results_folder(tmp_path):
     folder = tmp_path / "res"
     (folder / "a" / "runs").mkdir(parents=True)

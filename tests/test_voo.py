@@ -45,6 +45,7 @@ SHAPES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim,n,proposal", SHAPES)
 @settings(max_examples=4, deadline=None)
 @given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000))
@@ -67,6 +68,7 @@ def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, s
     assert len(np.unique(x, axis=0)) == n
 
 
+@pytest.mark.slow
 def test_wrapping_metric_cells_use_the_wrapped_distance():
     space = Box.se2([0, 0], [4, 4], angle_weight=3.0)
     opt = VOO(space, omega=0.0, capacity=CAPACITY)
@@ -75,6 +77,7 @@ def test_wrapping_metric_cells_use_the_wrapped_distance():
     assert np.all(nearest_is_best(space, np.asarray(x), points, values))
 
 
+@pytest.mark.slow
 def test_omega_one_is_uniform():
     space = Box([0.0, -5.0], [1.0, 5.0])
     opt = VOO(space, omega=1.0, capacity=CAPACITY)
@@ -85,6 +88,7 @@ def test_omega_one_is_uniform():
         assert stats.kstest(u, "uniform").pvalue > 0.01
 
 
+@pytest.mark.slow
 def test_first_ask_is_uniform_and_omega_zero_stays_local():
     """With no point told, every coordinate is uniform; once points are told, ω = 0 proposes only inside
     the best point's Voronoi cell (nearer the best point than every other), ask after ask."""
@@ -103,6 +107,7 @@ def test_first_ask_is_uniform_and_omega_zero_stays_local():
         state = opt.tell(state_after, jnp.asarray(y[:4]), -jnp.sum((jnp.asarray(y[:4]) - 0.7) ** 2, -1))
 
 
+@pytest.mark.slow
 def test_first_level_zero_reaches_the_whole_cell():
     """In [0, 1] with points 0.2 (best) and 0.8 the best cell is [0, 0.5]. The reference's chain starts at
     level 1, the box shrunk by e^-1 towards 0.2, and never reaches [0, 0.2 − 0.2/e); started at level 0 its
@@ -134,6 +139,7 @@ def test_same_seed_same_result():
     assert not np.array_equal(a.points, c.points)
 
 
+@pytest.mark.slow
 def test_jit_and_vmap_over_independent_problems():
     space = Box([-2.0] * 3, [2.0] * 3)
     opt = VOO(space, omega=0.0, capacity=CAPACITY)
@@ -188,6 +194,7 @@ def test_objective_nan_and_inf_never_poison_the_best():
     assert nothing.best_y == -np.inf and nothing.num_nonfinite == 20
 
 
+@pytest.mark.slow
 def test_a_second_ask_with_new_values_does_not_recompile():
     opt = VOO(Box([0.0] * 2, [1.0] * 2), capacity=CAPACITY)
     state, _, _ = archive(opt, 0, 10)
@@ -199,6 +206,7 @@ def test_a_second_ask_with_new_values_does_not_recompile():
     assert VOO._ask._cache_size() == size
 
 
+@pytest.mark.slow
 def test_an_equal_optimizer_built_again_reuses_the_compiled_ask():
     def build(hi):
         return VOO(Box([0.0] * 3, [1.0, 2.0, hi], weights=[1.0, 2.0, 1.0]), capacity=CAPACITY)
@@ -226,6 +234,7 @@ def test_cell_sampling_matches_the_numpy_reference_distribution():
     assert stats.ks_2samp(d_ours, d_ref).pvalue > 1e-3
 
 
+@pytest.mark.slow
 def test_cell_radii_of_a_one_dimensional_diagram():
     space = Box([0.0], [1.0])
     points = jnp.array([[0.2], [0.3], [0.0]])
@@ -251,6 +260,7 @@ def test_converges_on_a_smooth_function():
     np.testing.assert_allclose(res.best_x, centre, atol=0.05)
 
 
+@pytest.mark.slow
 def test_defaults_beat_uniform_search_on_a_deceptive_function():
     obj = objectives.get("schwefel", 10)
     voo = [maximize(obj.fn, obj.space, 1000, seed=s).best_y for s in range(6)]

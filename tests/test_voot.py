@@ -91,6 +91,7 @@ def sequential(problem, budget, seed, cfg):
     return tree
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "problem, overrides",
     [
@@ -120,6 +121,7 @@ def test_batch_of_one_is_the_sequential_algorithm(problem, overrides):
     np.testing.assert_allclose(t.edge_q[: t.num_edges], ref.edge_q[: ref.num_edges], rtol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "proposer, form", [("voo", "sampling"), ("voo", "optimistic"), ("doo", "sampling"), ("randdoo", "sampling")]
 )
@@ -131,6 +133,7 @@ def test_finds_the_two_depth_optimum(proposer, form):
     np.testing.assert_allclose(k1, 1.0 - k0, atol=0.22)
 
 
+@pytest.mark.slow
 def test_a_node_keeps_widening_past_the_old_cap_and_reaches_an_optimum_that_needs_many_kappa():
     for seed in range(2):
         res = voot.search(Bullseye(), 1500, seed=seed)
@@ -148,6 +151,7 @@ def test_where_no_node_reaches_the_old_cap_the_search_is_the_capped_one_draw_for
     np.testing.assert_array_equal(a.history, b.history)
 
 
+@pytest.mark.slow
 def test_with_widen_last_every_simulation_evaluates_a_new_kappa_and_without_it_the_empty_ones_are_counted():
     rule = {"graft": False, "widening": "seed", "delta": 1.0, "alpha": 0.5}
     on = voot.search(Ones(horizon=3), 300, seed=0, widen_last=True, **rule)
@@ -172,6 +176,7 @@ def test_a_fresh_node_continues_with_the_best_plans_kappa():
     assert plain.num_grafted == 0
 
 
+@pytest.mark.slow
 def test_reaches_feasible_kappa_where_uniform_widening_does_not():
     p = Synthetic("griewank", 10, horizon=2)
     res = voot.search(p, 400, seed=0)
@@ -197,6 +202,7 @@ def test_infeasible_edges_never_recurse_and_widening_is_bounded(expansion):
     assert res.num_infeasible == int(np.sum(~t.edge_feasible[edges])) and res.num_evaluations == t.num_edges
 
 
+@pytest.mark.slow
 def test_reevaluation_widening_samples_anew_when_the_newest_kappa_is_spent():
     res = voot.search(Ones(), 200, seed=0, expansion="chain", widening="reevaluate", w=3.0, decay=0.5)
     t = res.tree
@@ -215,6 +221,7 @@ def test_same_seed_same_search():
     np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
 
 
+@pytest.mark.slow
 def test_batched_search_spends_the_budget():
     res = voot.search(Synthetic("griewank", 3, horizon=2), 100, seed=0, batch=8)
     assert res.num_simulations == 100 and res.history.shape == (100,)
@@ -248,6 +255,7 @@ def test_root_switching_commits_to_the_best_child():
     np.testing.assert_array_equal(res.best_plan[0], t.edge_kappa[first])
 
 
+@pytest.mark.slow
 def test_a_stalled_root_switch_is_undone_and_its_edge_closed():
     escaped = trapped = 0
     for seed in range(8):
@@ -266,6 +274,7 @@ def test_a_stalled_root_switch_is_undone_and_its_edge_closed():
         voot.search(Trap(), 10, n_back=5)
 
 
+@pytest.mark.slow
 def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
     trapped = 0
     for seed in range(6):
@@ -289,6 +298,7 @@ def test_a_dead_end_loses_its_optimistic_value_and_the_search_leaves_it():
     assert trapped >= 2
 
 
+@pytest.mark.slow
 def test_a_dead_end_threshold_scaled_by_the_tries_nodes_needed_spares_live_nodes():
     """Every Needle node is live but needs about 10 uniform tries for its first feasible κ: a fixed
     threshold of 3 declares most of them dead and the chain stalls; scaled, it grows past 10."""
@@ -404,6 +414,7 @@ print(json.dumps([type(fn).__name__, a.best_return, b.best_return, same, a.num_e
 """
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_sharding_the_evaluator_over_two_devices_keeps_the_answers():
     import json
@@ -418,6 +429,7 @@ def test_sharding_the_evaluator_over_two_devices_keeps_the_answers():
     assert kind == "Sharded" and a == pytest.approx(b, abs=1e-4) and same_history and same_count
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("proposer", ["voo", "uniform", "randdoo"])
 def test_screening_tries_each_part_of_a_kappa_until_it_passes(proposer):
     # A part passes with probability 0.09, a whole κ with 0.0081: unscreened, nearly every κ is a dead
@@ -460,6 +472,7 @@ class _Low:
         return np.full((len(depth), 4), 0.1, np.float32)
 
 
+@pytest.mark.slow
 def test_screening_with_batches_and_a_guide_keeps_the_budget_and_screens_the_guides_kappa_too():
     res = voot.search(Corners(horizon=3), 64, seed=1, batch=8, attempts=20, guide=_Low(), p=0.5)
     assert res.num_simulations == 64 and len(res.history) == 64 and res.num_infeasible == 0

@@ -100,6 +100,7 @@ def test_a_segment_whose_swept_disk_is_apart_is_clear_at_every_pose():
     assert apart.sum() >= 30 and (clear & ~apart).any()  # some settled at once, some left to the poses
 
 
+@pytest.mark.slow
 def test_motions_are_the_same_with_the_broad_phase_and_without():
     problem, start, goals, tmpl = carrying_queries(seed=2, n=12)
     bare = gtamp.GTAMP(problem.spec, engine="mujoco", roadmap={"broadphase": False})

@@ -44,6 +44,7 @@ def test_room_says_whether_a_first_placement_leaves_space_for_the_next_object():
     assert operators.room(sp, s._replace(objects=end), (1,), "shelf")[0]
 
 
+@pytest.mark.slow
 def test_the_lookahead_instance_is_solved_and_its_chained_plan_replays_to_the_goal():
     sp = specs.load("configs/problems/lookahead.toml")
     out = chain.solve(sp, _search, 2000, seed=1)
@@ -57,6 +58,7 @@ def test_the_lookahead_instance_is_solved_and_its_chained_plan_replays_to_the_go
     assert out.assumptions == [{"after": "shelf", "holds": True, "unreachable": []}]
 
 
+@pytest.mark.slow
 def test_a_region_too_small_for_both_objects_fails_in_the_first_pack_and_says_why():
     sp = specs.load("configs/problems/lookahead.toml")
     shelf = dataclasses.replace(sp.regions["shelf"], hi=(4.3, 3.0))  # 1.1 m: 0.4 + 0.8 m (+ clearance) never fit

@@ -82,6 +82,7 @@ def three_box_kappas(seed: int) -> tuple[Packing, np.ndarray]:
     return three, kappa
 
 
+@pytest.mark.slow
 def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geometry_leaves():
     three, kappa = three_box_kappas(seed=0)
     ones = Packing("tight", num_big=0, num_small=3, per_node=1)
@@ -113,6 +114,7 @@ def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geomet
     assert planned == [1] * 6  # none for the κ whose last box is out, six motions for the good one
 
 
+@pytest.mark.slow
 def test_screen_counts_the_boxes_that_pass_in_order_and_never_passes_an_infeasible_kappa():
     three, kappa = three_box_kappas(seed=1)
     states = jax.tree.map(lambda a: np.repeat(a, len(kappa), 0), batch(three.init_state()))
@@ -126,6 +128,7 @@ def test_screen_counts_the_boxes_that_pass_in_order_and_never_passes_an_infeasib
     np.testing.assert_array_equal(jitted, passed)
 
 
+@pytest.mark.slow
 def test_screened_voot_places_more_boxes_than_unscreened_at_the_same_simulations():
     p = Packing("tight", num_big=1, num_small=5, per_node=3)
     plain = voot.search(p, 24, seed=0, batch=8)
@@ -152,12 +155,14 @@ def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_tight_instance():
     assert np.all((rewards > 0) & (rewards <= [3] * 6 + [2]))
 
 
+@pytest.mark.slow
 def test_a_tiny_packing_is_solved_by_voot():
     p = Packing("tight", num_big=1, num_small=2, per_node=3)
     res = voot.search(p, 150, seed=0, batch=8)
     assert res.status == "goal" and len(res.best_plan) == 1
 
 
+@pytest.mark.slow
 def test_the_objects_placed_curve_follows_the_best_plan_and_ends_at_its_count():
     p = Packing("tight", num_big=1, num_small=5, per_node=3)
     res = voot.search(p, 60, seed=0, batch=8)
@@ -205,6 +210,7 @@ def test_fetching_reward_terms_on_a_hand_made_sequence(corridor):
     assert e.reward[0] == 0.0 and not e.goal[0]
 
 
+@pytest.mark.slow
 def test_a_tiny_fetch_is_solved_by_voot():
     raw = {
         "workspace": {"lo": [0, 0], "hi": [5, 3]},

@@ -75,6 +75,7 @@ def test_big_boxes_stay_out_of_the_passages_and_small_ones_may_enter(packing):
     assert packing.admissible(np.array([0]), np.array([[-6.0, 0.0, 0.0]]))[0]
 
 
+@pytest.mark.slow
 def test_a_hand_made_plan_packs_all_twenty_boxes(packing):
     """Room 2 first, along its west wall from the north end, then a second column: the base always east
     of its box, reached through the gap."""

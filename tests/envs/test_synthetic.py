@@ -33,6 +33,7 @@ def test_the_shift_moves_the_optimum_off_the_centre_and_keeps_values():
     assert float(p.step(s0, d0, jnp.zeros(10)).reward) < 100.0 - 1.0  # the centre is no longer the optimum
 
 
+@pytest.mark.slow
 def test_step_vmaps_over_a_batch_of_leaves():
     p = Synthetic("rastrigin", 10)
     kappa = p.space(0).sample(jax.random.key(0), 64).at[0].set(jnp.asarray(p.optimum_offset))

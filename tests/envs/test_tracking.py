@@ -24,6 +24,7 @@ def _walk(problem: Tracking, offsets: list[np.ndarray]) -> tuple[float, list[flo
     return total, qs
 
 
+@pytest.mark.slow
 def test_the_best_outside_the_trap_is_an_upper_bound_of_dense_samples():
     r = best_outside("griewank", 3, 20.0)
     assert r <= -(20.0**2) / 4000  # f ≤ −‖x‖²/4000 everywhere
@@ -34,6 +35,7 @@ def test_the_best_outside_the_trap_is_an_upper_bound_of_dense_samples():
     assert sampled.max() <= r + 1e-6 and sampled.max() > r - 0.01  # found, and nothing beats it
 
 
+@pytest.mark.slow
 def test_a_trapped_step_dooms_the_last_and_q_star_is_each_walks_return():
     problem = Tracking("griewank", 3, 3, trap=150.0, threshold=-50.0, instance=3)
     check(problem)

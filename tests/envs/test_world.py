@@ -223,6 +223,7 @@ def test_k_place_places_k_objects_with_fixed_picks(rooms):
     assert not bool(bad.feasible)  # the second box onto the first
 
 
+@pytest.mark.slow
 def test_the_problem_follows_the_protocol_and_voot_solves_it(native):
     assert isinstance(native, Problem)
     check(native)
@@ -245,6 +246,7 @@ def mjx(rooms):
     return gtamp.GTAMP(rooms, engine="mjx")
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native, mjx):
     """≥ 1,000 random κ over pick, place and a second pick, with motions, on MJX and native MuJoCo."""
@@ -270,6 +272,7 @@ def test_both_engines_give_identical_verdicts_on_random_kappa(rooms, native, mjx
     assert seen >= 1000
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_settling_flags_a_pushed_object_on_both_engines(rooms, native, mjx):
     objects = np.array([[o.pose for o in rooms.objects]] * 3)
@@ -389,6 +392,7 @@ def test_the_sweep_after_the_lazy_rounds_gives_the_lazy_searchs_answers(monkeypa
     assert swept.checks > lazy.checks  # the sweep checked edges no lazy round needed
 
 
+@pytest.mark.slow
 def test_goals_in_a_pocket_and_a_boxed_in_start_are_settled_by_their_components():
     """A row of boxes across the loading room's open side walls its inside off: goals in there, and
     every goal of a start in there, are infeasible once the smaller component closes — the verdicts
@@ -414,6 +418,7 @@ def test_goals_in_a_pocket_and_a_boxed_in_start_are_settled_by_their_components(
     assert answers[True].checks < answers[False].checks / 2
 
 
+@pytest.mark.slow
 def test_remembered_edge_verdicts_give_the_same_answers_with_fewer_checks():
     """Queries among one obstacle layout share its edges' verdicts: a second batch to other goals gets
     the answers a fresh roadmap gives, checking fewer configurations; another layout starts afresh."""

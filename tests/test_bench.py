@@ -1,0 +1,49 @@
+"""The benchmark scripts' bookkeeping: which setting a tuning stage chose, which evaluation rows a table
+shows under which name, and reading a batched run at another run's wall time."""
+
+import pytest
+
+from experiments import bench, bench_domains, render
+from experiments.config import ConfigError
+
+
+def row(stage: str, setting: dict, seed: int, best: float, method: str = "voot") -> dict:
+    return dict(stage=stage, domain="packing", method=method, setting=setting, seed=seed, best_return=best)
+
+
+A, B = {"proposer": "voo", "omega": 0.1}, {"proposer": "voo", "omega": 0.5}
+
+
+def test_the_choice_compares_settings_on_the_seeds_all_of_them_ran():
+    rows = [row("tune", A, 100, 5.0), row("tune", A, 101, 1.0), row("tune", B, 100, 4.0)]
+    assert bench_domains.chosen(rows, "packing", "voot") == A  # seed 100 only: 5 against 4
+    rows.append(row("tune", B, 101, 3.0))
+    assert bench_domains.chosen(rows, "packing", "voot") == B  # both seeds: 3.5 against 3
+    assert bench_domains.chosen([], "packing", "pw-uct") == bench_domains.GRIDS["pw-uct"][0]
+
+
+def test_evaluation_rows_of_an_earlier_choice_are_kept_under_their_own_name():
+    rows = [row("tune", A, 100, 1.0), row("tune", B, 100, 2.0), row("eval", B, 0, 7.0), row("eval", A, 0, 6.0)]
+    rows.append(row("eval", {}, 0, 8.0, method=bench_domains.OURS))
+    names = [r["method"] for r in bench_domains.evaluated(rows)]
+    assert names == ["voot", 'voot, earlier choice {"proposer": "voo", "omega": 0.1}', bench_domains.OURS]
+    assert [r["best_return"] for r in bench_domains.evaluated(rows, earlier=False)] == [7.0, 8.0]
+
+
+def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
+    opts = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][0])
+    assert "w" not in opts and "decay" not in opts and opts["widening"] == "seed" and opts["attempts"] == 50
+    assert bench_domains.options("packing", "voot", A)["decay"] == pytest.approx(0.99**2)
+
+
+def test_a_batched_run_is_read_at_another_runs_seconds():
+    run = {"seconds": [0.5, 1.0, 2.0], "history": [1.0, 3.0, 4.0]}
+    assert bench.at_seconds(run, 1.5) == 3.0 and bench.at_seconds(run, 0.1) == float("-inf")
+
+
+def test_render_names_a_missing_or_unreadable_results_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such results file"):
+        render.main_render(str(tmp_path / "nothing.jsonl"))
+    (tmp_path / "runs.jsonl").write_text('{"seed": 0}\n')
+    with pytest.raises(ConfigError, match="row 0 is not a planning results row"):
+        render.main_render(str(tmp_path / "runs.jsonl"))
