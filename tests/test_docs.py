@@ -28,12 +28,23 @@ def fenced(path: Path) -> list[str]:
     return out
 
 
+def indented(path: Path) -> list[str]:
+    """The commands of a page's indented code blocks (four spaces, outside fences)."""
+    out, inside = [], False
+    for line in path.read_text().splitlines():
+        if line.startswith("```"):
+            inside = not inside
+        elif not inside and re.match(r"    (gtamp|python -m) ", line):
+            out.append(line.strip())
+    return out
+
+
 def named(path: Path) -> list[str]:
     """The commands a page names in inline code, `{a,b}` alternatives expanded; those with placeholders
     (CONFIG, DIR, N, …) say how to call a command and are checked as its bare name."""
     out = []
     for cmd in re.findall(r"`((?:gtamp|python -m) [^`]+)`", path.read_text()):
-        if re.search(r"\b[A-Z]{1,}\b|…|\[", cmd):
+        if re.search(r"\b[A-Z]+\b|…| \[", cmd):
             cmd = " ".join(cmd.split()[: 3 if cmd.startswith("python") else 2])
         parts = re.split(r"\{([^}]*)\}", cmd)
         for choice in itertools.product(*[p.split(",") for p in parts[1::2]]):
@@ -41,7 +52,7 @@ def named(path: Path) -> list[str]:
     return out
 
 
-COMMANDS = sorted({c for page in PAGES for c in fenced(page) + named(page)})
+COMMANDS = sorted({c for page in PAGES for c in fenced(page) + named(page) + indented(page)})
 
 
 def test_the_configs_reference_is_the_schemas_own_output():
@@ -57,6 +68,7 @@ def test_every_key_of_every_schema_has_a_meaning():
 
 def test_the_pages_name_commands():
     assert "gtamp run configs/blackbox/griewank10.toml" in COMMANDS and "python -m pytest -q" in COMMANDS
+    assert any(c.startswith("python -m experiments.bench_domains --stage eval") for c in COMMANDS)
 
 
 def check_gtamp(argv: list[str], capsys) -> None:
