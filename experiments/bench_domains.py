@@ -159,11 +159,11 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
     """The evaluation rows, a method's at its chosen setting under its own name; rows of a setting chosen
     before the tuning grid grew are kept beside them as "METHOD, earlier choice {…}" (`earlier`), so
     that a lever's effect shows on the same evaluation seeds."""
+    ev = [r for r in rows if r["stage"] == "eval"]
+    choice = {(d, m): chosen(rows, d, m) for d, m in {(r["domain"], r["method"]) for r in ev} if m != OURS}
     out = []
-    for r in rows:
-        if r["stage"] != "eval":
-            continue
-        if r["method"] == OURS or r["setting"] == chosen(rows, r["domain"], r["method"]):
+    for r in ev:
+        if r["method"] == OURS or r["setting"] == choice[r["domain"], r["method"]]:
             out.append(r)
         elif earlier:
             out.append({**r, "method": f"{r['method']}, earlier choice {json.dumps(r['setting'])}"})

@@ -91,7 +91,7 @@ def heuristic(
         if len(live):
             rows = np.repeat(live, samples)
             d = depth[rows]
-            u = np.where(used[d], rng.uniform(size=(len(rows), kappa_dim(problem))), 0.0)
+            u = np.where(used[d], rng.uniform(size=used[d].shape), 0.0)
             s = jax.tree.map(lambda a: np.asarray(a)[rows], states)
             out[live] = np.asarray(prior.value(s, d, u)).reshape(len(live), samples).max(-1)
         return out
