@@ -12,31 +12,32 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from typing import Any
 
 from experiments.config import ConfigError, apply_overrides, from_dict, read
 
 
-def _run(args: argparse.Namespace) -> int:
-    from experiments import blackbox, planning
+def load(command: str, config: str, overrides: list[str]) -> tuple[Any, dict, Callable[..., Any]]:
+    """The validated config of `gtamp run` or `gtamp train`, its raw table and the function that runs it."""
+    from experiments import blackbox, learning, planning
 
-    raw = apply_overrides(read(args.config), args.overrides)
+    raw = apply_overrides(read(config), overrides)
+    if command == "train":
+        if raw.get("kind") != "train":
+            raise ConfigError(f'kind: a train config has kind = "train", got {raw.get("kind")!r}')
+        return from_dict(learning.TrainRunConfig, raw), raw, learning.run
     kinds = {"blackbox": (blackbox.BlackboxConfig, blackbox.run), "planning": (planning.PlanningConfig, planning.run)}
     kind = raw.get("kind")
     if kind not in kinds:
         raise ConfigError(f"kind: must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}")
     schema, runner = kinds[kind]
-    cfg = from_dict(schema, raw)
+    return from_dict(schema, raw), raw, runner
+
+
+def _run(args: argparse.Namespace) -> int:
+    cfg, raw, runner = load(args.command, args.config, args.overrides)
     runner(cfg, raw, show_progress=not args.quiet)
-    return 0
-
-
-def _train(args: argparse.Namespace) -> int:
-    from experiments import learning
-
-    raw = apply_overrides(read(args.config), args.overrides)
-    if raw.get("kind") != "train":
-        raise ConfigError(f'kind: a train config has kind = "train", got {raw.get("kind")!r}')
-    learning.run(from_dict(learning.TrainRunConfig, raw), raw, show_progress=not args.quiet)
     return 0
 
 
@@ -76,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("config", help='TOML config of kind "train", e.g. configs/learning/tracking.toml')
     tr.add_argument("overrides", nargs="*", help="dotted overrides, e.g. collect.budget=200")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
-    tr.set_defaults(fn=_train)
+    tr.set_defaults(fn=_run)
     sw = sub.add_parser("sweep", help="run (or finish) a config's [sweep]")
     sw.add_argument("config", help="TOML config with a [sweep] table, e.g. configs/sweeps/voo_omega.toml")
     sw.add_argument("overrides", nargs="*", help="dotted overrides applied before the sweep")

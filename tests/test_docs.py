@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from experiments import cli, config_reference
-from experiments.config import apply_overrides, from_dict, read
+from experiments.config import apply_overrides, read
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), ROOT / "benchmarks" / "README.md"]
@@ -79,18 +79,12 @@ def check_gtamp(argv: list[str], capsys) -> None:
         assert stop.value.code == 0
         return
     if argv[0] in ("run", "train", "sweep"):
-        raw = apply_overrides(read(ROOT / argv[1]), [a for a in argv[2:] if "=" in a])
         if argv[0] == "sweep":
             from experiments import sweep
 
-            assert sweep.jobs(raw)[0]
+            assert sweep.jobs(apply_overrides(read(ROOT / argv[1]), [a for a in argv[2:] if "=" in a]))[0]
         else:
-            from experiments import blackbox, learning, planning
-
-            schema = {"blackbox": blackbox.BlackboxConfig, "planning": planning.PlanningConfig}.get(
-                raw["kind"], learning.TrainRunConfig
-            )
-            from_dict(schema, raw)
+            cli.load(argv[0], str(ROOT / argv[1]), [a for a in argv[2:] if "=" in a])
         return
     with pytest.raises(SystemExit) as stop:
         cli.main([*argv, "--help"])
@@ -148,3 +142,18 @@ def test_the_fenced_commands_run_in_a_fresh_folder(tmp_path, monkeypatch, capsys
     out = capsys.readouterr().out
     assert "| voo |" in out and (tmp_path / "results/griewank10/runs.jsonl").exists()
     assert (tmp_path / "results/voo_omega").is_dir()
+
+
+def test_the_readme_pictures_and_the_api_pages_cover_what_they_name():
+    readme = (ROOT / "README.md").read_text()
+    pictures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme)
+    assert len(pictures) == 2 and all((ROOT / p).is_file() for p in pictures)
+    api = "".join(p.read_text() for p in (ROOT / "docs" / "api").glob("*.md"))
+    modules = [
+        ".".join(p.relative_to(ROOT).with_suffix("").parts)
+        for package in ("gtamp_jax", "envs")
+        for p in (ROOT / package).rglob("*.py")
+        if p.name != "__init__.py"
+    ]
+    missing = [m for m in modules if f"::: {m}\n" not in api and not m.startswith("gtamp_jax.optimizers.")]
+    assert not missing, f"public modules without an API page entry: {missing}"
