@@ -11,6 +11,7 @@ only what is missing). Writes one PNG per domain and the `sequence` section of b
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 from concurrent.futures import as_completed
@@ -26,6 +27,7 @@ from gtamp_jax import voot
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (10, 20)]
 METHODS = {
     "sequence": ("sequence", {}),
+    "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True}),
     "best-first": ("sequence", {"use_radius": False}),
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
@@ -51,6 +53,7 @@ def one_run(name: str, dim: int, label: str, seed: int, budget: int) -> dict:
         "objective": name,
         "dim": dim,
         "method": label,
+        "options": options,
         "seed": seed,
         "budget": budget,
         "best_return": res.best_return,
@@ -60,7 +63,14 @@ def one_run(name: str, dim: int, label: str, seed: int, budget: int) -> dict:
         "history": curve.tolist(),
         "wall_s": res.wall_s,
         "compile_s": res.compile_s,
+        **results.provenance(),
     }
+
+
+def key(row: dict) -> tuple:
+    """Everything that changes a run: a row of other options or another budget is not this one."""
+    options = json.dumps(row.get("options", {}), sort_keys=True)
+    return row["objective"], row["dim"], row["method"], options, row["seed"], row["budget"]
 
 
 def pruning_demo() -> dict:
@@ -92,14 +102,19 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
     methods = list(METHODS)
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        f"Rows from commits {', '.join(sorted({r.get('commit', '?') for r in rows}))} on "
+        f"{', '.join(sorted({r.get('date', '?') for r in rows}))}. "
         f"Synthetic domains of the planning benchmark (horizon 20, reference scoring); seeds per domain: "
         + ", ".join(
             f"{n}-{d} {len({r['seed'] for r in rows if (r['objective'], r['dim']) == (n, d)})}" for n, d in DOMAINS
         )
         + ". "
         f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
-        f"distance, ĥ = (bonus + maximum) per depth left. VOOT / PW-UCT: {budget} simulations, evaluations "
-        "spent in brackets. Mean ± 95% CI of the best return.",
+        "distance, ω = 0.1, in-cell draws uniform over the cell (first_level 0); `sequence`: the domain's "
+        "admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ ignored and "
+        "one learned from the search (as for a problem with none); `best-first`: no radius term. VOOT (the "
+        f"library's defaults) / PW-UCT: {budget} simulations, evaluations spent in brackets. Mean ± 95% CI of "
+        "the best return.",
         "",
     ]
 
@@ -131,10 +146,14 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
 def main(argv: list[str] | None = None) -> int:
     args = bench.arguments(__doc__, "benchmarks/sequence", DOMAINS, argv)
     out = Path(args.out)
-    key = lambda r: (r["objective"], r["dim"], r["method"], r["seed"])  # noqa: E731
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
+    options = {m: json.dumps(o, sort_keys=True) for m, (_, o) in METHODS.items()}
     jobs = [
-        (n, d, m, s) for n, d in args.wanted for m in METHODS for s in range(args.seeds) if (n, d, m, s) not in done
+        (n, d, m, s)
+        for n, d in args.wanted
+        for m in METHODS
+        for s in range(args.seeds)
+        if (n, d, m, options[m], s, args.budget) not in done
     ]
     with bench.pool(args.jobs) as workers:
         demo_future = workers.submit(pruning_demo)

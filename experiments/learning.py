@@ -26,11 +26,12 @@ INSTANCED = ("tracking", "fetching", "packing")
 
 @dataclasses.dataclass(frozen=True)
 class CollectConfig:
-    """Trees to learn from: VOOT (`options`) with `budget` simulations on each instance, or an existing
-    dataset file `data`. `train_instances` and `val_instances`: the problem instances (seeds) trained
-    and validated on; they must not overlap."""
+    """Trees to learn from: the `planner`'s (`options`) with `budget` simulations (evaluations for
+    sequence search) on each instance, or an existing dataset file `data`. `train_instances` and
+    `val_instances`: the problem instances (seeds) trained and validated on; they must not overlap."""
 
     budget: int = 500
+    planner: Literal["voot", "sequence"] = "voot"  # sequence: best-first over κ prefixes, values backed up by max
     train_instances: list[int] = dataclasses.field(default_factory=lambda: list(range(1, 9)))
     val_instances: list[int] = dataclasses.field(default_factory=lambda: [9, 10])
     options: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -68,6 +69,10 @@ class TrainRunConfig:
                 raise ConfigError(f"collect.budget: must be >= 1, got {c.budget}")
             if not c.train_instances or not c.val_instances:
                 raise ConfigError("collect: give train_instances and val_instances (seeds of problem instances)")
+            try:
+                _search_config(c).validate()
+            except (TypeError, ValueError) as err:
+                raise ConfigError(f"collect.options ({c.planner}): {err}") from None
             if shared := sorted(set(c.train_instances) & set(c.val_instances)):
                 raise ConfigError(
                     f"collect: instances {shared} are in both train_instances and val_instances; "
@@ -77,9 +82,15 @@ class TrainRunConfig:
             raise ConfigError('model.kind: say which models to train with models = ["sampler", "q"] instead')
 
 
+def _search_config(c: CollectConfig):
+    from gtamp_jax import sequence_search, voot
+
+    return (voot.VOOTConfig if c.planner == "voot" else sequence_search.SequenceConfig)(**c.options)
+
+
 def collect(cfg: TrainRunConfig, show_progress: bool = True):
-    """The dataset of `cfg`: read from `collect.data`, or one VOOT tree per instance."""
-    from gtamp_jax import voot
+    """The dataset of `cfg`: read from `collect.data`, or one search tree per instance."""
+    from gtamp_jax import sequence_search, voot
     from gtamp_jax.learning import dataset
 
     c = cfg.collect
@@ -92,7 +103,8 @@ def collect(cfg: TrainRunConfig, show_progress: bool = True):
     instances = list(c.train_instances) + list(c.val_instances)
     for i in tqdm(instances, desc="collect", unit="tree", disable=not show_progress, leave=False):
         problem = dataclasses.replace(cfg.problem, instance=i).make()
-        res = voot.search(problem, c.budget, seed=i, **c.options)
+        planner = voot if c.planner == "voot" else sequence_search
+        res = planner.search(problem, c.budget, seed=i, config=_search_config(c))
         parts.append(dataset.from_tree(problem, res.tree, res.states, instance=i))
     meta = {
         "problem": cfg.problem.resolved(),

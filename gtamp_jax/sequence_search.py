@@ -6,14 +6,23 @@ the operator's box. The bound of a prefix is
 
     B(K^d) = Σ_{t≤d} γ^{t-1} r_t  +  λ · Σ_{t≤d} γ^{t-1} radius(V_t)  +  γ^d ĥ(s_d)
 
-(radii on the unit cube of each operator, ĥ an admissible estimate of the value still to come;
-0 after a goal and after an infeasible κ, a dead end whose cell's only optimism is its radius).
-The open prefixes are the tree's frontier: a prefix whose last node has been extended is
-represented by its extensions, whose cells cover every continuation. Each iteration takes the
-`batch` open prefixes of largest bound and cuts each where its optimism is largest: refining κ_t
-(a VOO sample inside V_t, which splits the cell and adds a sibling prefix) when `λ·γ^{t-1}·radius_t`
-is largest, or extending by κ_{d+1} (a uniform sample; the new cell is the whole box) when
-`γ^d·ĥ(s_d)` is. All cuts are evaluated in one batched call per skeleton.
+(radii on the unit cube of each operator, ĥ an admissible estimate of the value still to come; 0 after a
+goal and, with the problem's ĥ, after an infeasible κ, whose cell's optimism is then its radius — a
+learned ĥ, below, is tight enough to lend the cell the step it missed instead). The open prefixes are
+the tree's frontier: a prefix whose last node has been extended is represented by its extensions, whose
+cells cover every continuation. Each iteration takes the `batch` open prefixes of largest bound and cuts
+each where its optimism is largest: refining κ_t (a VOO sample inside V_t, which splits the cell and
+adds a sibling prefix) when `λ·γ^{t-1}·radius_t` is largest, or extending by κ_{d+1} (a uniform sample;
+the new cell is the whole box, whose radius is its optimism when ĥ says less) when `γ^d·max(ĥ(s_d),
+λ·radius(box))` is. With probability ω a refinement draws anywhere in its operator's box instead, so a
+step whose feasible κ are a fraction f of the box finds one in about 1/(ω·f) draws however the bounds
+rank its cells. All cuts are evaluated in one batched call per skeleton.
+
+A problem without `heuristic` gets one learned from the search (`learn_heuristic`): ĥ after depth
+d is the best return-to-go seen from depth d on any path searched so far (0 where none has gone), so a
+prefix is ranked as if it could be continued as well as the best continuation found; `graft` makes
+that literal for an extension, whose first κ is the incumbent's κ at that depth. Such an ĥ is not
+admissible, so it neither certifies nor licenses pruning.
 
 Several skeletons share one queue; a skeleton whose best bound falls below the best complete return
 found is pruned. The search stops at the budget, or when the best complete return is within
@@ -57,7 +66,11 @@ class SequenceConfig:
     far, so one value serves problems of any reward scale (the bound is then a heuristic one).
     `use_radius`: False drops the radius term (plain best-first). `tolerance`: certificate gap.
     `exact_max_dim`: operators of at most this many dims get exact cell radii (scipy), wider ones
-    Monte-Carlo radii from `mc_samples` points."""
+    Monte-Carlo radii from `mc_samples` points. `omega`: the chance that a refinement draws uniformly
+    over its operator's box. `first_level`: VOO's first shrink level for in-cell draws (0: uniform over
+    the cell). `learn_heuristic`: learn ĥ from the search even where the problem has a `heuristic`
+    (without it, the problem's own, admissible by contract, is used where there is one). `graft`: an
+    extension's first κ is the one the best prefix took at that depth, where it went that deep."""
 
     batch: int = 8
     lam: float = 0.2
@@ -66,6 +79,10 @@ class SequenceConfig:
     tolerance: float = 1e-6
     exact_max_dim: int = 3
     mc_samples: int = 1024
+    omega: float = 0.1
+    first_level: int = 0
+    learn_heuristic: bool = False
+    graft: bool = True
 
     def validate(self) -> None:
         if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
@@ -78,12 +95,23 @@ class SequenceConfig:
             raise ValueError(f"sequence search: tolerance must be >= 0, got {self.tolerance!r}")
         if self.exact_max_dim < 0 or self.mc_samples < 1:
             raise ValueError("sequence search: exact_max_dim must be >= 0 and mc_samples >= 1")
+        if not (isinstance(self.omega, (int, float)) and 0.0 <= self.omega <= 1.0):
+            raise ValueError(f"sequence search: omega must be a probability in [0, 1], got {self.omega!r}")
+        if isinstance(self.first_level, bool) or not isinstance(self.first_level, int) or self.first_level < 0:
+            raise ValueError(f"sequence search: first_level must be an integer >= 0, got {self.first_level!r}")
+        if not isinstance(self.graft, bool):
+            raise ValueError(f"sequence search: graft must be true or false, got {self.graft!r}")
+        if not isinstance(self.learn_heuristic, bool):
+            raise ValueError(f"sequence search: learn_heuristic must be true or false, got {self.learn_heuristic!r}")
 
 
-@quick_jit
-def _cut(keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Array, extend: jax.Array) -> jax.Array:
+@quick_jit(static_argnames=("first_level",))
+def _cut(
+    keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Array, extend: jax.Array, first_level: int
+) -> jax.Array:
     """Per lane a unit-cube κ: uniform when extending, else inside the cell of `points[generator]`."""
-    voo = VOO(Box([0.0] * points.shape[2], [1.0] * points.shape[2]), capacity=points.shape[1], quadratic=0.0)
+    dim = points.shape[2]
+    voo = VOO(Box([0.0] * dim, [1.0] * dim), capacity=points.shape[1], quadratic=0.0, first_level=first_level)
 
     def one(key, p, v, g, ext):
         k_cell, k_uniform = jax.random.split(key)
@@ -93,24 +121,52 @@ def _cut(keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Ar
     return jax.vmap(one)(keys, points, valid, generator, extend)
 
 
+class _ToGo:
+    """ĥ from the search itself: the best return-to-go seen from each depth, over every prefix's path."""
+
+    def __init__(self, horizon: int, gamma: float):
+        self.best = np.full(horizon + 1, -np.inf)
+        self.gamma = gamma
+
+    def see(self, ret: np.ndarray, paths: np.ndarray, new: np.ndarray, depth: np.ndarray) -> None:
+        h = paths.shape[1]
+        steps = paths[new]  # [m, H]
+        upto = np.where(steps >= 0, ret[np.maximum(steps, 0)], np.nan)  # return of each prefix of the path
+        before = np.concatenate([np.zeros((len(new), 1)), upto[:, :-1]], axis=1)  # [m, H] return before depth d
+        togo = (ret[new][:, None] - before) / self.gamma ** np.arange(h)[None, :]
+        togo = np.where(np.arange(h)[None, :] <= depth[:, None], togo, -np.inf)
+        self.best[:h] = np.maximum(self.best[:h], togo.max(axis=0))
+
+    def values(self) -> np.ndarray:
+        """`[H + 1]` ĥ after each depth; 0 where no path has gone yet."""
+        return np.where(np.isfinite(self.best), self.best, 0.0)
+
+
 class _Skeleton:
     """One skeleton's prefix tree with its per-edge prefix return, radius, ĥ and path table."""
 
-    def __init__(self, index: int, problem: Problem, heuristic: Heuristic, cfg: SequenceConfig):
+    def __init__(self, index: int, problem: Problem, heuristic: Heuristic | None, cfg: SequenceConfig):
         check(problem)
-        self.index, self.problem, self.heuristic, self.cfg = index, problem, heuristic, cfg
+        self.index, self.problem, self.cfg = index, problem, cfg
+        # one step has nothing after it: ĥ = 0 is exact there, nothing to learn
+        learn = heuristic is None and problem.horizon > 1
+        self.learned = _ToGo(problem.horizon, float(problem.discount)) if learn else None
+        self.heuristic = heuristic
         self.geometry = padded(problem)
         self.horizon, self.gamma = problem.horizon, float(problem.discount)
         self.tree = Tree(kappa_dim(problem))
         self.tree.add_root()
         self.states = StateTable(problem.init_state())
         self.evaluate = evaluator(problem)
-        self.root_h = float(np.asarray(heuristic(self.states.gather(np.array([0])), np.array([0])))[0])
+        self.root_h = (
+            float(np.asarray(heuristic(self.states.gather(np.array([0])), np.array([0])))[0]) if heuristic else 0.0
+        )
         self.units = {t: _unit_box(problem.space(t).dim, self.geometry.weights[t]) for t in range(self.horizon)}
         cap = 256
         self.ret = np.zeros(cap)  # [E] Σ γ^{t-1} r_t of the prefix ending in the edge
         self.radius = np.zeros(cap)  # [E] radius of the edge's cell among its siblings
         self.h = np.zeros(cap)  # [E] ĥ after the edge (0 for a goal or at the horizon)
+        self.h_depth = np.full(cap, -1, np.int64)  # [E] the depth whose ĥ the edge carries (−1: none)
         self.gap = np.full(cap, np.inf)  # [E] distance to the nearest sibling
         self.paths = np.full((cap, self.horizon), -1, np.int64)  # [E, H] the prefix's edges, root first
         self.pruned: dict | None = None
@@ -121,7 +177,7 @@ class _Skeleton:
         if n <= cap:
             return
         size = max(2 * cap, n)
-        for name, fill in (("ret", 0.0), ("radius", 0.0), ("h", 0.0), ("gap", np.inf), ("paths", -1)):
+        for name, fill in (("ret", 0.0), ("radius", 0.0), ("h", 0.0), ("h_depth", -1), ("gap", np.inf), ("paths", -1)):
             old = getattr(self, name)
             new = np.full((size, *old.shape[1:]), fill, old.dtype)
             new[:cap] = old
@@ -132,7 +188,30 @@ class _Skeleton:
         if self.cfg.lam_units == "absolute":
             return self.cfg.lam
         r = self.tree.edge_reward[: self.tree.num_edges]
-        return self.cfg.lam * (float(r.max() - r.min()) if r.size > 1 else 1.0)
+        span = float(r.max() - r.min()) if r.size > 1 else 0.0
+        return self.cfg.lam * (span if span > 0 else 1.0)  # equal rewards so far still leave cells to split
+
+    def h_of(self, edges: np.ndarray) -> np.ndarray:
+        """ĥ after `edges` (learned ĥ read now, as it moves with the search)."""
+        if self.learned is None:
+            return self.h[edges]
+        d = self.h_depth[edges]
+        return np.where(d >= 0, self.learned.values()[np.maximum(d, 0)], 0.0)
+
+    def box_radius(self, depth: int) -> float:
+        """Radius of a cell that is the whole unit box of the operator at `depth` (half its diagonal)."""
+        return 0.5 * float(np.sqrt(np.sum(self.units[depth].weights)))
+
+    def grafted(self, node: int) -> np.ndarray | None:
+        """The unit κ that this skeleton's best prefix took at `node`'s depth, if it went that deep feasibly."""
+        t, e = self.tree, self.tree.num_edges
+        if e == 0:
+            return None
+        d = int(t.node_depth[node])
+        edge = int(self.paths[int(np.argmax(self.ret[:e])), d])
+        if edge < 0 or not t.edge_feasible[edge] or t.edge_node[edge] == node:
+            return None
+        return self.geometry.to_unit(np.array([d]), t.edge_kappa[edge][None])[0]
 
     def depth(self) -> np.ndarray:
         t = self.tree
@@ -149,7 +228,7 @@ class _Skeleton:
         paths = self.paths[:e]
         weights = np.where(paths >= 0, self.gamma ** np.arange(self.horizon)[None, :], 0.0)
         slack = np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.use_radius else 0.0
-        bound = self.ret[:e] + self.lam() * slack + self.gamma**depth * self.h[:e]
+        bound = self.ret[:e] + self.lam() * slack + self.gamma**depth * self.h_of(np.arange(e))
         edges = np.flatnonzero(open_)
         return bound[edges], edges
 
@@ -168,7 +247,8 @@ class _Skeleton:
         child = int(t.edge_child[edge])
         can_extend = child != NO_CHILD and t.node_num_edges[child] == 0 and d < self.horizon
         share = self.lam() * self.gamma ** np.arange(d) * self.radius[path] if self.cfg.use_radius else np.zeros(d)
-        if can_extend and self.gamma**d * self.h[edge] >= share.max():
+        ahead = max(float(self.h_of(np.array([edge]))[0]), self.lam() * self.box_radius(d)) if can_extend else 0.0
+        if can_extend and self.gamma**d * ahead >= share.max():
             return child, -1, True
         position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
         generator = int(path[position])
@@ -198,8 +278,15 @@ class _Skeleton:
             children = t.add_children(edges[grow])
             self.states.put(children, jax.tree.map(lambda a: a[grow], out.state))
             after[grow] = children
-        h = np.asarray(self.heuristic(self.states.gather(after), depth + 1), np.float64).reshape(m)
-        self.h[edges] = np.where(grow & (depth + 1 < self.horizon), h, 0.0)
+        # a learned ĥ is tight enough to lend an infeasible κ's cell the step it missed; a problem's
+        # admissible one is loose, and would rank every infeasible cell with the feasible ones
+        carries = ~goal & (depth + 1 < self.horizon) & (feasible | (self.learned is not None))
+        self.h_depth[edges] = np.where(carries, depth + 1, -1)
+        if self.heuristic is not None:
+            h = np.asarray(self.heuristic(self.states.gather(after), depth + 1), np.float64).reshape(m)
+            self.h[edges] = np.where(carries, h, 0.0)
+        if self.learned is not None:
+            self.learned.see(self.ret, self.paths, edges, depth)
         self.evaluations += m
         for node in np.unique(nodes).tolist():
             self._update_radii(node, edges[nodes == node])
@@ -236,6 +323,23 @@ class _Skeleton:
             self.radius[edges[stale]] = estimate[stale]
 
 
+def _back_up(tree: Tree, gamma: float) -> None:
+    """Every edge's Q as the best return found below it (max backup, deepest first), so a searched tree
+    carries the same values as VOOT's for the learning datasets."""
+    e = tree.num_edges
+    depth = tree.node_depth[tree.edge_node[:e]]
+    q = tree.edge_reward[:e].astype(np.float64)
+    best_below = np.full(tree.num_nodes, -np.inf)
+    for d in range(int(depth.max(initial=-1)), -1, -1):
+        at = np.flatnonzero(depth == d)
+        child = tree.edge_child[at]
+        has = child != NO_CHILD
+        below = np.where(has, best_below[np.maximum(child, 0)], -np.inf)
+        q[at] = np.where(np.isfinite(below), q[at] + gamma * below, q[at])
+        np.maximum.at(best_below, tree.edge_node[at], q[at])
+    tree.edge_q[:e] = tree.edge_mc[:e] = q
+
+
 @functools.cache
 def _unit_cached(dim: int, weights: tuple[float, ...]) -> Box:
     return Box([0.0] * dim, [1.0] * dim, weights=weights)
@@ -245,10 +349,6 @@ def _unit_box(dim: int, weights: np.ndarray) -> Box:
     """The unit cube of an operator with its metric; one object per distinct operator, so the jitted
     radius estimate compiles once per shape, not once per depth."""
     return _unit_cached(dim, tuple(float(w) for w in weights[:dim]))
-
-
-def _zero_heuristic(states: Any, depth: np.ndarray) -> np.ndarray:
-    return np.zeros(len(depth))
 
 
 def search(
@@ -262,7 +362,8 @@ def search(
     """Best-first sequence search on one skeleton or several sharing one queue, for `budget` evaluations.
 
     `heuristic(states, depth) -> [n]`: an admissible estimate of the return still to come from a batch
-    of states after `depth` operators; by default each problem's own `heuristic`, else 0.
+    of states after `depth` operators; by default each problem's own `heuristic`, else one learned from
+    the search (always, with `learn_heuristic`).
     """
     cfg = dataclasses.replace(config or SequenceConfig(), **overrides)
     cfg.validate()
@@ -271,14 +372,16 @@ def search(
     skeletons: list[Problem] = list(problems) if isinstance(problems, (list, tuple)) else [problems]  # pyright: ignore[reportAssignmentType] (a Problem is a Protocol, not a Sequence)
     if not skeletons:
         raise ValueError("sequence search: give at least one problem (skeleton)")
-    runs = [
-        _Skeleton(i, p, heuristic or getattr(p, "heuristic", _zero_heuristic), cfg) for i, p in enumerate(skeletons)
-    ]
+    given = (lambda p: None) if cfg.learn_heuristic else (lambda p: heuristic or getattr(p, "heuristic", None))
+    runs = [_Skeleton(i, p, given(p), cfg) for i, p in enumerate(skeletons)]
     key = jax.random.key(seed)
+    rng = np.random.default_rng(seed)  # which refinements draw over the whole box (ω)
     history = np.full(budget, -np.inf)
     best, best_at, incumbent = -np.inf, (0, -1), -np.inf
     done, certificate, compile_s = 0, None, 0.0
-    proven = cfg.lam_units == "absolute" and all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
+    admissible = all(r.learned is None for r in runs)
+    exact = all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
+    proven = cfg.lam_units == "absolute" and exact and admissible
     t0 = time.perf_counter()
     while done < budget:
         live = [r for r in runs if r.pruned is None]
@@ -310,12 +413,17 @@ def search(
             depth = np.full(len(edges), run.tree.node_depth[node])
             points[j, : len(edges), : run.tree.kappa_dim] = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
             valid[j, : len(edges)] = True
-            extend[j] = ext
+            extend[j] = ext or rng.random() < cfg.omega
             generator[j] = int(np.flatnonzero(edges == gen)[0]) if not ext else 0
         key, sub = jax.random.split(key)
-        u, spent = timed(_cut, jax.random.split(sub, size), points, valid, generator, extend)
+        u, spent = timed(
+            _cut, jax.random.split(sub, size), points, valid, generator, extend, first_level=cfg.first_level
+        )
         compile_s += spent
-        u = np.asarray(u)
+        u = np.array(u)
+        for j, (s, node, _, ext) in enumerate(lanes):
+            if ext and cfg.graft and (kappa := runs[s].grafted(node)) is not None:
+                u[j, : len(kappa)] = kappa
         for s in sorted({s for s, _, _, _ in lanes}):
             mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
             run = runs[s]
@@ -332,7 +440,7 @@ def search(
                 history[done + i] = best
             done += len(new)
             incumbent = max(incumbent, run.complete_best())
-        for run in runs if cfg.use_radius else []:
+        for run in runs if cfg.use_radius and admissible else []:
             if run.pruned is None:
                 b, _ = run.bounds()
                 if b.size and b.max() < incumbent - cfg.tolerance:
@@ -348,6 +456,8 @@ def search(
     t = run.tree
     path = [int(e) for e in run.paths[edge, : int(t.node_depth[t.edge_node[edge]]) + 1]] if edge >= 0 else []
     plan = [e for e in path if t.edge_feasible[e]]
+    for r in runs:
+        _back_up(r.tree, r.gamma)
     goal = any(r.tree.edge_goal[: r.tree.num_edges].any() for r in runs)
     status = "goal" if goal else ("feasible" if plan else "no feasible κ")
     return SearchResult(

@@ -184,6 +184,16 @@ top = 1.0
     assert (tmp_path / "tiny" / "sampler.npz").is_file() and (tmp_path / "tiny" / "q.npz").is_file()
     _, meta = dataset.load(tmp_path / "tiny" / "data.npz")
     assert meta["train_instances"] == [1, 2] and meta["val_instances"] == [3]
+    assert (
+        cli.main(
+            ["train", str(cfg), 'collect.planner="sequence"', "collect.budget=200", 'name="tiny-sequence"', "--quiet"]
+        )
+        == 0
+    )
+    data, _ = dataset.load(tmp_path / "tiny-sequence" / "data.npz")
+    assert len(data) == 3 * 200 and np.isfinite(data.q).all()  # every evaluation is an edge with a backed-up value
+    assert cli.main(["train", str(cfg), 'collect.planner="sequence"', "collect.options={omega=2.0}"]) == 2
+    assert "collect.options (sequence): sequence search: omega must be" in capsys.readouterr().err
     assert cli.main(["train", str(cfg), "collect.val_instances=[2]"]) == 2
     assert "must not overlap" in capsys.readouterr().err
     assert cli.main(["train", str(cfg), "model.lr=-1"]) == 2

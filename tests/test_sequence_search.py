@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from toy_problems import TwoStep, Vee
+from toy_problems import Needle, TwoStep, Unpadded, Vee
 
 from envs.synthetic import Synthetic
-from gtamp_jax import sequence_search
+from gtamp_jax import sequence_search, voot
 
 
 @pytest.mark.slow
@@ -61,6 +61,57 @@ def test_same_seed_same_search():
     np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
 
 
+def _first_feasible(res) -> float:
+    found = np.flatnonzero(res.history > -1)
+    return found[0] + 1 if found.size else np.inf
+
+
+@pytest.mark.slow
+def test_a_tiny_feasible_set_is_found_in_about_one_over_f_draws():
+    """Every infeasible κ earns the same −1, so no bound ranks one cell above another: the radius term
+    and ω must still spread the draws. 2% of the line is feasible (1/f = 50 uniform draws)."""
+    width = 0.02
+    firsts = [_first_feasible(sequence_search.search(Needle(width=width), 150, seed=s, batch=1)) for s in range(10)]
+    assert np.mean(firsts) <= 1.5 / width and max(firsts) <= 3 / width, firsts
+    radius_only = [
+        _first_feasible(sequence_search.search(Needle(width=width), 150, seed=s, batch=1, omega=0.0)) for s in range(5)
+    ]
+    assert max(radius_only) <= 3 / width, radius_only  # the cells' radii alone do not stall either
+
+
+@pytest.mark.slow
+def test_without_a_heuristic_the_search_learns_one_and_beats_a_uniform_tree():
+    seq = [sequence_search.search(Unpadded(), 200, seed=s) for s in range(4)]
+    assert all(r.status == "goal" for r in seq)
+    uniform = [voot.search(Unpadded(), 200, seed=s, config=voot.preset("uniform-tree")).best_return for s in range(4)]
+    assert np.mean([r.best_return for r in seq]) > np.mean(uniform)
+    learned = sequence_search.search(TwoStep(), 300, seed=0, learn_heuristic=True, lam=1.0, lam_units="absolute")
+    assert learned.status == "goal" and learned.certificate is None and not learned.pruned  # ĥ not admissible
+
+
+def test_graft_extends_with_the_best_prefixs_kappa_at_that_depth():
+    def copies(res) -> int:
+        t = res.tree
+        deep = np.flatnonzero(t.node_depth[t.edge_node[: t.num_edges]] == 1)
+        return len(deep) - len(np.unique(t.edge_kappa[deep], axis=0))
+
+    grafted = sequence_search.search(TwoStep(), 120, seed=0)
+    assert copies(grafted) > 0  # fresh depth-1 nodes began with the incumbent's second κ
+    assert copies(sequence_search.search(TwoStep(), 120, seed=0, graft=False)) == 0  # uniform draws never repeat
+
+
+def test_the_searched_tree_carries_max_backed_up_values():
+    res = sequence_search.search(TwoStep(), 120, seed=0)
+    t = res.tree
+    root = t.node_edges[0, : t.node_num_edges[0]]
+    assert np.isclose(t.edge_q[root].max(), res.best_return, atol=1e-5)
+    for e in range(t.num_edges):
+        child = t.edge_child[e]
+        below = t.node_edges[child, : t.node_num_edges[child]] if child >= 0 else []
+        expected = t.edge_reward[e] + (t.edge_q[below].max() if len(below) else 0.0)
+        assert np.isclose(t.edge_q[e], expected, atol=1e-5)
+
+
 @pytest.mark.parametrize(
     "args, kwargs, match",
     [
@@ -68,6 +119,10 @@ def test_same_seed_same_search():
         ((TwoStep(), 10), {"lam": -1.0}, "lam must be"),
         ((TwoStep(), 0), {}, "budget must be"),
         ((TwoStep(), 10), {"batch": 0}, "batch must be"),
+        ((TwoStep(), 10), {"omega": 1.5}, "omega must be a probability"),
+        ((TwoStep(), 10), {"first_level": -1}, "first_level must be"),
+        ((TwoStep(), 10), {"learn_heuristic": "yes"}, "learn_heuristic must be"),
+        ((TwoStep(), 10), {"graft": 1}, "graft must be"),
     ],
 )
 def test_bad_input(args, kwargs, match):

@@ -390,7 +390,7 @@ def test_a_problem_without_kappa_dim_is_padded_to_its_widest_operator():
     assert res.tree.kappa_dim == 3 and res.status == "goal"
     assert res.best_return > 1.8
     seq = sequence_search.search(Unpadded(), 200, seed=0)
-    assert seq.tree.kappa_dim == 3 and seq.best_return > 0.9
+    assert seq.tree.kappa_dim == 3 and seq.status == "goal" and seq.best_return > 1.8
     with pytest.raises(ValueError, match=r"problem.space\(1\) has 3 dims but problem.kappa_dim is 2; raise kappa_dim"):
         voot.search(Narrow(), 10)
 
