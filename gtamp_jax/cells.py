@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import linprog
-from scipy.spatial import HalfspaceIntersection
+from scipy.spatial import HalfspaceIntersection, QhullError
 
 from gtamp_jax.evaluate import bucket, quick_jit
 from gtamp_jax.spaces import Box
@@ -44,7 +44,8 @@ mc_radii = quick_jit(cell_radii, static_argnames=("space", "num_samples"))
 def exact_radii(space: Box, points: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
     """Exact radii `[n]` of the cells of `points [n, d]` in a linear `space` (entries not in `which`,
     when given, are NaN). Coordinates are scaled by the metric's weights first, so the cells are
-    Euclidean ones. Duplicate points share a cell: each gets its radius."""
+    Euclidean ones. Duplicate points — within 1e-9 of the box's diagonal, closer than qhull can split —
+    share a cell: each gets its radius."""
     if not space.is_linear:
         raise ValueError("exact_radii: cells of a space with wrapping angles have no half-space form; use cell_radii")
     scale = np.sqrt(np.asarray(space.weights, np.float64))
@@ -56,10 +57,11 @@ def exact_radii(space: Box, points: np.ndarray, which: np.ndarray | None = None)
     box = np.concatenate([np.hstack([np.eye(d), -hi[:, None]]), np.hstack([-np.eye(d), lo[:, None]])])
     out = np.full(n, np.nan)
     for i in range(n) if which is None else np.asarray(which).tolist():
-        others = x[np.any(x != x[i], axis=1)]
+        others = x[np.linalg.norm(x - x[i], axis=1) > 1e-9 * np.linalg.norm(hi - lo)]
         normal = 2.0 * (others - x[i])  # closer to x_i than to p:  2(p − x_i)·y ≤ ‖p‖² − ‖x_i‖²
         offset = -(np.sum(others**2, 1) - np.sum(x[i] ** 2))
-        halfspaces = np.vstack([box, np.hstack([normal, offset[:, None]])])
+        bisectors = np.hstack([normal, offset[:, None]]) / np.linalg.norm(normal, axis=1, keepdims=True)
+        halfspaces = np.vstack([box, bisectors])
         inside = np.all(x[i] > lo + 1e-9 * (hi - lo)) and np.all(x[i] < hi - 1e-9 * (hi - lo))
         out[i] = np.max(np.linalg.norm(_vertices(halfspaces, x[i] if inside else None) - x[i], axis=1))
     return out
@@ -79,9 +81,13 @@ def _interval_radii(x: np.ndarray, lo: float, hi: float, which) -> np.ndarray:
 
 def _vertices(halfspaces: np.ndarray, inner: np.ndarray | None) -> np.ndarray:
     """Vertices of `{y : A y + b ≤ 0}` from a strictly interior point: the generator when it is off the
-    box's faces (it is strictly inside every bisector), else the Chebyshev centre."""
+    box's faces (it is strictly inside every bisector), else — or when a sibling so close that qhull
+    cannot tell it is inside — the Chebyshev centre."""
     if inner is not None:
-        return HalfspaceIntersection(halfspaces, inner).intersections
+        try:
+            return HalfspaceIntersection(halfspaces, inner).intersections
+        except QhullError:
+            pass
     a, b = halfspaces[:, :-1], halfspaces[:, -1]
     norm = np.linalg.norm(a, axis=1)
     res = linprog(

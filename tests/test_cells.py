@@ -29,6 +29,15 @@ def test_a_lone_point_owns_the_box_and_radii_never_grow_as_cells_split():
         previous = now
 
 
+def test_siblings_closer_than_qhull_can_split_share_a_cell():
+    space = Box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    shared = exact_radii(space, np.array([[0.3, 0.2, 0.4], [0.8, 0.8, 0.8]]))
+    for gap in (1e-6, 1e-8, 1e-12, 0.0):  # qhull rejected the generator as an interior point below ~1e-9
+        out = exact_radii(space, np.array([[0.3, 0.2, 0.4], [0.3 + gap, 0.2, 0.4], [0.8, 0.8, 0.8]]))
+        assert np.all(np.isfinite(out)) and out[0] <= shared[0] + 1e-9
+        assert np.isclose(out[2], shared[1])  # the far point's cell is the same whether one sibling or two
+
+
 def test_weights_are_a_change_of_coordinates():
     weighted = Box([0.0, 0.0], [1.0, 1.0], weights=[4.0, 1.0])
     plain = Box([0.0, 0.0], [2.0, 1.0])
