@@ -124,6 +124,8 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
         )
 
     out += bench.table(rows, DOMAINS, methods, best)
+    out += ["", f"At equal evaluations — the best return once {budget} evaluations were spent:", ""]
+    out += bench.table(rows, DOMAINS, methods, lambda runs: results.cell([r["history"][-1] for r in runs]))
     out += ["", "Wall seconds per run after compile:", ""]
     out += bench.table(rows, DOMAINS, methods, lambda runs: f"{np.mean([r['wall_s'] for r in runs]):.1f}")
     (pruned,) = demo["pruned"] or [None]

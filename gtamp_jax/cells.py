@@ -63,7 +63,12 @@ def exact_radii(space: Box, points: np.ndarray, which: np.ndarray | None = None)
         bisectors = np.hstack([normal, offset[:, None]]) / np.linalg.norm(normal, axis=1, keepdims=True)
         halfspaces = np.vstack([box, bisectors])
         inside = np.all(x[i] > lo + 1e-9 * (hi - lo)) and np.all(x[i] < hi - 1e-9 * (hi - lo))
-        out[i] = np.max(np.linalg.norm(_vertices(halfspaces, x[i] if inside else None) - x[i], axis=1))
+        try:
+            vertices = _vertices(halfspaces, x[i] if inside else None)
+        except (QhullError, ValueError):  # a sliver thinner than qhull or the LP resolve:
+            loose = halfspaces - np.r_[np.zeros(d), 1e-6 * np.linalg.norm(hi - lo)]
+            vertices = _vertices(loose, None)  # every face moved out 1e-6 of the diagonal: a bound on its radius
+        out[i] = np.max(np.linalg.norm(vertices - x[i], axis=1))
     return out
 
 

@@ -36,6 +36,9 @@ def test_siblings_closer_than_qhull_can_split_share_a_cell():
         out = exact_radii(space, np.array([[0.3, 0.2, 0.4], [0.3 + gap, 0.2, 0.4], [0.8, 0.8, 0.8]]))
         assert np.all(np.isfinite(out)) and out[0] <= shared[0] + 1e-9
         assert np.isclose(out[2], shared[1])  # the far point's cell is the same whether one sibling or two
+    for gap in (2e-8, 3e-9):  # the middle point's cell is a slab of that width: its radius is the face's half-diagonal
+        out = exact_radii(space, np.array([[0.5, 0.5, 0.5], [0.5 - gap, 0.5, 0.5], [0.5 + gap, 0.5, 0.5]]))
+        assert np.sqrt(0.5) - 1e-6 <= out[0] <= np.sqrt(0.5) + 1e-5
 
 
 def test_weights_are_a_change_of_coordinates():
