@@ -1,5 +1,5 @@
-"""Specs solved by subproblems: VOOT against uniform proposals on the same decomposition, and look-ahead
-placement against greedy placement.
+"""Specs solved by subproblems: VOOT against uniform proposals and sequence search on the same
+decomposition, and look-ahead placement against greedy placement.
 
     python -m experiments.bench_specs [--seeds 10] [--jobs 2] [--resume]
 
@@ -28,6 +28,12 @@ from experiments.bench_blackbox import write_section
 CONFIGS = ["spec_two_regions_blocked", "spec_three_regions", "spec_lookahead", "spec_lookahead_greedy"]
 
 
+def methods(name: str) -> list[str]:
+    """The method labels of the planning config `name`."""
+    raw = tomllib.loads(Path(f"configs/planning/{name}.toml").read_text())
+    return [m["label"] for m in raw["methods"]]
+
+
 def one_run(name: str, label: str, seed: int) -> dict:
     from experiments import planning
     from experiments.config import from_dict
@@ -42,8 +48,11 @@ def one_run(name: str, label: str, seed: int) -> dict:
 def summarise(rows: list[dict], command: str) -> str:
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
+        f"Rows from commits {', '.join(sorted({r.get('commit', '?') for r in rows}))} on "
+        f"{', '.join(sorted({r.get('date', '?') for r in rows}))}. "
         "Each subproblem is searched by VOOT's driver (batch 8) with VOO proposals (`voot`) or uniform ones "
-        "(`uniform`); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
+        "(`uniform`), or by sequence search with its defaults (`sequence`, batch 8; its budget counts "
+        "evaluations); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
         "Up to 2 fresh searches of a subproblem that ends without its goal. Operations and return over the "
         "solved runs (mean ± 95% CI); search seconds exclude compiles, total seconds are end to end.",
         "",
@@ -81,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     writer, done = bench.resumable(
         out / "runs.jsonl", lambda r: (r["config_name"], r["method"], r["seed"]), args.resume
     )
-    jobs = [(c, m, s) for c in CONFIGS for m in ("voot", "uniform") for s in range(args.seeds) if (c, m, s) not in done]
+    jobs = [(c, m, s) for c in CONFIGS for m in methods(c) for s in range(args.seeds) if (c, m, s) not in done]
     bench.run_all(
         one_run,
         jobs,

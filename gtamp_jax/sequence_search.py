@@ -16,7 +16,11 @@ adds a sibling prefix) when `λ·γ^{t-1}·radius_t` is largest, or extending by
 the new cell is the whole box, whose radius is its optimism when ĥ says less) when `γ^d·max(ĥ(s_d),
 λ·radius(box))` is. With probability ω a refinement draws anywhere in its operator's box instead, so a
 step whose feasible κ are a fraction f of the box finds one in about 1/(ω·f) draws however the bounds
-rank its cells. All cuts are evaluated in one batched call per skeleton.
+rank its cells. A prefix after which nothing is feasible at all (a grasp from which no placement is
+reachable) would keep its continuations' optimism forever, as every failure scores alike; after many
+more failed tries than a node needs for its first feasible κ it is a dead end (`dead_end`), valued by
+what its continuations scored, so its own cell is split instead. All cuts are evaluated in one batched
+call per skeleton.
 
 A problem without `heuristic` gets one learned from the search (`learn_heuristic`): ĥ after depth
 d is the best return-to-go seen from depth d on any path searched so far (0 where none has gone), so a
@@ -68,7 +72,11 @@ class SequenceConfig:
     `exact_max_dim`: operators of at most this many dims get exact cell radii (scipy), wider ones
     Monte-Carlo radii from `mc_samples` points. `omega`: the chance that a refinement draws uniformly
     over its operator's box. `first_level`: VOO's first shrink level for in-cell draws (0: uniform over
-    the cell). `learn_heuristic`: learn ĥ from the search even where the problem has a `heuristic`
+    the cell). `dead_end` (0: off): a prefix whose continuations tried are all infeasible, at least
+    `dead_end` of them and `dead_end_scale` times as many as the tree's nodes needed on average for
+    their first feasible κ, is a dead end — its continuations leave the queue and the prefix comes back
+    valued by the best of them, so its own cell is split next instead of drawing after it forever.
+    `learn_heuristic`: learn ĥ from the search even where the problem has a `heuristic`
     (without it, the problem's own, admissible by contract, is used where there is one). `graft`: an
     extension's first κ is the one the best prefix took at that depth, where it went that deep."""
 
@@ -81,6 +89,8 @@ class SequenceConfig:
     mc_samples: int = 1024
     omega: float = 0.1
     first_level: int = 0
+    dead_end: int = 8
+    dead_end_scale: float = 8.0
     learn_heuristic: bool = False
     graft: bool = True
 
@@ -99,6 +109,12 @@ class SequenceConfig:
             raise ValueError(f"sequence search: omega must be a probability in [0, 1], got {self.omega!r}")
         if isinstance(self.first_level, bool) or not isinstance(self.first_level, int) or self.first_level < 0:
             raise ValueError(f"sequence search: first_level must be an integer >= 0, got {self.first_level!r}")
+        if isinstance(self.dead_end, bool) or not isinstance(self.dead_end, int) or self.dead_end < 0:
+            raise ValueError(f"sequence search: dead_end must be an integer >= 0 (0: off), got {self.dead_end!r}")
+        if not (isinstance(self.dead_end_scale, (int, float)) and np.isfinite(self.dead_end_scale)) or (
+            self.dead_end_scale < 0
+        ):
+            raise ValueError(f"sequence search: dead_end_scale must be a number >= 0, got {self.dead_end_scale!r}")
         if not isinstance(self.graft, bool):
             raise ValueError(f"sequence search: graft must be true or false, got {self.graft!r}")
         if not isinstance(self.learn_heuristic, bool):
@@ -171,6 +187,7 @@ class _Skeleton:
         self.paths = np.full((cap, self.horizon), -1, np.int64)  # [E, H] the prefix's edges, root first
         self.pruned: dict | None = None
         self.evaluations = 0
+        self.first_feasible: list[int] = []  # per node that has one: the κ it tried up to its first feasible
 
     def _reserve(self, n: int) -> None:
         cap = self.ret.shape[0]
@@ -217,8 +234,10 @@ class _Skeleton:
         t = self.tree
         return t.node_depth[t.edge_node[: t.num_edges]] + 1
 
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds `[n]` of the open prefixes and their last edges `[n]` (−1: the empty prefix)."""
+    def bounds(self, dead: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds `[n]` of the open prefixes and their last edges `[n]` (−1: the empty prefix); with
+        `dead`, dead ends (`dead_end`) replace their continuations, which makes the bounds heuristic —
+        the certificate and pruning read them without."""
         t, e = self.tree, self.tree.num_edges
         if e == 0:
             return np.array([self.root_h]), np.array([-1])
@@ -227,10 +246,29 @@ class _Skeleton:
         open_ = (child == NO_CHILD) | (t.node_num_edges[np.maximum(child, 0)] == 0)
         paths = self.paths[:e]
         weights = np.where(paths >= 0, self.gamma ** np.arange(self.horizon)[None, :], 0.0)
-        slack = np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.use_radius else 0.0
+        slack = np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.use_radius else np.zeros(e)
         bound = self.ret[:e] + self.lam() * slack + self.gamma**depth * self.h_of(np.arange(e))
+        dead_nodes = self.dead_ends() if dead else np.zeros(0, np.int64)
+        if dead_nodes.size:
+            open_ &= ~np.isin(t.edge_node[:e], dead_nodes)
+            into = t.node_parent_edge[dead_nodes]
+            tried = [t.node_edges[n, : t.node_num_edges[n]] for n in dead_nodes]
+            best_after = np.array([t.edge_reward[k].max() for k in tried], np.float64)
+            after = self.gamma ** t.node_depth[dead_nodes] * best_after
+            bound[into] = self.ret[into] + after + self.lam() * slack[into]
+            open_[into] = True
         edges = np.flatnonzero(open_)
         return bound[edges], edges
+
+    def dead_ends(self) -> np.ndarray:
+        """Nodes below the root whose κ tried, none feasible, are at least `dead_end` and `dead_end_scale`
+        times the mean tries a node needed for its first feasible κ."""
+        t = self.tree
+        if not self.cfg.dead_end:
+            return np.zeros(0, np.int64)
+        needed = self.cfg.dead_end_scale * np.mean(self.first_feasible) if self.first_feasible else 0.0
+        n = np.arange(1, t.num_nodes)
+        return n[(t.node_num_edges[n] >= max(self.cfg.dead_end, needed)) & (t.node_num_feasible[n] == 0)]
 
     def complete_best(self) -> float:
         t, e = self.tree, self.tree.num_edges
@@ -265,7 +303,11 @@ class _Skeleton:
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
         reward = out.reward.astype(np.float64)
+        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0])
         edges = t.add_edges(nodes, kappa, reward, feasible, goal)
+        for node in barren[t.node_num_feasible[barren] > 0].tolist():
+            tried = t.node_edges[node, : t.node_num_edges[node]]
+            self.first_feasible.append(int(np.argmax(t.edge_feasible[tried])) + 1)
         self._reserve(t.num_edges)
         parent = t.node_parent_edge[nodes]
         has_parent = parent != NO_PARENT
@@ -392,6 +434,8 @@ def search(
         owner = np.concatenate([np.full(len(b), r.index) for r, (b, _) in zip(live, open_, strict=True)])
         last = np.concatenate([e for _, e in open_])
         top = float(bound.max())
+        if any(r.dead_ends().size for r in live):  # the stop reads the bounds that dead ends left alone
+            top = max(float(r.bounds(dead=False)[0].max()) for r in live)
         if cfg.use_radius and incumbent >= top - cfg.tolerance:
             certificate = top - incumbent if proven else None
             break
@@ -442,7 +486,7 @@ def search(
             incumbent = max(incumbent, run.complete_best())
         for run in runs if cfg.use_radius and admissible else []:
             if run.pruned is None:
-                b, _ = run.bounds()
+                b, _ = run.bounds(dead=False)
                 if b.size and b.max() < incumbent - cfg.tolerance:
                     run.pruned = {
                         "evaluations": done,

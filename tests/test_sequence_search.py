@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from toy_problems import Needle, TwoStep, Unpadded, Vee
+from toy_problems import Needle, Sliver, TwoStep, Unpadded, Vee
 
 from envs.synthetic import Synthetic
 from gtamp_jax import sequence_search, voot
@@ -80,6 +80,25 @@ def test_a_tiny_feasible_set_is_found_in_about_one_over_f_draws():
 
 
 @pytest.mark.slow
+def test_a_prefix_whose_continuations_all_fail_is_left_for_its_siblings():
+    """Nine first κ in ten lead where no second κ is feasible, and every failure scores the same: the
+    bound alone keeps drawing after them; a dead end hands the budget back to the first step."""
+
+    def first_goal(res) -> float:
+        found = np.flatnonzero(res.history > 0.5)
+        return found[0] + 1 if found.size else np.inf
+
+    dead = [sequence_search.search(Sliver(), 400, seed=s, batch=1) for s in range(10)]
+    assert all(r.status == "goal" for r in dead), [first_goal(r) for r in dead]
+    t = dead[0].tree
+    below = t.edge_child[t.node_edges[0, : t.node_num_edges[0]]]
+    barren = below[(below >= 0) & (t.node_num_feasible[np.maximum(below, 0)] == 0)]
+    assert t.node_num_edges[barren].max() == 8 and len(barren) > 3  # each dead branch drew its share and no more
+    kept = [first_goal(sequence_search.search(Sliver(), 400, seed=s, batch=1, dead_end=0)) for s in range(10)]
+    assert np.mean(kept) > np.mean([first_goal(r) for r in dead]) and np.inf in kept
+
+
+@pytest.mark.slow
 def test_without_a_heuristic_the_search_learns_one_and_beats_a_uniform_tree():
     seq = [sequence_search.search(Unpadded(), 200, seed=s) for s in range(4)]
     assert all(r.status == "goal" for r in seq)
@@ -123,6 +142,8 @@ def test_the_searched_tree_carries_max_backed_up_values():
         ((TwoStep(), 10), {"first_level": -1}, "first_level must be"),
         ((TwoStep(), 10), {"learn_heuristic": "yes"}, "learn_heuristic must be"),
         ((TwoStep(), 10), {"graft": 1}, "graft must be"),
+        ((TwoStep(), 10), {"dead_end": -1}, "dead_end must be"),
+        ((TwoStep(), 10), {"dead_end_scale": float("nan")}, "dead_end_scale must be"),
     ],
 )
 def test_bad_input(args, kwargs, match):

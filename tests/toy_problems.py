@@ -153,6 +153,23 @@ class Trap(_Line):
 
 
 @dataclasses.dataclass(frozen=True)
+class Sliver(_Line):
+    """Depth 0: every κ is feasible and earns 0, but only κ > 1 − `width` leaves a state from which the
+    second step can succeed (earning 1, the goal); after any other first κ every second κ is infeasible
+    (−1, the same for all, so nothing in the dead branch ranks one draw above another)."""
+
+    width: float = 0.1
+    horizon: int = 2
+    discount: float = 1.0
+
+    def step(self, state, depth, kappa):
+        feasible = (depth == 0) | (state == 2)
+        reward = jnp.where(depth == 0, 0.0, jnp.where(feasible, 1.0, -1.0)).astype(jnp.float32)
+        nxt = jnp.where(depth == 0, jnp.where(kappa[0] > 1.0 - self.width, 2, 1), state).astype(jnp.int32)
+        return Transition(nxt, reward, feasible, feasible & (depth == 1))
+
+
+@dataclasses.dataclass(frozen=True)
 class Needle(_Line):
     """At every depth only κ < `width` is feasible (earning 1; a goal at the horizon), the rest earn −1:
     a live node needs about 1 / `width` uniform tries for its first feasible κ."""

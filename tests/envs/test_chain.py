@@ -7,10 +7,10 @@ import pytest
 
 from envs import chain, operators
 from envs import spec as specs
-from envs.decompose import decompose
+from envs.decompose import decompose, subproblem
 from envs.gtamp import GTAMP
 from envs.operators import World
-from gtamp_jax import voot
+from gtamp_jax import sequence_search, voot
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -56,6 +56,23 @@ def test_the_lookahead_instance_is_solved_and_its_chained_plan_replays_to_the_go
     assert all(bool(t.feasible[0]) for t in steps) and bool(whole.is_goal(steps[-1].state)[0])
     assert out.best_return == pytest.approx(float(sum(t.reward[0] for t in steps)))
     assert out.assumptions == [{"after": "shelf", "holds": True, "unreachable": []}]
+
+
+@pytest.mark.slow
+def test_sequence_search_solves_the_chain_and_clears_past_grasps_that_lead_nowhere():
+    sp = specs.load("configs/problems/lookahead.toml")
+    out = chain.solve(sp, lambda p, b, s: sequence_search.search(p, b, seed=s), 2000, seed=1)
+    assert out.status == "solved", out.failure
+    assert out.operations == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"]
+    # the first clearing subproblem of two_regions_blocked: its first feasible picks leave the obstacle
+    # in a grasp that no store placement is reachable from; sequence search kept drawing placements after
+    # them (0 feasible in 1000 evaluations) until such prefixes became dead ends
+    sp = specs.load("configs/problems/two_regions_blocked.toml")
+    base = GTAMP(sp)
+    world = World(*(np.asarray(a) for a in base.init_state()))
+    clear = next(p for sub in decompose(sp) if (p := subproblem(sub, world, base, "store", set())) is not None)
+    res = sequence_search.search(clear, 1000, seed=1)
+    assert res.status == "goal"
 
 
 @pytest.mark.slow
