@@ -48,8 +48,10 @@ def one_run(name: str, label: str, seed: int) -> dict:
 def summarise(rows: list[dict], command: str) -> str:
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
-        f"Rows from commits {', '.join(sorted({r.get('commit', '?') for r in rows}))} on "
-        f"{', '.join(sorted({r.get('date', '?') for r in rows}))}. "
+        f"Rows from commits {', '.join(sorted({r['commit'] for r in rows if 'commit' in r}))} on "
+        f"{', '.join(sorted({r['date'] for r in rows if 'date' in r}))}"
+        + (", the others from before rows recorded their commit" if any("commit" not in r for r in rows) else "")
+        + ". "
         "Each subproblem is searched by VOOT's driver (batch 8) with VOO proposals (`voot`) or uniform ones "
         "(`uniform`), or by sequence search with its defaults (`sequence`, batch 8; its budget counts "
         "evaluations); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
