@@ -111,7 +111,7 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
         + ". "
         f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
         "distance, ω = 0.1, in-cell draws uniform over the cell (first_level 0), dead ends after 8 infeasible "
-        "continuations and 8× the mean tries to a node's first feasible κ; `sequence`: the domain's "
+        "continuations and 16× the mean tries to a node's first feasible κ; `sequence`: the domain's "
         "admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ ignored and "
         "one learned from the search (as for a problem with none); `best-first`: no radius term. VOOT (the "
         f"library's defaults) / PW-UCT: {budget} simulations, evaluations spent in brackets. Mean ± 95% CI of "

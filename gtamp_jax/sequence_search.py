@@ -90,7 +90,7 @@ class SequenceConfig:
     omega: float = 0.1
     first_level: int = 0
     dead_end: int = 8
-    dead_end_scale: float = 8.0
+    dead_end_scale: float = 16.0
     learn_heuristic: bool = False
     graft: bool = True
 

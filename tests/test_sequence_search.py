@@ -88,13 +88,14 @@ def test_a_prefix_whose_continuations_all_fail_is_left_for_its_siblings():
         found = np.flatnonzero(res.history > 0.5)
         return found[0] + 1 if found.size else np.inf
 
-    dead = [sequence_search.search(Sliver(), 400, seed=s, batch=1) for s in range(10)]
+    dead = [sequence_search.search(Sliver(), 600, seed=s, batch=1) for s in range(10)]
     assert all(r.status == "goal" for r in dead), [first_goal(r) for r in dead]
     t = dead[0].tree
     below = t.edge_child[t.node_edges[0, : t.node_num_edges[0]]]
     barren = below[(below >= 0) & (t.node_num_feasible[np.maximum(below, 0)] == 0)]
-    assert t.node_num_edges[barren].max() == 8 and len(barren) > 3  # each dead branch drew its share and no more
-    kept = [first_goal(sequence_search.search(Sliver(), 400, seed=s, batch=1, dead_end=0)) for s in range(10)]
+    # each dead branch drew its share — 16 × the one try the root needed for a feasible κ — and no more
+    assert t.node_num_edges[barren].max() == 16 and len(barren) > 3
+    kept = [first_goal(sequence_search.search(Sliver(), 600, seed=s, batch=1, dead_end=0)) for s in range(10)]
     assert np.mean(kept) > np.mean([first_goal(r) for r in dead]) and np.inf in kept
 
 
