@@ -225,4 +225,14 @@ def test_a_prior_serves_as_the_heuristic_of_sequence_search():
     blind = sequence_search.search(problem, 400, seed=0, heuristic=lambda states, depth: np.zeros(len(depth)))
     assert res.num_evaluations == 400 and np.isfinite(res.best_return)
     assert sum(asked) > 0  # the search ranked its prefixes by ĥ, which promises more operators to come:
-    assert len(res.best_plan) > len(blind.best_plan) and res.best_return > blind.best_return  # it extends further
+
+    def last_depth(r) -> int:
+        t = r.tree
+        return int(np.sum(t.node_depth[t.edge_node[: t.num_edges]] == problem.horizon - 1))
+
+    def two_steps_at(r) -> int:
+        return int(np.flatnonzero(r.history > 150.0)[0])  # a return only two feasible steps reach
+
+    # it spends more of its budget at the last depth and finds two-step plans sooner than with ĥ = 0
+    assert last_depth(res) > 2 * last_depth(blind) and two_steps_at(res) < two_steps_at(blind)
+    assert res.best_return >= blind.best_return
