@@ -61,7 +61,7 @@ def test_the_lookahead_instance_is_solved_and_its_chained_plan_replays_to_the_go
 @pytest.mark.slow
 def test_sequence_search_solves_the_chain_and_clears_past_grasps_that_lead_nowhere():
     sp = specs.load("configs/problems/lookahead.toml")
-    out = chain.solve(sp, lambda p, b, s: sequence_search.search(p, b, seed=s), 2000, seed=1)
+    out = chain.solve(sp, lambda p, b, s: sequence_search.search(p, b, seed=s), 700, seed=1)
     assert out.status == "solved", out.failure
     assert out.operations == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"]
     # the first clearing subproblem of two_regions_blocked: its first feasible picks leave the obstacle
