@@ -54,7 +54,7 @@ from gtamp_jax import cells
 from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, quick_jit, timed
 from gtamp_jax.problem import Problem, check, kappa_dim, padded
 from gtamp_jax.spaces import Box
-from gtamp_jax.tree import NO_CHILD, NO_PARENT, ROOT_INDEX, Tree
+from gtamp_jax.tree import NO_CHILD, NO_EDGE, NO_PARENT, ROOT_INDEX, Tree
 from gtamp_jax.voo import VOO
 from gtamp_jax.voot import SearchResult
 
@@ -234,13 +234,13 @@ class _Skeleton:
         t = self.tree
         return t.node_depth[t.edge_node[: t.num_edges]] + 1
 
-    def bounds(self, dead: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds `[n]` of the open prefixes and their last edges `[n]` (−1: the empty prefix); with
-        `dead`, dead ends (`dead_end`) replace their continuations, which makes the bounds heuristic —
-        the certificate and pruning read them without."""
+    def bounds(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Bounds `[n]` of the open prefixes, their last edges `[n]` (−1: the empty prefix), and the
+        largest bound before dead ends (`dead_end`) replaced their continuations — dead ends make the
+        bounds heuristic, so the certificate and pruning read that one."""
         t, e = self.tree, self.tree.num_edges
         if e == 0:
-            return np.array([self.root_h]), np.array([-1])
+            return np.array([self.root_h]), np.array([-1]), self.root_h
         depth = self.depth()
         child = t.edge_child[:e]
         open_ = (child == NO_CHILD) | (t.node_num_edges[np.maximum(child, 0)] == 0)
@@ -248,17 +248,18 @@ class _Skeleton:
         weights = np.where(paths >= 0, self.gamma ** np.arange(self.horizon)[None, :], 0.0)
         slack = np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.use_radius else np.zeros(e)
         bound = self.ret[:e] + self.lam() * slack + self.gamma**depth * self.h_of(np.arange(e))
-        dead_nodes = self.dead_ends() if dead else np.zeros(0, np.int64)
+        top = float(bound[open_].max()) if open_.any() else -np.inf
+        dead_nodes = self.dead_ends()
         if dead_nodes.size:
             open_ &= ~np.isin(t.edge_node[:e], dead_nodes)
             into = t.node_parent_edge[dead_nodes]
-            tried = [t.node_edges[n, : t.node_num_edges[n]] for n in dead_nodes]
-            best_after = np.array([t.edge_reward[k].max() for k in tried], np.float64)
-            after = self.gamma ** t.node_depth[dead_nodes] * best_after
+            tried = t.node_edges[dead_nodes]  # [D, W], NO_EDGE padded
+            rewards = np.where(tried != NO_EDGE, t.edge_reward[np.maximum(tried, 0)], -np.inf)
+            after = self.gamma ** t.node_depth[dead_nodes] * rewards.max(axis=1)
             bound[into] = self.ret[into] + after + self.lam() * slack[into]
             open_[into] = True
         edges = np.flatnonzero(open_)
-        return bound[edges], edges
+        return bound[edges], edges, top
 
     def dead_ends(self) -> np.ndarray:
         """Nodes below the root whose κ tried, none feasible, are at least `dead_end` and `dead_end_scale`
@@ -428,14 +429,12 @@ def search(
     while done < budget:
         live = [r for r in runs if r.pruned is None]
         open_ = [r.bounds() for r in live]
-        bound = np.concatenate([b for b, _ in open_]) if live else np.zeros(0)
+        bound = np.concatenate([b for b, _, _ in open_]) if live else np.zeros(0)
         if bound.size == 0:
             break
-        owner = np.concatenate([np.full(len(b), r.index) for r, (b, _) in zip(live, open_, strict=True)])
-        last = np.concatenate([e for _, e in open_])
-        top = float(bound.max())
-        if any(r.dead_ends().size for r in live):  # the stop reads the bounds that dead ends left alone
-            top = max(float(r.bounds(dead=False)[0].max()) for r in live)
+        owner = np.concatenate([np.full(len(b), r.index) for r, (b, _, _) in zip(live, open_, strict=True)])
+        last = np.concatenate([e for _, e, _ in open_])
+        top = max(t for _, _, t in open_)  # the stop reads the bounds that dead ends left alone
         if cfg.use_radius and incumbent >= top - cfg.tolerance:
             certificate = top - incumbent if proven else None
             break
@@ -486,11 +485,11 @@ def search(
             incumbent = max(incumbent, run.complete_best())
         for run in runs if cfg.use_radius and admissible else []:
             if run.pruned is None:
-                b, _ = run.bounds(dead=False)
-                if b.size and b.max() < incumbent - cfg.tolerance:
+                _, _, top = run.bounds()
+                if top < incumbent - cfg.tolerance:
                     run.pruned = {
                         "evaluations": done,
-                        "best_bound": float(b.max()),
+                        "best_bound": top,
                         "incumbent": incumbent,
                         "why": "best bound below the best complete return",
                     }
