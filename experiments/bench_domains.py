@@ -79,6 +79,8 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     if method == OURS:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **setting}
     opts = {**PAPER, "decay": decay, **setting}
+    if opts.get("proposer") == "voo":  # the reference's VOO never forgets a node's κ
+        opts = {"restart": 0, **opts}
     if opts["widening"] == "seed":  # PW-UCT widens by its own rule
         opts = {k: v for k, v in opts.items() if k not in ("w", "decay")}
     return opts

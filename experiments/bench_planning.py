@@ -28,7 +28,7 @@ from experiments.planning import cost, curve
 from gtamp_jax import voot
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
-REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver, uncapped
+REFERENCE = voot.PRESETS["voot-reference"]  # the reference VOOT's driver, uncapped
 METHODS = {
     "voot": {},
     "voot (reference)": REFERENCE,
@@ -105,8 +105,10 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         "",
         "`voot` is the library's default (VOO proposer, ω = 0.3, one new κ per simulation, progressive widening "
         "|A| ≤ N^0.5 with no cap, a fresh node continued with the best plan's κ (`graft`), a walk that would try "
-        "nothing new widening its last node (`widen_last`), greedy c = 0, max backup); `voot (reference)` the "
-        "reference's driver uncapped (re-evaluation widening w = 5, decay 0.9, no graft); `voot capped` the same "
+        "nothing new widening the node of its path furthest behind its allowance (`widen_last`, `widen_at`), a "
+        "node with no feasible κ whose best reward stopped rising for 200 κ starting its VOO over (`restart`), "
+        "greedy c = 0, max backup); `voot (reference)` the reference's driver uncapped (re-evaluation widening "
+        "w = 5, decay 0.9, no graft, no restarts); `voot capped` the same "
         "with at most 64 κ a node (the earlier default). `doot`: the DOO proposer (λ = 0.5, cell centres) with "
         "`voot`'s driver. PW-UCT: uniform proposals, widening |A| ≤ δ·N(s) uncapped, UCB weight c, no graft.",
         "",

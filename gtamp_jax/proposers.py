@@ -22,7 +22,7 @@ from gtamp_jax.optimizers.doo import doo_step
 from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState
 from gtamp_jax.problem import Padded
 from gtamp_jax.spaces import Box
-from gtamp_jax.tree import Tree
+from gtamp_jax.tree import NO_EDGE, Tree
 from gtamp_jax.voo import VOO
 
 __all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "make"]
@@ -82,17 +82,48 @@ def _voo_propose(
 
 
 class VOOProposer:
-    """VOO at every node; stateless beyond the tree."""
+    """VOO at every node; beyond the tree it keeps only where each restarted node's archive begins."""
 
-    def __init__(self, geometry: Padded, omega: float, form: str = "sampling", lam: float = 0.5, first_level: int = 1):
+    def __init__(
+        self,
+        geometry: Padded,
+        omega: float,
+        form: str = "sampling",
+        lam: float = 0.5,
+        first_level: int = 1,
+        restart: int = 0,
+    ):
         self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
-        self.first_level = int(first_level)
+        self.first_level, self.restart = int(first_level), int(restart)
+        self.start: dict[int, int] = {}  # node -> index of its first κ the VOO still sees
+
+    def _starts(self, tree: Tree, nodes: np.ndarray) -> np.ndarray:
+        """Where each node's archive begins: a node with no feasible κ whose best reward has not risen
+        for `restart` κ forgets them, so its VOO starts over from uniform draws."""
+        out = np.zeros(len(nodes), np.int64)
+        if not self.restart:
+            return out
+        for i, node in enumerate(nodes.tolist()):
+            begin = self.start.get(node, 0)
+            n = int(tree.node_num_edges[node])
+            if tree.node_num_feasible[node] == 0 and n - begin > self.restart:
+                r = tree.edge_reward[tree.node_edges[node, begin:n]]
+                if len(r) - 1 - int(np.argmax(r)) >= self.restart:
+                    begin = self.start[node] = n
+            out[i] = begin
+        return out
 
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         m, kd = len(nodes), tree.kappa_dim
         size = bucket(m)
         table, mask = tree.edges_of(nodes)
-        wide = bucket(int(tree.node_num_edges[nodes].max()), 16, growth=4)
+        begin = self._starts(tree, nodes)
+        if begin.any():  # a restarted node's archive holds its κ since the restart
+            cols = begin[:, None] + np.arange(table.shape[1])[None, :]
+            inside = cols < table.shape[1]
+            table = np.where(inside, np.take_along_axis(table, np.minimum(cols, table.shape[1] - 1), 1), NO_EDGE)
+            mask = table != NO_EDGE
+        wide = bucket(int((tree.node_num_edges[nodes] - begin).max()), 16, growth=4)
         table, mask = table[:, :wide], mask[:, :wide]
         pad = np.where(mask, table, 0)
         points = np.full((size, wide, kd), np.nan, np.float32)
@@ -101,7 +132,7 @@ class VOOProposer:
         points[:m, :n] = np.where(mask[..., None], self.geometry.to_unit(depth[:, None], tree.edge_kappa[pad]), np.nan)
         values[:m, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
         count = np.zeros(size, np.int32)
-        count[:m] = tree.node_num_edges[nodes]
+        count[:m] = tree.node_num_edges[nodes] - begin
         u, spent = timed(
             _voo_propose,
             key,
@@ -281,9 +312,11 @@ def _padded(a: np.ndarray, cells: int, name: str) -> np.ndarray:
     return out
 
 
-def make(name: str, geometry: Padded, omega: float, form: str, lam: float, first_level: int = 1) -> Proposer:
+def make(
+    name: str, geometry: Padded, omega: float, form: str, lam: float, first_level: int = 1, restart: int = 0
+) -> Proposer:
     if name == "voo":
-        return VOOProposer(geometry, omega, form, lam, first_level)
+        return VOOProposer(geometry, omega, form, lam, first_level, restart)
     if name == "uniform":
         return UniformProposer()
     if name in ("doo", "randdoo"):

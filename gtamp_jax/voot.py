@@ -47,8 +47,11 @@ class VOOTConfig:
     at once while its newest κ is infeasible — a fixed share of a node's visits, so uncapped it spends
     most simulations near the root.
     `widen_last`: a simulation whose walk would evaluate nothing new (it re-walks known κ to the
-    horizon, a goal or a dead end) widens the last node it passed instead, so that every simulation
-    tries a new κ (`SearchResult.fresh` records which did). `graft`: a fresh node continues with the
+    horizon, a goal or a dead end) widens a node it passed instead, so that every simulation tries a
+    new κ (`SearchResult.fresh` records which did): with `widen_at` "behind" (seed widening) the node
+    furthest behind its allowance, least `|A(s)| / δ·N(s)^α` — a saturated path is then refined at
+    every depth, and a batch's lanes do not all pile into its last node — with "last" (and with
+    "reevaluate" widening) the last node. `graft`: a fresh node continues with the
     best plan's κ of each depth below it — evaluated from the fresh node's own state, kept as real
     edges — until one fails, a goal or the end of that plan: a new κ is then judged with the rest of the
     best plan instead of by an empty leaf, which greedy max backup could never prefer to a complete
@@ -60,7 +63,10 @@ class VOOTConfig:
     over the whole cell first, 1 at most `e^-1` of the box from the node's best κ, as the reference).
     The widening rule alone decides when a node adds a κ, for as long as the budget lasts (a node of
     only infeasible κ always widens: selecting a dead end teaches nothing); `max_width` > 0 caps the κ a
-    node may hold once one of them is feasible (0: no cap).
+    node may hold once one of them is feasible (0: no cap). `restart` (VOO, 0: off): a node with no
+    feasible κ whose best reward has not risen over its last `restart` κ forgets them, and its VOO
+    starts again from uniform draws — VOO climbing infeasible values can settle in a basin that holds
+    no feasible κ (Rastrigin), and its cell there only shrinks.
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
@@ -118,6 +124,8 @@ class VOOTConfig:
     stop_at_goal: bool = False
     graft: bool = True
     widen_last: bool = True
+    widen_at: Literal["last", "behind"] = "behind"
+    restart: int = 200
     shard: bool = False
     p: float = 1.0
     q_blend: float = 1.0
@@ -130,7 +138,7 @@ class VOOTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
-        for name in ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end", "first_level"):
+        for name in ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end", "first_level", "restart"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
@@ -153,6 +161,8 @@ class VOOTConfig:
             raise ValueError(f"VOOT: expansion must be 'chain' or 'single', got {self.expansion!r}")
         if self.widening not in ("seed", "reevaluate"):
             raise ValueError(f"VOOT: widening must be 'seed' or 'reevaluate', got {self.widening!r}")
+        if self.widen_at not in ("last", "behind"):
+            raise ValueError(f"VOOT: widen_at must be 'last' or 'behind', got {self.widen_at!r}")
         if not self.c >= 0 or not self.lam >= 0 or not self.virtual_loss >= 0:
             raise ValueError(
                 f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}"
@@ -178,10 +188,12 @@ class VOOTConfig:
         unused = (
             {"w": "widening='reevaluate'", "decay": "widening='reevaluate'"}
             if self.widening == "seed"
-            else {"delta": "widening='seed'", "alpha": "widening='seed'"}
+            else {"delta": "widening='seed'", "alpha": "widening='seed'", "widen_at": "widening='seed'"}
         )
+        if not self.widen_last:
+            unused["widen_at"] = "widen_last=True"
         if self.proposer != "voo":
-            unused |= {"omega": "proposer='voo'", "form": "proposer='voo'", "first_level": "proposer='voo'"}
+            unused |= {k: "proposer='voo'" for k in ("omega", "form", "first_level", "restart")}
         if self.proposer == "uniform" or (self.proposer == "voo" and self.form == "sampling"):
             unused["lam"] = "proposer 'doo' or 'randdoo', or form='optimistic'"
         for name, where in unused.items():
@@ -194,7 +206,12 @@ class VOOTConfig:
 
 PRESETS: dict[str, dict[str, Any]] = {
     "voot": {},  # the library's VOOT
-    "voot-reference": {"widening": "reevaluate", "graft": False, "widen_last": False},  # the reference VOOT's driver
+    "voot-reference": {
+        "widening": "reevaluate",
+        "graft": False,
+        "widen_last": False,
+        "restart": 0,
+    },  # the reference VOOT's driver
     "pw-uct": {
         "proposer": "uniform",
         "widening": "seed",
@@ -271,7 +288,9 @@ class _Search:
         self.horizon = problem.horizon
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
-        self.proposer = proposers.make(cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level)
+        self.proposer = proposers.make(
+            cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart
+        )
         self.evaluate = evaluator(problem, shard=cfg.shard)
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
         parts = getattr(problem, "parts", lambda depth: 1)
@@ -350,10 +369,23 @@ class _Search:
         if cfg.widen_last:  # a walk that would try nothing new widens the last node it passed instead
             for lane in lanes:
                 if lane[2] != "expand" and lane[1]:
-                    last = int(t.edge_node[lane[1][-1]])
+                    last, path = int(t.edge_node[lane[1][-1]]), lane[1]
+                    if cfg.widen_at == "behind" and cfg.widening == "seed":
+                        last, path = self._behind(path)
                     if not cfg.max_width or t.node_num_edges[last] - self.reopened.get(last, 0) < cfg.max_width:
-                        lane[0], lane[1], lane[2] = last, lane[1][:-1], "expand"
+                        lane[0], lane[1], lane[2] = last, path[:-1], "expand"
         return lanes
+
+    def _behind(self, path: list[int]) -> tuple[int, list[int]]:
+        """The node of `path` furthest behind its widening allowance (least `|A(s)| / δ·N(s)^α`, the
+        deepest of ties) and the path down to its edge: a walk that would try nothing new adds its κ
+        there, so a saturated path is refined at every depth and batched lanes do not all pile into
+        its last node."""
+        t, cfg = self.tree, self.cfg
+        on = t.edge_node[np.asarray(path)]
+        ratio = t.node_num_edges[on] / (cfg.delta * np.maximum(t.node_visits[on], 1) ** cfg.alpha)
+        at = len(on) - 1 - int(np.argmin(ratio[::-1]))
+        return int(on[at]), path[: at + 1]
 
     # -- expansion ----------------------------------------------------------------------------------
     def _propose(self, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:

@@ -12,14 +12,15 @@ from gtamp_jax.problem import Transition, kappa_dim, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
 
-REFERENCE = {"widening": "reevaluate", "graft": False, "widen_last": False}  # the reference VOOT's driver
+REFERENCE = voot.PRESETS["voot-reference"]  # the reference VOOT's driver
 
 
 def sequential(problem, budget, seed, cfg):
     """Algorithm 2 as a plain recursion over the same tree type, proposer and key schedule, with the
-    driver's uncapped widening rules, `widen_last` and `graft`."""
+    driver's uncapped widening rules, `widen_last` (at the last node or the one furthest behind its
+    allowance), `graft` and VOO's restarts."""
     geometry = padded(problem)
-    proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam)
+    proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart)
     tree = Tree(kappa_dim(problem))
     tree.add_root()
     states = {0: problem.init_state()}
@@ -71,17 +72,30 @@ def sequential(problem, budget, seed, cfg):
             return [edge]
         return [edge] + (simulate(child, True) if cfg.expansion == "chain" else graft(child))
 
+    def behind(path):
+        on = tree.edge_node[np.asarray(path)]
+        ratio = tree.node_num_edges[on] / (cfg.delta * np.maximum(tree.node_visits[on], 1) ** cfg.alpha)
+        return len(on) - 1 - int(np.argmin(ratio[::-1]))
+
     def simulate(node, fresh):
-        depth = int(tree.node_depth[node])
-        if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
-            return []
-        if widens(node):
-            return expand(node)
-        edge = tree.select(node, cfg.c)
-        child = int(tree.edge_child[edge])
-        if child == NO_CHILD or tree.node_depth[child] >= problem.horizon:
-            return expand(node) if cfg.widen_last else [edge]
-        return [edge] + simulate(child, False)
+        path = []
+        while True:
+            depth = int(tree.node_depth[node])
+            if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
+                return path
+            if widens(node):
+                return path + expand(node)
+            edge = tree.select(node, cfg.c)
+            child = int(tree.edge_child[edge])
+            if child == NO_CHILD or tree.node_depth[child] >= problem.horizon:
+                if not cfg.widen_last:
+                    return path + [edge]
+                if cfg.widen_at == "behind" and cfg.widening == "seed":
+                    at = behind(path + [edge])
+                    return path[:at] + expand(int(tree.edge_node[(path + [edge])[at]]))
+                return path + expand(node)
+            path.append(edge)
+            node, fresh = child, False
 
     for _ in range(budget):
         path = simulate(0, False)
@@ -97,6 +111,7 @@ def sequential(problem, budget, seed, cfg):
     [
         ("griewank", {}),
         ("griewank", {"expansion": "chain", "widening": "seed"}),
+        ("griewank", {"restart": 5, "widen_at": "last"}),
         ("griewank", {"widening": "seed", "c": 0.5, "backup": "mean"}),
         ("griewank", {"proposer": "doo", "expansion": "chain", "widening": "reevaluate", "w": 2.0}),
         ("twostep", {"proposer": "randdoo", "c": 0.2}),
@@ -158,6 +173,60 @@ def test_with_widen_last_every_simulation_evaluates_a_new_kappa_and_without_it_t
     off = voot.search(Ones(horizon=3), 300, seed=0, widen_last=False, **rule)
     assert on.num_empty == 0 and on.num_evaluations == 300 and on.fresh.all()
     assert off.num_empty == 300 - off.num_evaluations > 100 and off.num_empty == int((~off.fresh).sum())
+
+
+@pytest.mark.slow
+def test_walks_that_would_try_nothing_new_widen_where_the_path_is_furthest_behind_not_only_its_last_node():
+    """Once plans reach the horizon every walk would re-use known κ; with `widen_at = "last"` the last
+    node takes nearly every new κ (K lanes together most of all), with "behind" the depths share them
+    and the plans are better."""
+    p = Synthetic("griewank", 3, horizon=4)
+    for seed in range(2):
+        last = voot.search(p, 1200, seed=seed, batch=8, widen_at="last")
+        behind = voot.search(p, 1200, seed=seed, batch=8, widen_at="behind")
+        shares = []
+        for res in (last, behind):
+            t = res.tree
+            deepest = t.node_depth[: t.num_nodes] == 3
+            shares.append(t.node_num_edges[: t.num_nodes][deepest].sum() / t.num_edges)
+            assert res.num_empty == 0
+        assert shares[0] > 0.8 and shares[1] < 0.6, shares
+        assert behind.best_return >= last.best_return
+
+
+def _barren_root(points: np.ndarray, rewards: np.ndarray, feasible: np.ndarray) -> Tree:
+    tree = Tree(2)
+    tree.add_root()
+    n = len(points)
+    edges = tree.add_edges(np.zeros(n, np.int64), points.astype(np.float32), rewards, feasible, np.zeros(n, bool))
+    tree.edge_q[edges] = rewards  # what the backups of these one-step walks leave
+    return tree
+
+
+def test_a_node_with_no_feasible_kappa_whose_best_stopped_rising_restarts_its_voo_from_uniform_draws():
+    """The node's best κ came first and 35 κ after it scored no higher: with `restart` = 10 its VOO
+    forgets them and proposes over the whole box; without, it samples the best κ's small cell; a node
+    with a feasible κ never restarts."""
+    grid = np.stack(np.meshgrid(np.linspace(0.05, 0.15, 6), np.linspace(0.05, 0.15, 6)), -1).reshape(-1, 2)
+    grid = np.concatenate([[[0.1, 0.1]], grid[np.linalg.norm(grid - 0.1, axis=1) > 1e-6]])
+    rewards = np.where(np.arange(len(grid)) == 0, -0.5, -1.0)
+    geometry = padded(Walls())
+    nodes, depth = np.zeros(512, np.int64), np.zeros(512, np.int64)
+    barren = _barren_root(grid, rewards, np.zeros(len(grid), bool))
+    fresh, _ = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(
+        jax.random.key(0), barren, nodes, depth
+    )
+    kept, _ = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0).propose(
+        jax.random.key(0), barren, nodes, depth
+    )
+    live = _barren_root(grid, rewards, np.arange(len(grid)) == 0)
+    alive, _ = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(
+        jax.random.key(0), live, nodes, depth
+    )
+    quadrants = np.histogram2d(fresh[:, 0], fresh[:, 1], bins=2, range=[[0, 1], [0, 1]])[0] / 512
+    assert np.all(np.abs(quadrants - 0.25) < 0.07), quadrants
+    for near in (kept, alive):
+        assert np.abs(near - 0.1).max() < 0.05
 
 
 def test_a_fresh_node_continues_with_the_best_plans_kappa():
@@ -340,6 +409,10 @@ def test_saved_search_loads_back(tmp_path):
         ({"first_level": 17}, r"first_level must be in \[0, 16\]"),
         ({"first_level": 0, "proposer": "uniform"}, "first_level=0 has no effect"),
         ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"),
+        ({"restart": -1}, "restart must be an integer >= 0"),
+        ({"restart": 0, "proposer": "doo"}, "restart=0 has no effect"),
+        ({"widen_at": "first"}, "widen_at must be 'last' or 'behind'"),
+        ({"widen_at": "last", "widen_last": False}, "widen_at='last' has no effect"),
         ({"attempts": 0}, "attempts must be"),
         ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
         ({"attempts": 4}, "needs problem.screen"),
