@@ -105,7 +105,8 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         "",
         "`voot` is the library's default (VOO proposer, ω = 0.3, one new κ per simulation, progressive widening "
         "|A| ≤ N^0.5 with no cap, a fresh node continued with the best plan's κ (`graft`), a walk that would try "
-        "nothing new widening the node of its path furthest behind its allowance (`widen_last`, `widen_at`), a "
+        "nothing new widening its last node, a batch's further lanes there the nodes of their paths furthest behind "
+        "their allowance (`widen_last`, `widen_at`), a "
         "node with no feasible κ whose best reward stopped rising for 200 κ starting its VOO over (`restart`), "
         "greedy c = 0, max backup); `voot (reference)` the reference's driver uncapped (re-evaluation widening "
         "w = 5, decay 0.9, no graft, no restarts); `voot capped` the same "

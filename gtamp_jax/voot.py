@@ -48,14 +48,15 @@ class VOOTConfig:
     most simulations near the root.
     `widen_last`: a simulation whose walk would evaluate nothing new (it re-walks known κ to the
     horizon, a goal or a dead end) widens a node it passed instead, so that every simulation tries a
-    new κ (`SearchResult.fresh` records which did): with `widen_at` "behind" (seed widening) the node
-    furthest behind its allowance, least `|A(s)| / δ·N(s)^α` — a saturated path is then refined at
-    every depth, and a batch's lanes do not all pile into its last node — with "last" (and with
-    "reevaluate" widening) the last node. `graft`: a fresh node continues with the
-    best plan's κ of each depth below it — evaluated from the fresh node's own state, kept as real
-    edges — until one fails, a goal or the end of that plan: a new κ is then judged with the rest of the
-    best plan instead of by an empty leaf, which greedy max backup could never prefer to a complete
-    plan (a roll-out whose policy is the incumbent plan, §3.2; `num_grafted` counts its transitions).
+    new κ (`SearchResult.fresh` records which did): its last node; with `widen_at` "spread" (seed
+    widening) only the first lane of a batch to reach that node widens it, and each further lane the
+    node of its path furthest behind its allowance, least `(|A(s)| + k) / δ·N(s)^α` with k the κ this
+    batch already adds there — so K lanes do not all pile into one last node (K = 1 is "last").
+    `graft`: a fresh node continues with the best plan's κ of each depth below it — evaluated from the
+    fresh node's own state, kept as real edges — until one fails, a goal or the end of that plan: a new
+    κ is then judged with the rest of the best plan instead of by an empty leaf, which greedy max backup
+    could never prefer to a complete plan (a roll-out whose policy is the incumbent plan, §3.2;
+    `num_grafted` counts its transitions).
     `c`: UCB weight among existing κ (0 is greedy). `backup`: "max" (deterministic problems, the
     reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
     "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
@@ -124,7 +125,7 @@ class VOOTConfig:
     stop_at_goal: bool = False
     graft: bool = True
     widen_last: bool = True
-    widen_at: Literal["last", "behind"] = "behind"
+    widen_at: Literal["last", "spread"] = "spread"
     restart: int = 200
     shard: bool = False
     p: float = 1.0
@@ -161,8 +162,8 @@ class VOOTConfig:
             raise ValueError(f"VOOT: expansion must be 'chain' or 'single', got {self.expansion!r}")
         if self.widening not in ("seed", "reevaluate"):
             raise ValueError(f"VOOT: widening must be 'seed' or 'reevaluate', got {self.widening!r}")
-        if self.widen_at not in ("last", "behind"):
-            raise ValueError(f"VOOT: widen_at must be 'last' or 'behind', got {self.widen_at!r}")
+        if self.widen_at not in ("last", "spread"):
+            raise ValueError(f"VOOT: widen_at must be 'last' or 'spread', got {self.widen_at!r}")
         if not self.c >= 0 or not self.lam >= 0 or not self.virtual_loss >= 0:
             raise ValueError(
                 f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}"
@@ -366,24 +367,26 @@ class _Search:
                     else:
                         below.setdefault(child, []).append(i)
             groups = below
-        if cfg.widen_last:  # a walk that would try nothing new widens the last node it passed instead
+        if cfg.widen_last:  # a walk that would try nothing new widens a node it passed instead
+            spread = cfg.widen_at == "spread" and cfg.widening == "seed"
+            adds: dict[int, int] = {}  # node -> κ this batch's walks already add there
             for lane in lanes:
                 if lane[2] != "expand" and lane[1]:
                     last, path = int(t.edge_node[lane[1][-1]]), lane[1]
-                    if cfg.widen_at == "behind" and cfg.widening == "seed":
-                        last, path = self._behind(path)
+                    if spread and last in adds:
+                        last, path = self._behind(path, adds)
                     if not cfg.max_width or t.node_num_edges[last] - self.reopened.get(last, 0) < cfg.max_width:
                         lane[0], lane[1], lane[2] = last, path[:-1], "expand"
+                        adds[last] = adds.get(last, 0) + 1
         return lanes
 
-    def _behind(self, path: list[int]) -> tuple[int, list[int]]:
-        """The node of `path` furthest behind its widening allowance (least `|A(s)| / δ·N(s)^α`, the
-        deepest of ties) and the path down to its edge: a walk that would try nothing new adds its κ
-        there, so a saturated path is refined at every depth and batched lanes do not all pile into
-        its last node."""
+    def _behind(self, path: list[int], adds: dict[int, int]) -> tuple[int, list[int]]:
+        """The node of `path` furthest behind its widening allowance, counting the κ the batch already
+        adds (`adds`), the deepest of ties; and the path down to its edge."""
         t, cfg = self.tree, self.cfg
         on = t.edge_node[np.asarray(path)]
-        ratio = t.node_num_edges[on] / (cfg.delta * np.maximum(t.node_visits[on], 1) ** cfg.alpha)
+        held = t.node_num_edges[on] + np.asarray([adds.get(int(v), 0) for v in on])
+        ratio = held / (cfg.delta * np.maximum(t.node_visits[on], 1) ** cfg.alpha)
         at = len(on) - 1 - int(np.argmin(ratio[::-1]))
         return int(on[at]), path[: at + 1]
 

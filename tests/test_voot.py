@@ -17,8 +17,8 @@ REFERENCE = voot.PRESETS["voot-reference"]  # the reference VOOT's driver
 
 def sequential(problem, budget, seed, cfg):
     """Algorithm 2 as a plain recursion over the same tree type, proposer and key schedule, with the
-    driver's uncapped widening rules, `widen_last` (at the last node or the one furthest behind its
-    allowance), `graft` and VOO's restarts."""
+    driver's uncapped widening rules, `widen_last` (one lane: its last node, whatever `widen_at`),
+    `graft` and VOO's restarts."""
     geometry = padded(problem)
     proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart)
     tree = Tree(kappa_dim(problem))
@@ -72,30 +72,17 @@ def sequential(problem, budget, seed, cfg):
             return [edge]
         return [edge] + (simulate(child, True) if cfg.expansion == "chain" else graft(child))
 
-    def behind(path):
-        on = tree.edge_node[np.asarray(path)]
-        ratio = tree.node_num_edges[on] / (cfg.delta * np.maximum(tree.node_visits[on], 1) ** cfg.alpha)
-        return len(on) - 1 - int(np.argmin(ratio[::-1]))
-
     def simulate(node, fresh):
-        path = []
-        while True:
-            depth = int(tree.node_depth[node])
-            if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
-                return path
-            if widens(node):
-                return path + expand(node)
-            edge = tree.select(node, cfg.c)
-            child = int(tree.edge_child[edge])
-            if child == NO_CHILD or tree.node_depth[child] >= problem.horizon:
-                if not cfg.widen_last:
-                    return path + [edge]
-                if cfg.widen_at == "behind" and cfg.widening == "seed":
-                    at = behind(path + [edge])
-                    return path[:at] + expand(int(tree.edge_node[(path + [edge])[at]]))
-                return path + expand(node)
-            path.append(edge)
-            node, fresh = child, False
+        depth = int(tree.node_depth[node])
+        if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
+            return []
+        if widens(node):
+            return expand(node)
+        edge = tree.select(node, cfg.c)
+        child = int(tree.edge_child[edge])
+        if child == NO_CHILD or tree.node_depth[child] >= problem.horizon:
+            return expand(node) if cfg.widen_last else [edge]
+        return [edge] + simulate(child, False)
 
     for _ in range(budget):
         path = simulate(0, False)
@@ -111,7 +98,7 @@ def sequential(problem, budget, seed, cfg):
     [
         ("griewank", {}),
         ("griewank", {"expansion": "chain", "widening": "seed"}),
-        ("griewank", {"restart": 5, "widen_at": "last"}),
+        ("griewank", {"restart": 5}),
         ("griewank", {"widening": "seed", "c": 0.5, "backup": "mean"}),
         ("griewank", {"proposer": "doo", "expansion": "chain", "widening": "reevaluate", "w": 2.0}),
         ("twostep", {"proposer": "randdoo", "c": 0.2}),
@@ -176,22 +163,23 @@ def test_with_widen_last_every_simulation_evaluates_a_new_kappa_and_without_it_t
 
 
 @pytest.mark.slow
-def test_walks_that_would_try_nothing_new_widen_where_the_path_is_furthest_behind_not_only_its_last_node():
-    """Once plans reach the horizon every walk would re-use known κ; with `widen_at = "last"` the last
-    node takes nearly every new κ (K lanes together most of all), with "behind" the depths share them
-    and the plans are better."""
+@pytest.mark.slow
+def test_batched_walks_that_would_try_nothing_new_spread_over_their_paths_instead_of_one_last_node():
+    """Once plans reach the horizon every walk would re-use known κ; with `widen_at = "last"` all K lanes
+    widen the same last node, which takes nearly every new κ; with "spread" only the first does and the
+    others widen their paths' nodes furthest behind, so the depths share the κ and the plans are better."""
     p = Synthetic("griewank", 3, horizon=4)
     for seed in range(2):
         last = voot.search(p, 1200, seed=seed, batch=8, widen_at="last")
-        behind = voot.search(p, 1200, seed=seed, batch=8, widen_at="behind")
+        spread = voot.search(p, 1200, seed=seed, batch=8, widen_at="spread")
         shares = []
-        for res in (last, behind):
+        for res in (last, spread):
             t = res.tree
             deepest = t.node_depth[: t.num_nodes] == 3
             shares.append(t.node_num_edges[: t.num_nodes][deepest].sum() / t.num_edges)
             assert res.num_empty == 0
-        assert shares[0] > 0.8 and shares[1] < 0.6, shares
-        assert behind.best_return >= last.best_return
+        assert shares[0] > 0.85 and shares[1] < 0.75, shares
+        assert spread.best_return >= last.best_return
 
 
 def _barren_root(points: np.ndarray, rewards: np.ndarray, feasible: np.ndarray) -> Tree:
@@ -411,7 +399,7 @@ def test_saved_search_loads_back(tmp_path):
         ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"),
         ({"restart": -1}, "restart must be an integer >= 0"),
         ({"restart": 0, "proposer": "doo"}, "restart=0 has no effect"),
-        ({"widen_at": "first"}, "widen_at must be 'last' or 'behind'"),
+        ({"widen_at": "first"}, "widen_at must be 'last' or 'spread'"),
         ({"widen_at": "last", "widen_last": False}, "widen_at='last' has no effect"),
         ({"attempts": 0}, "attempts must be"),
         ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
