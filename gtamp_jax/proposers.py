@@ -57,13 +57,15 @@ def _voo_propose(
     points: jax.Array,
     values: jax.Array,
     count: jax.Array,
+    rows: jax.Array,
     omega: float,
     form: Literal["sampling", "optimistic"],
     lam: float,
     first_level: int,
 ) -> jax.Array:
-    """One VOO proposal `[K, kd]` per node from its archive `points [K, W, kd]` (unit cube), `values [K, W]`;
-    node i draws from `split(key, K)[i]`."""
+    """One VOO proposal `[K, kd]` per lane from the archive `rows [K]` picks among `points [K, W, kd]`
+    (unit cube), `values [K, W]`, so lanes at one node share one archive on the host; lane i draws from
+    `split(key, K)[i]`."""
     voo = VOO(
         Box([0.0] * points.shape[2], [1.0] * points.shape[2]),
         omega=omega,
@@ -78,7 +80,7 @@ def _voo_propose(
     def one(key, p, v, n):
         return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
 
-    return jax.vmap(one)(jax.random.split(key, points.shape[0]), points, values, count)
+    return jax.vmap(one)(jax.random.split(key, rows.shape[0]), points[rows], values[rows], count[rows])
 
 
 class VOOProposer:
@@ -116,29 +118,35 @@ class VOOProposer:
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         m, kd = len(nodes), tree.kappa_dim
         size = bucket(m)
-        table, mask = tree.edges_of(nodes)
-        begin = self._starts(tree, nodes)
+        archives, first, lane = np.unique(nodes, return_index=True, return_inverse=True)  # one per node
+        r = len(archives)
+        table, mask = tree.edges_of(archives)
+        begin = self._starts(tree, archives)
         if begin.any():  # a restarted node's archive holds its κ since the restart
             cols = begin[:, None] + np.arange(table.shape[1])[None, :]
             inside = cols < table.shape[1]
             table = np.where(inside, np.take_along_axis(table, np.minimum(cols, table.shape[1] - 1), 1), NO_EDGE)
             mask = table != NO_EDGE
-        wide = bucket(int((tree.node_num_edges[nodes] - begin).max()), 16, growth=4)
+        wide = bucket(int((tree.node_num_edges[archives] - begin).max()), 16, growth=4)
         table, mask = table[:, :wide], mask[:, :wide]
         pad = np.where(mask, table, 0)
         points = np.full((size, wide, kd), np.nan, np.float32)
         values = np.full((size, wide), -np.inf, np.float32)
         n = table.shape[1]
-        points[:m, :n] = np.where(mask[..., None], self.geometry.to_unit(depth[:, None], tree.edge_kappa[pad]), np.nan)
-        values[:m, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
+        unit = self.geometry.to_unit(depth[first][:, None], tree.edge_kappa[pad])
+        points[:r, :n] = np.where(mask[..., None], unit, np.nan)
+        values[:r, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
         count = np.zeros(size, np.int32)
-        count[:m] = tree.node_num_edges[nodes] - begin
+        count[:r] = tree.node_num_edges[archives] - begin
+        rows = np.zeros(size, np.int32)
+        rows[:m] = lane
         u, spent = timed(
             _voo_propose,
             key,
             points,
             values,
             count,
+            rows,
             omega=self.omega,
             form=self.form,
             lam=self.lam,
