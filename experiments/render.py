@@ -9,6 +9,7 @@ frame of the final state is written beside it; without one the command says so.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -125,7 +126,8 @@ def main_render(result: str, row: int = 0, out: str | None = None) -> int:
         raise ConfigError(f"render: {result} row {row} is not a planning results row ({type(err).__name__})") from None
     if cfg.problem.domain == "synthetic":
         raise ConfigError("render: the row's problem is synthetic; only G-TAMP problems have a scene to draw")
-    problem = cfg.problem.make()
+    instance = r["seed"] if cfg.instance_per_seed else cfg.problem.instance  # the row's own instance
+    problem = dataclasses.replace(cfg.problem, instance=instance).make()
     if cfg.problem.domain == "spec":
         from envs.operators import Operator
 
@@ -145,7 +147,7 @@ def main_render(result: str, row: int = 0, out: str | None = None) -> int:
     target = Path(out) if out else path.parent / f"plan-{r['method']}-seed{r['seed']}.png"
     title = f"{cfg.problem.title}: {r['method']} seed {r['seed']}, return {r['best_return']:.3g}, {len(steps)} steps"
     top_down(problem, steps, target, infeasible, title)
-    print(f"top-down: {target}")
+    print(f"top-down: {target} ({len(steps)} of {len(r['best_plan'])} steps replayed)")
     if steps:
         print(_frame(problem, steps[-1].state, target.with_name(target.stem + "-mujoco.png")))
     return 0

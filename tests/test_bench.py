@@ -1,6 +1,9 @@
 """The benchmark scripts' bookkeeping: which setting a tuning stage chose, which evaluation rows a table
 shows under which name, and reading a batched run at another run's wall time."""
 
+import json
+from pathlib import Path
+
 import pytest
 
 from experiments import bench, bench_domains, render
@@ -39,6 +42,18 @@ def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
 def test_a_batched_run_is_read_at_another_runs_seconds():
     run = {"seconds": [0.5, 1.0, 2.0], "history": [1.0, 3.0, 4.0]}
     assert bench.at_seconds(run, 1.5) == 3.0 and bench.at_seconds(run, 0.1) == float("-inf")
+
+
+@pytest.mark.slow
+def test_render_replays_a_row_on_its_own_instance(tmp_path, capsys):
+    """A packing run with `instance_per_seed` searched seed 7's box sizes; its plan replays in full
+    only on that instance."""
+    rows = (Path(__file__).parents[1] / "benchmarks/packing-best/runs.jsonl").read_text().splitlines()
+    row = next(r for r in map(json.loads, rows) if r["seed"] == 7)
+    (tmp_path / "runs.jsonl").write_text(json.dumps(row) + "\n")
+    assert render.main_render(str(tmp_path / "runs.jsonl"), out=str(tmp_path / "plan.png")) == 0
+    n = len(row["best_plan"])
+    assert f"({n} of {n} steps replayed)" in capsys.readouterr().out
 
 
 def test_render_names_a_missing_or_unreadable_results_file(tmp_path):
