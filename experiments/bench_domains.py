@@ -1,14 +1,16 @@
 """Robot-domain benchmark: the reference's packing and fetching, searched as the paper ran them.
 
     python -m experiments.bench_domains --stage tune|eval|batched [--domains packing fetching ...]
-        [--seeds 20] [--tune-seeds 3] [--jobs 2] [--resume] [--packing-budget 3000] [--fetching-budget 2000]
+        [--methods voot pw-uct ...] [--seeds 20] [--tune-seeds 3] [--jobs 2] [--resume]
+        [--packing-budget 3000] [--fetching-budget 2000] [--batched-scale 3]
 
 `tune` runs every setting of each method's grid on the tuning seeds (100, 101, …); `eval` runs each
 method at the setting with the best mean return on those seeds, on the evaluation seeds 0 … seeds − 1
 (the two never overlap), and the project's own VOOT (`voot (ours)`: the library's defaults) beside
-them; `batched` runs `voot (ours)` with K = 8 and 32 simulations per iteration for three times the
-budget, so that each can be read at the K = 1 run's seconds (equal wall time) as well as at equal
-simulations. Every (stage, domain, method, setting, seed) is one run in its own worker process, its row
+them; `batched` runs each method named at its chosen setting (`voot (ours)` at the library's
+defaults) with K = 8 and 32 simulations per iteration for `--batched-scale` times the budget, so that
+each can be read at the same seed's K = 1 evaluation run's seconds (equal wall time) as well as at
+equal simulations. Every (stage, domain, method, setting, seed) is one run in its own worker process, its row
 appended to `OUT/runs.jsonl` at once with the commit, the date and the full resolved options; `--resume`
 re-runs only what is missing, keyed by everything that changes a run. Writes the `domains` section of
 `benchmarks/RESULTS.md` (the chosen settings and the tuning table; best return, boxes placed or
@@ -18,7 +20,9 @@ best return and of boxes placed / obstacles left against simulations, per domain
 The paper's settings for every method: one simulation at a time, its discount, UCB weight c = 0
 (PW-UCT's c is tuned), max backup, w = 5·0.99^depth re-evaluations before a new κ (the reference's tree
 has a pick node between 3-box nodes, so a packing node is two of its depths: discount and decay 0.99²),
-root switching after 10 feasible κ, up to 50 screened candidates per new κ.
+root switching after 10 feasible κ, up to 50 screened candidates per new κ. `voot-sw` is VOO's
+proposals in PW-UCT's tree (seed widening |A| ≤ 0.3·N, its c and VOO's ω tuned), so that the VOO and
+uniform proposers are compared with the tree rule held equal.
 """
 
 from __future__ import annotations
@@ -68,6 +72,11 @@ GRIDS = {  # the paper's methods and the settings tuned for each
     ],
     "randdoot": [{"proposer": "randdoo", "lam": lam} for lam in (0.1, 0.5)],
     "uniform": [{"proposer": "uniform"}],
+    "voot-sw": [  # VOO's proposals in PW-UCT's tree: the proposer compared with the tree rule held equal
+        {"proposer": "voo", "omega": w, "widening": "seed", "alpha": 1.0, "delta": 0.3, "c": c}
+        for w in (0.3, 0.5)
+        for c in (0.1, 1.0)
+    ],
 }
 OURS = "voot (ours)"
 TUNE_SEED = 100
@@ -78,7 +87,7 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     decay = DOMAINS[domain][1]
     if method == OURS:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **setting}
-    opts = {**PAPER, "decay": decay, **setting}
+    opts = {**PAPER, "batch": batch, "decay": decay, **setting}
     if opts.get("proposer") == "voo":  # the reference's VOO never forgets a node's κ
         opts = {"restart": 0, **opts}
     if opts["widening"] == "seed":  # PW-UCT widens by its own rule
@@ -245,43 +254,60 @@ def summarise(rows: list[dict], command: str) -> str:
     if batched:
         out += [
             "",
-            f"`{OURS}` batched: K simulations per iteration; the K = 1 column is the evaluation run, the others "
-            "are read at the K = 1 run's seconds (equal wall time) and at its simulations.",
+            "Batched: K simulations per iteration at the method's chosen setting, read at the seconds of the "
+            "same seed's K = 1 evaluation run (equal wall time; a run that spent its budget sooner, at its end) and "
+            "at its simulations; K = 1 is those evaluation runs.",
             "",
-            "| domain | K | seeds | best return, equal wall time | best return, equal simulations | simulations in "
-            "that time "
-            "| evaluations/s |",
-            "|---|---|---|---|---|---|---|",
+            "| domain | method | K | seeds | best return, equal wall time | best return, equal simulations "
+            "| simulations in that time | goal by then | placed / remaining by then | evaluations/s |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for domain in DOMAINS:
-            base = {
-                r["seed"]: r for r in rows if r["stage"] == "eval" and r["domain"] == domain and r["method"] == OURS
-            }
-            for k in sorted({r["batch"] for r in batched if r["domain"] == domain}):
-                mine = [r for r in batched if r["domain"] == domain and r["batch"] == k and r["seed"] in base]
+        ev = evaluated(rows, earlier=False)
+        for domain, method in sorted({(r["domain"], r["method"]) for r in batched}):
+            base = {r["seed"]: r for r in ev if r["domain"] == domain and r["method"] == method}
+            count = "objects_placed" if domain.startswith("packing") else "obstacles_remaining"
+            mine = [base[s] for s in sorted({r["seed"] for r in batched if r["domain"] == domain}) if s in base]
+            if mine:  # the K = 1 runs of the same seeds, read at their own end
+                best = results.cell([r["best_return"] for r in mine])
+                out.append(
+                    f"| {domain} | {method} | 1 | {len(mine)} | {best} | {best} "
+                    f"| {np.mean([r['num_simulations'] for r in mine]):.0f} "
+                    f"| {np.mean([r['status'] == 'goal' for r in mine]):.0%} "
+                    f"| {results.cell([r[count] for r in mine])} "
+                    f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
+                )
+            for k in sorted({r["batch"] for r in batched if r["domain"] == domain and r["method"] == method}):
+                mine = [
+                    r
+                    for r in batched
+                    if r["domain"] == domain
+                    and r["method"] == method
+                    and r["batch"] == k
+                    and r["seed"] in base
+                    and r["setting"] == base[r["seed"]]["setting"]
+                ]
                 if not mine:
                     continue
-                wall = [bench.at_seconds(r, base[r["seed"]]["wall_s"]) for r in mine]
-                sims = [
-                    float(
-                        np.asarray(r["history"])[
-                            np.searchsorted(r["curve_at"], base[r["seed"]]["num_simulations"]).clip(
-                                0, len(r["history"]) - 1
-                            )
-                        ]
-                    )
-                    for r in mine
-                ]
-                reached = [
-                    r["curve_at"][max(int(np.sum(np.asarray(r["seconds"]) <= base[r["seed"]]["wall_s"])) - 1, 0)]
-                    for r in mine
-                ]
+                read = [read_at(r, base[r["seed"]], count) for r in mine]
+                wall, sims, reached, goals, counts = zip(*read, strict=True)
                 out.append(
-                    f"| {domain} | {k} | {len(mine)} | {results.cell(wall)} | {results.cell(sims)} "
-                    f"| {np.mean(reached):.0f} "
+                    f"| {domain} | {method} | {k} | {len(mine)} | {results.cell(wall)} | {results.cell(sims)} "
+                    f"| {np.mean(reached):.0f} | {np.mean(goals):.0%} | {results.cell(counts)} "
                     f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
                 )
     return "\n".join(out)
+
+
+def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, int]:
+    """A batched run read against the same seed's K = 1 run: its best return at K = 1's seconds and at
+    K = 1's simulations, the simulations it had done by those seconds, whether it had reached a goal
+    by then, and `count` (boxes placed or obstacles left) of its best plan then."""
+    t = np.asarray(run["seconds"])
+    i = max(int(np.sum(t <= k1["wall_s"])) - 1, 0)
+    j = int(np.searchsorted(run["curve_at"], k1["num_simulations"]).clip(0, len(run["history"]) - 1))
+    at = run["curve_at"][i]
+    goal = run["first_goal"] is not None and run["first_goal"] <= at
+    return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
 
 
 def depth_table(rows: list[dict], depths: int = 6) -> list[str]:
@@ -343,13 +369,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tune-seeds", type=int, default=3)
     parser.add_argument("--packing-budget", type=int, default=3000)
     parser.add_argument("--fetching-budget", type=int, default=2000)
+    parser.add_argument("--batched-scale", type=int, default=3, help="the batched runs' budget, in domain budgets")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/domains")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.tune_seeds < 1:
-        parser.error("--seeds and --tune-seeds must be >= 1")
+    if args.seeds < 1 or args.tune_seeds < 1 or args.batched_scale < 1:
+        parser.error("--seeds, --tune-seeds and --batched-scale must be >= 1")
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     budget = {d: args.packing_budget if d.startswith("packing") else args.fetching_budget for d in DOMAINS}
@@ -365,9 +392,10 @@ def main(argv: list[str] | None = None) -> int:
             elif args.stage == "eval":
                 setting = {} if method == OURS else chosen(writer.rows, domain, method)
                 jobs += [("eval", domain, method, setting, seed, budget[domain]) for seed in range(args.seeds)]
-            elif args.stage == "batched" and method == OURS:
+            elif args.stage == "batched":
+                setting = {} if method == OURS else chosen(writer.rows, domain, method)
                 jobs += [
-                    ("batched", domain, OURS, {}, seed, 3 * budget[domain], k)
+                    ("batched", domain, method, setting, seed, args.batched_scale * budget[domain], k)
                     for k in (8, 32)
                     for seed in range(args.seeds)
                 ]
@@ -406,7 +434,9 @@ def main(argv: list[str] | None = None) -> int:
             count_plots(mine, out, domain, prefix=f"{domain}_")
     command = (
         f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} "
-        f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}"
+        + (f"--methods {' '.join(args.methods)} " if args.methods != [*GRIDS, OURS] else "")
+        + (f"--batched-scale {args.batched_scale} " if args.stage == "batched" else "")
+        + f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}"
         + (" --resume" if args.resume else "")
         + "`"
     )

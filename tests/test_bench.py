@@ -37,11 +37,26 @@ def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
     opts = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][0])
     assert "w" not in opts and "decay" not in opts and opts["widening"] == "seed" and opts["attempts"] == 50
     assert bench_domains.options("packing", "voot", A)["decay"] == pytest.approx(0.99**2)
+    assert bench_domains.options("packing", "voot", A, batch=8)["batch"] == 8  # the batched stage's K
+
+
+def test_voo_in_pw_ucts_tree_differs_from_pw_uct_only_in_its_proposer():
+    pw = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][3])
+    for setting in bench_domains.GRIDS["voot-sw"]:
+        opts = bench_domains.options("packing", "voot-sw", setting)
+        assert opts["restart"] == 0 and opts["n_switch"] == 10 and opts["attempts"] == 50
+        assert opts["proposer"] == "voo" and pw["proposer"] == "uniform"
+        same = ("proposer", "omega", "c", "restart")
+        assert {k: v for k, v in opts.items() if k not in same} == {k: v for k, v in pw.items() if k not in same}
 
 
 def test_a_batched_run_is_read_at_another_runs_seconds():
     run = {"seconds": [0.5, 1.0, 2.0], "history": [1.0, 3.0, 4.0]}
     assert bench.at_seconds(run, 1.5) == 3.0 and bench.at_seconds(run, 0.1) == float("-inf")
+    run |= {"curve_at": [8, 16, 24], "first_goal": 13, "objects_placed_curve": [3, 9, 12]}
+    k1 = {"wall_s": 1.5, "num_simulations": 24}
+    assert bench_domains.read_at(run, k1, "objects_placed") == (3.0, 4.0, 16, True, 9)
+    assert bench_domains.read_at({**run, "first_goal": 20}, k1, "objects_placed")[3] is False
 
 
 @pytest.mark.slow
