@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import os
+import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -45,8 +48,22 @@ def resumable(path: Path, key: Callable[[dict], tuple], resume: bool) -> tuple[r
     return writer, {key(r) for r in writer.rows}
 
 
+def _end_with(parent: int) -> None:
+    """A worker's initializer: a thread that ends the worker once the process that started it is gone,
+    so that a benchmark killed mid-run leaves no runs behind holding the cores."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def pool(jobs: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(
+        jobs, mp_context=multiprocessing.get_context("spawn"), initializer=_end_with, initargs=(os.getpid(),)
+    )
 
 
 def run_all(

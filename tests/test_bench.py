@@ -2,6 +2,9 @@
 shows under which name, and reading a batched run at another run's wall time."""
 
 import json
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -69,6 +72,44 @@ def test_render_replays_a_row_on_its_own_instance(tmp_path, capsys):
     assert render.main_render(str(tmp_path / "runs.jsonl"), out=str(tmp_path / "plan.png")) == 0
     n = len(row["best_plan"])
     assert f"({n} of {n} steps replayed)" in capsys.readouterr().out
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads parent ids from /proc")
+def test_a_killed_benchmark_leaves_no_worker_running(tmp_path):
+    """`run_all`'s workers end with the process that started them: killed with SIGKILL mid-run, the
+    parent runs no handler, and its worker must still stop within seconds, not finish its run."""
+    script = (
+        "import time\n"
+        "from pathlib import Path\n"
+        "from experiments import bench, results\n"
+        f"bench.run_all(time.sleep, [(300,)], 1, results.Writer(Path({str(tmp_path)!r}) / 'r.jsonl'), str)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script], cwd=Path(__file__).parents[1])
+    deadline = time.time() + 60
+    while time.time() < deadline and not (workers := _children(parent.pid)):
+        time.sleep(0.2)
+    time.sleep(3.0)  # the pool's worker is up and sleeping in its job
+    workers = _children(parent.pid)
+    assert workers
+    parent.kill()
+    parent.wait()
+    deadline = time.time() + 20
+    while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+        time.sleep(0.2)
+    alive = [w for w in workers if Path(f"/proc/{w}").exists() and "Z" not in Path(f"/proc/{w}/stat").read_text()]
+    assert not alive
 
 
 def test_render_names_a_missing_or_unreadable_results_file(tmp_path):
