@@ -265,8 +265,9 @@ def summarise(rows: list[dict], command: str) -> str:
         ev = evaluated(rows, earlier=False)
         for domain, method in sorted({(r["domain"], r["method"]) for r in batched}):
             base = {r["seed"]: r for r in ev if r["domain"] == domain and r["method"] == method}
-            count = "objects_placed" if domain.startswith("packing") else "obstacles_remaining"
-            mine = [base[s] for s in sorted({r["seed"] for r in batched if r["domain"] == domain}) if s in base]
+            count = counted.get(domain, "obstacles_remaining")
+            seeds = sorted({r["seed"] for r in batched if r["domain"] == domain and r["method"] == method})
+            mine = [base[s] for s in seeds if s in base]
             if mine:  # the K = 1 runs of the same seeds, read at their own end
                 best = results.cell([r["best_return"] for r in mine])
                 out.append(

@@ -238,6 +238,10 @@ class PlanningConfig:
         if not self.name or "/" in self.name:
             raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
 
+    def problem_of(self, seed: int) -> ProblemConfig:
+        """The problem seed `seed` searches: its own instance with `instance_per_seed`, else the config's."""
+        return dataclasses.replace(self.problem, instance=seed if self.instance_per_seed else self.problem.instance)
+
 
 def curve(history: np.ndarray, points: int = 200) -> tuple[list[int], list[float]]:
     """The best-return curve at ≤ `points` simulation counts (1-based), for compact results files."""
@@ -252,9 +256,9 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     writer = results.Writer(out / "runs.jsonl")
     jobs = [(m, s) for m in cfg.methods for s in range(cfg.first_seed, cfg.first_seed + cfg.seeds)]
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
-        instance = seed if cfg.instance_per_seed else cfg.problem.instance
+        instance = cfg.problem_of(seed).instance
         if instance not in problems:
-            problems[instance] = dataclasses.replace(cfg.problem, instance=instance).make()
+            problems[instance] = cfg.problem_of(seed).make()
         writer.append(one_run(cfg, m, seed, raw, problems[instance], out / "trees" if cfg.save_trees else None))
     rows = writer.rows
     spec = cfg.problem.domain == "spec"
@@ -290,9 +294,8 @@ def one_run(
     cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, problem=None, trees: Path | None = None
 ) -> dict:
     """One method × seed of `cfg` (on `problem`, made from the config when not given): its results row."""
-    instance = seed if cfg.instance_per_seed else cfg.problem.instance
     if problem is None:
-        problem = dataclasses.replace(cfg.problem, instance=instance).make()
+        problem = cfg.problem_of(seed).make()
     started = time.time()
     if cfg.problem.domain == "spec":
         return _spec_row(cfg, m, seed, raw, problem, started)
@@ -304,7 +307,7 @@ def one_run(
         "config": raw,
         "seed": seed,
         "method": m.label,
-        "problem": dataclasses.replace(cfg.problem, instance=instance).resolved(),
+        "problem": cfg.problem_of(seed).resolved(),
         "budget": cfg.budget,
         "best_return": res.best_return,
         "status": res.status,

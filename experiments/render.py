@@ -9,7 +9,6 @@ frame of the final state is written beside it; without one the command says so.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -126,8 +125,7 @@ def main_render(result: str, row: int = 0, out: str | None = None) -> int:
         raise ConfigError(f"render: {result} row {row} is not a planning results row ({type(err).__name__})") from None
     if cfg.problem.domain == "synthetic":
         raise ConfigError("render: the row's problem is synthetic; only G-TAMP problems have a scene to draw")
-    instance = r["seed"] if cfg.instance_per_seed else cfg.problem.instance  # the row's own instance
-    problem = dataclasses.replace(cfg.problem, instance=instance).make()
+    problem = cfg.problem_of(r["seed"]).make()
     if cfg.problem.domain == "spec":
         from envs.operators import Operator
 
