@@ -315,6 +315,8 @@ def one_run(
         "best_plan": [k.tolist() for k in res.best_plan],
         "operators": problem.describe()[: len(res.best_plan)] if hasattr(problem, "describe") else [],
         **_domain_counts(problem, res.best_plan),
+        "goal_return": res.goal_return,
+        "goal_plan": [k.tolist() for k in res.goal_plan],
         **count_curve(problem, res, at),
         "curve_at": at,
         "history": hist,

@@ -267,6 +267,8 @@ class SearchResult:
     best_ends: np.ndarray | None = None  # [simulations] the best path's last edge after each simulation (−1: none)
     fresh: np.ndarray | None = None  # [simulations] bool: the simulation evaluated a new κ
     seconds: np.ndarray | None = None  # [simulations] search seconds (compiles excluded) after each simulation's batch
+    goal_plan: list[np.ndarray] = dataclasses.field(default_factory=list)  # the best-return plan that ends in a goal
+    goal_return: float | None = None  # its return (None: no goal reached)
 
     @property
     def num_empty(self) -> int:
@@ -586,6 +588,7 @@ class _Search:
         ends = np.full(budget, -1, np.int64)
         seconds = np.zeros(budget)
         best_return, best_path = -np.inf, []
+        goal_return, goal_path = -np.inf, []  # a goal may score below a longer plan that reaches none
         root, prefix, switches, backs = ROOT_INDEX, [], [], []
         done, first_goal, stalled, in_a_row = 0, None, 0, 0
         t0 = time.perf_counter()
@@ -598,6 +601,8 @@ class _Search:
                     stalled = in_a_row = 0
                     best_return, best_path = value, prefix + path
                     self.incumbent = [t.edge_kappa[e] for e in best_path if t.edge_feasible[e]]
+                if path and t.edge_goal[path[-1]] and value > goal_return:
+                    goal_return, goal_path = value, prefix + path
                 history[done + i] = best_return
                 ends[done + i] = best_path[-1] if best_path else -1
             spent[done : done + k] = t.num_edges
@@ -647,6 +652,8 @@ class _Search:
             best_ends=ends,
             fresh=np.asarray(self.fresh, bool),
             seconds=seconds,
+            goal_plan=[t.edge_kappa[e].copy() for e in goal_path],
+            goal_return=float(goal_return) if goal_path else None,
         )
 
 

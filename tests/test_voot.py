@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from toy_problems import Bullseye, Corners, Needle, Ones, Trap, TwoStep, Unpadded, Walls
+from toy_problems import Bullseye, Corners, Lure, Needle, Ones, Trap, TwoStep, Unpadded, Walls
 
 from envs.synthetic import Synthetic
 from gtamp_jax import proposers, sequence_search, voot
@@ -382,6 +382,14 @@ def test_saved_search_loads_back(tmp_path):
     np.testing.assert_array_equal(tree.edge_q[: tree.num_edges], res.tree.edge_q[: res.tree.num_edges])
     np.testing.assert_array_equal(extra["state_0"], res.states.depth)
     np.testing.assert_array_equal(extra["best_plan"], np.asarray(res.best_plan).reshape(-1, 3))
+
+
+def test_the_best_goal_plan_is_kept_beside_a_better_return_that_reaches_no_goal():
+    res = voot.search(Lure(), 100, seed=0, omega=1.0)  # uniform proposals: both branches get κ
+    assert res.status == "goal" and res.best_return >= 2.0
+    assert len(res.best_plan) == 1 and res.best_plan[0][0] < 0.5  # the lure, without its infeasible last κ
+    assert res.goal_return == pytest.approx(1.5) and len(res.goal_plan) == 2 and res.goal_plan[0][0] >= 0.5
+    assert voot.search(Walls(), 8, seed=0).goal_plan == [] and voot.search(Walls(), 8, seed=0).goal_return is None
 
 
 @pytest.mark.parametrize(

@@ -153,6 +153,22 @@ class Trap(_Line):
 
 
 @dataclasses.dataclass(frozen=True)
+class Lure(_Line):
+    """Depth 0: κ < 0.5 earns 4 and leads to a dead end (every depth-1 κ infeasible, −2: the plan
+    returns 2); κ ≥ 0.5 earns 0.5 and leads to a goal worth 1 more (1.5). The best return is no goal."""
+
+    horizon: int = 2
+    discount: float = 1.0
+
+    def step(self, state, depth, kappa):
+        lure = kappa[0] < 0.5
+        feasible = jnp.where(depth == 0, True, state == 2)
+        reward = jnp.where(depth == 0, jnp.where(lure, 4.0, 0.5), jnp.where(feasible, 1.0, -2.0)).astype(jnp.float32)
+        nxt = jnp.where(depth == 0, jnp.where(lure, 1, 2), state).astype(jnp.int32)
+        return Transition(nxt, reward, feasible, feasible & (depth == 1))
+
+
+@dataclasses.dataclass(frozen=True)
 class Sliver(_Line):
     """Depth 0: every κ is feasible and earns 0, but only κ > 1 − `width` leaves a state from which the
     second step can succeed (earning 1, the goal); after any other first κ every second κ is infeasible
