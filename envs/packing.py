@@ -14,6 +14,9 @@ motion)).
 
 A tree node places `per_node` boxes (k-place: a 3k-D κ of (x, y, yaw) per box); a placement that leaves
 no room or no way in for a later box shows up as an infeasible κ later. Success: every box placed.
+With `slide`, a placement is a push: the box is set down square to the walls at κ and slid straight
+ahead, away from the robot, until it meets a wall, a box or the region's edge — the walls-and-boxes
+rule of packing, so that κ chooses a lane and an orientation and the boxes pack tight behind each other.
 Boxes not yet arrived wait outside the workspace, out of every check.
 """
 
@@ -25,6 +28,7 @@ from typing import Literal
 
 import numpy as np
 
+from envs import operators
 from envs.gtamp import GTAMP, Rewards
 from envs.operators import Operator, World
 from envs.spec import Goal, Object, Region, Robot, Spec, Wall, corners, overlap
@@ -150,6 +154,7 @@ class Packing(GTAMP):
         decay: float = 0.1,
         engine: str = "mujoco",
         instance: int = 0,
+        slide: bool = False,
         **options,
     ):
         if layout not in ("reference", "tight"):
@@ -160,7 +165,7 @@ class Packing(GTAMP):
             raise ValueError(f"decay must be >= 0, got {decay}")
         if num_big < 0 or num_small < 0 or num_big + num_small < 1:
             raise ValueError(f"num_big and num_small must be >= 0 with at least one box, got {num_big} and {num_small}")
-        self.layout = layout
+        self.layout, self.slide = layout, bool(slide)
         if layout == "reference":
             spec = reference_spec(instance, num_big, num_small)
         else:
@@ -210,6 +215,57 @@ class Packing(GTAMP):
             robot[waiting] = BELT
             s = s._replace(robot=robot)
         return s
+
+    def _place(self, s: World, obj: np.ndarray, region: str, k: np.ndarray):
+        return super()._place(s, obj, region, self.slid(s, obj, region, k) if self.slide else k)
+
+    def slid(self, s: World, obj: np.ndarray, region: str, k: np.ndarray, clearance: float = 0.01) -> np.ndarray:
+        """Where held box `obj[b]` set down at κ `k [B, 3]` ends when pushed straight ahead: its yaw turned
+        to the nearest quarter turn, then moved along the axis nearest the robot's heading up to
+        `clearance` metres short of the first wall or object ahead (bounding boxes) or of the region's edge.
+        A box that starts on an obstacle is not moved (the place's checks reject it)."""
+        b = len(obj)
+        quarter = np.round(k[:, 2] / (np.pi / 2))
+        target = np.stack([k[:, 0], k[:, 1], quarter * (np.pi / 2)], -1)
+        ahead = target[:, :2] - operators.holding_at(target, s.carry)[:, :2]
+        axis = np.argmax(np.abs(ahead), -1)
+        sign = np.sign(ahead[np.arange(b), axis])
+        half = np.array([o.size[:2] for o in self.spec.objects], np.float64)[obj] / 2
+        half = np.where((quarter % 2 == 1)[:, None], half[:, ::-1], half)
+        lo, hi = target[:, :2] - half, target[:, :2] + half
+        quads = [corners(s.objects[..., :2], s.objects[..., 2], np.array([o.size[:2] for o in self.spec.objects]) / 2)]
+        if self.spec.walls:
+            walls = corners(
+                np.array([w.center for w in self.spec.walls]),
+                np.array([w.yaw for w in self.spec.walls]),
+                np.array([w.size[:2] for w in self.spec.walls]) / 2,
+            )
+            quads.append(np.broadcast_to(walls, (b, *walls.shape)))
+        quad = np.concatenate(quads, 1)  # [B, M, 4, 2]
+        other = np.ones(quad.shape[1], bool)[None].repeat(b, 0)
+        other[np.arange(b), obj] = False
+        i = np.arange(b)
+
+        def along(x, ax):  # x [B, M, 2] or [B, 2] at each row's axis `ax [B]`
+            return np.take_along_axis(x, ax.reshape((b,) + (1,) * (x.ndim - 1)), -1)[..., 0]
+
+        olo, ohi = quad.min(-2), quad.max(-2)  # obstacles' bounding boxes [B, M, 2]
+        side = 1 - axis
+        tol = 1e-6  # faces that touch do not overlap
+        lateral = (along(olo, side) < along(hi, side)[:, None] - tol) & (
+            along(ohi, side) > along(lo, side)[:, None] + tol
+        )
+        lateral &= other
+        on = lateral & (along(olo, axis) < along(hi, axis)[:, None] - tol)
+        on &= along(ohi, axis) > along(lo, axis)[:, None] + tol
+        gap = np.where(
+            sign[:, None] > 0, along(olo, axis) - along(hi, axis)[:, None], along(lo, axis)[:, None] - along(ohi, axis)
+        )
+        r = self.spec.regions[region]
+        edge = np.where(sign > 0, np.asarray(r.hi)[axis] - hi[i, axis], lo[i, axis] - np.asarray(r.lo)[axis])
+        free = np.minimum(np.where(lateral & (gap >= -tol), gap, np.inf).min(-1), edge) - clearance
+        target[i, axis] += sign * np.where(on.any(-1), 0.0, np.maximum(free, 0.0))
+        return target
 
     def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Big boxes stay out of the door's approach and the gap (reference layout): `[B]` bool."""

@@ -27,7 +27,8 @@ class ProblemConfig:
     (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
     each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
     "packing"`: `layout` ("reference", the paper's instance, its box sizes drawn per `instance`; or
-    "tight", the 2.4 × 2.8 m room), `num_big`, `num_small` boxes, `per_node` to a node. `domain =
+    "tight", the 2.4 × 2.8 m room), `num_big`, `num_small` boxes, `per_node` to a node, `slide` (each
+    placement pushed straight ahead until it meets a wall or a box). `domain =
     "fetching"`: `spec`, the `target` object and the `forbidden` regions where no obstacle may be set down.
     `domain = "spec"`: any problem file solved subproblem by subproblem
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
@@ -49,6 +50,7 @@ class ProblemConfig:
     num_big: int = 2
     num_small: int = 18
     per_node: int = 3
+    slide: bool = False
     target: str = "target"
     forbidden: list[str] = dataclasses.field(default_factory=list)
     park: str = ""
@@ -59,6 +61,8 @@ class ProblemConfig:
     def validate(self, prefix: str) -> None:
         if self.layout != "reference" and self.domain != "packing":
             raise ConfigError(f"{prefix}.layout: only the packing domain has layouts")
+        if self.slide and self.domain != "packing":
+            raise ConfigError(f"{prefix}.slide: only the packing domain slides its placements")
         if self.forbidden and self.domain != "fetching":
             raise ConfigError(f"{prefix}.forbidden: only the fetching domain has forbidden regions")
         if self.instance and self.domain not in ("tracking", "packing", "fetching"):
@@ -128,7 +132,15 @@ class ProblemConfig:
         if self.domain == "packing":
             from envs.packing import Packing
 
-            return Packing(self.layout, self.num_big, self.num_small, self.per_node, instance=self.instance, **world)
+            return Packing(
+                self.layout,
+                self.num_big,
+                self.num_small,
+                self.per_node,
+                instance=self.instance,
+                slide=self.slide,
+                **world,
+            )
         if self.domain == "fetching":
             from envs.fetching import Fetching
 
@@ -150,7 +162,7 @@ class ProblemConfig:
             "synthetic": ("objective", "dim", "horizon", "discount"),
             "tracking": ("objective", "dim", "horizon", "discount", "instance"),
             "gtamp": ("spec", "discount", *world),
-            "packing": ("layout", "num_big", "num_small", "per_node", "instance", "discount", *world),
+            "packing": ("layout", "num_big", "num_small", "per_node", "slide", "instance", "discount", *world),
             "fetching": ("spec", "target", "forbidden", "instance", "discount", *world),
             "spec": ("spec", "park", "lookahead", "retries", *world),
         }[self.domain]
@@ -164,7 +176,8 @@ class ProblemConfig:
             greedy = "" if self.lookahead else ", greedy placement"
             return f"{Path(self.spec).stem}, by subproblems{greedy} ({self.engine})"
         if self.domain == "packing":
-            return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes ({self.engine})"
+            pushed = ", sliding placements" if self.slide else ""
+            return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes{pushed} ({self.engine})"
         if self.domain == "fetching":
             return f"fetching, {Path(self.spec).stem} ({self.engine})"
         if self.domain == "tracking":

@@ -155,6 +155,46 @@ def test_a_hand_made_plan_packs_all_twenty_boxes_of_the_tight_instance():
     assert np.all((rewards > 0) & (rewards <= [3] * 6 + [2]))
 
 
+def test_a_sliding_placement_stops_short_of_the_wall_and_the_box_ahead():
+    """Set down square to the walls and pushed away from the base: east to the wall, east to the box
+    in the same lane, and (a quarter turn, the base north of the box) south to the wall."""
+    kappa = np.array([[5.0, 1.0, 3.1, 5.0, 1.1, 3.0, 5.0, 2.5, 1.4]], np.float32)
+    slid = Packing("tight", num_big=0, num_small=3, per_node=3, slide=True).replay([kappa[0]])
+    assert slid[-1].feasible[0] and slid[-1].goal[0]
+    wall = 6.6 - 0.15 - 0.01  # the room's east edge, half a box, the clearance
+    np.testing.assert_allclose(
+        slid[-1].state.objects[0],
+        [[wall, 1.0, -PI], [wall - 0.3 - 0.01, 1.1, -PI], [5.0, 0.6 + 0.15 + 0.01, PI / 2]],
+        atol=1e-5,
+    )
+    kept = Packing("tight", num_big=0, num_small=3, per_node=3).replay([kappa[0]])
+    assert not kept[-1].feasible[0]  # set down where κ says, the first two boxes overlap
+
+
+def test_a_box_set_down_on_another_is_not_slid_and_is_infeasible():
+    p = Packing("tight", num_big=0, num_small=2, per_node=2, slide=True)
+    out = p.step_batch(batch(p.init_state()), np.array([0]), np.array([[5.0, 1.0, PI, 6.4, 1.1, PI]], np.float32))
+    assert not out.feasible[0] and out.reward[0] == -2.0
+
+
+@pytest.mark.slow
+def test_a_hand_made_plan_of_pushes_from_the_doorway_packs_all_twenty_boxes():
+    """With `slide` a plan needs only lanes and orientations: every small box is set down near the open
+    side and pushed east; the same κ without sliding stack boxes onto each other."""
+    lanes = (1.42, 2.58, 1.78, 2.22)  # outer lanes first, 6 cm apart, so that the base fits past them
+    poses = [(6.4, 0.95, PI / 2), (6.4, 3.05, -PI / 2)] + [(5.0, y, PI) for y in lanes] * 2
+    poses += [(5.0, y, PI) for y in (3.15, 0.85, 1.15, 2.85, *lanes)] + [(4.6, y, PI) for y in lanes[:2]]
+    flat = np.asarray(poses, np.float32).ravel()
+    plan = [flat[i : i + 9] for i in range(0, flat.size, 9)]
+    p = Packing("tight", slide=True)
+    steps = p.replay(plan)
+    assert len(steps) == 7 and all(s.feasible[0] for s in steps) and steps[-1].goal[0]
+    assert p.num_placed(steps[-1].state)[0] == 20
+    placed = np.asarray(steps[-1].state.objects[0])
+    assert placed[2:, 0].min() > 5.0  # every small box moved east of where it was set down
+    assert not Packing("tight").replay(plan)[-1].feasible[0]
+
+
 @pytest.mark.slow
 def test_a_tiny_packing_is_solved_by_voot():
     p = Packing("tight", num_big=1, num_small=2, per_node=3)
