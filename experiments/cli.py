@@ -6,6 +6,7 @@ gtamp sweep CONFIG.toml [--ray [ADDR]]  its [sweep] table: settings Ã— methods Ã
 gtamp report RESULTS_DIR                tables and plots of any results folder
 gtamp render RESULTS.jsonl [--row N]    a G-TAMP plan drawn top-down (and a MuJoCo frame)
 gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
+gtamp bench bbob [--dims D ...]         COCO's BBOB suite, VOO against pycma; writes benchmarks/bbob/
 """
 
 from __future__ import annotations
@@ -60,9 +61,13 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.which == "bbob":
+        from experiments import bench_bbob
+
+        return bench_bbob.main(["--out", args.out or "benchmarks/bbob", *args.passthrough])
     from experiments import bench_blackbox
 
-    return bench_blackbox.main(["--seeds", str(args.seeds), "--out", args.out])
+    return bench_blackbox.main(["--seeds", str(args.seeds), "--out", args.out or "benchmarks/blackbox"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,10 +105,10 @@ def main(argv: list[str] | None = None) -> int:
     ren.add_argument("--out", default=None, help="PNG path (default: beside the results)")
     ren.set_defaults(fn=_render)
     bench = sub.add_parser("bench", help="run a benchmark and write its results table")
-    bench.add_argument("which", choices=["blackbox"])
-    bench.add_argument("--seeds", type=int, default=5)
-    bench.add_argument("--out", default="benchmarks/blackbox")
-    bench.set_defaults(fn=_bench)
+    bench.add_argument("which", choices=["blackbox", "bbob"])
+    bench.add_argument("--seeds", type=int, default=5, help="blackbox: seeds per method")
+    bench.add_argument("--out", default=None, help="default benchmarks/blackbox or benchmarks/bbob")
+    bench.set_defaults(fn=_bench, passthrough=[])
     args, extra = parser.parse_known_args(argv)
     if (
         extra
@@ -111,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
         and all("=" in item and not item.startswith("-") for item in extra)
     ):
         args.overrides += extra
+    elif extra and args.command == "bench" and args.which == "bbob":
+        args.passthrough = extra  # bench_bbob's own options (--dims, --instances, --functions, --jobs, ...)
     elif extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:

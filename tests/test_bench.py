@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from experiments import bench, bench_domains, render
+from experiments import bench, bench_domains, render, results
 from experiments.config import ConfigError
 
 
@@ -118,3 +118,34 @@ def test_render_names_a_missing_or_unreadable_results_file(tmp_path):
     (tmp_path / "runs.jsonl").write_text('{"seed": 0}\n')
     with pytest.raises(ConfigError, match="row 0 is not a planning results row"):
         render.main_render(str(tmp_path / "runs.jsonl"))
+
+
+def test_bbob_targets_are_the_51_standard_ones():
+    from experiments import bench_bbob
+
+    assert bench_bbob.reached(1e-8) == 1.0 and bench_bbob.reached(1e-9) == 1.0
+    assert bench_bbob.reached(100.0) == pytest.approx(1 / 51) and bench_bbob.reached(101.0) == 0.0
+    assert bench_bbob.reached(1.0) == pytest.approx(11 / 51)  # 10^2 … 10^0 in steps of 0.2
+
+
+@pytest.mark.slow
+def test_bbob_runs_through_cocos_observer_and_reads_precision_from_the_values(tmp_path, capsys):
+    from experiments import bench_bbob, cli
+
+    out = tmp_path / "bbob"
+    args = ["bench", "bbob", "--out", str(out), "--dims", "2", "--instances", "1", "--functions", "1", "5"]
+    assert cli.main([*args, "--results", str(tmp_path / "RESULTS.md")]) == 0
+    rows = results.read(out / "runs.jsonl")
+    assert sorted((r["method"], r["function"]) for r in rows) == [
+        (m, f) for m in sorted(bench_bbob.METHODS) for f in (1, 5)
+    ]
+    assert all(r["evaluations"] >= r["budget"] == 200 for r in rows)
+    by = {(r["method"], r["function"]): r for r in rows}
+    assert by[("voo", 1)]["precision_100d"] < 1e-7 and by[("voo", 1)]["targets_100d"] > 0.9  # past float32's 1e-7
+    assert by[("uniform", 1)]["targets_100d"] < by[("voo", 1)]["targets_100d"]
+    for m in bench_bbob.METHODS:  # COCO's own files, for cocopp
+        assert (out / "exdata" / m / "bbobexp_f1.info").exists() and (out / "exdata" / m / "data_f5").is_dir()
+    section = (tmp_path / "RESULTS.md").read_text()
+    assert "<!-- bbob:start -->" in section and "| 2 | 100·d |" in section and "functions f1, f5" in section
+    with pytest.raises(SystemExit, match="--dims \\[3\\]"):
+        bench_bbob.main(["--dims", "3", "--out", str(out)])
