@@ -91,7 +91,9 @@ def maximize(
 
     `f` maps `[n, d] -> [n]`: a vectorised JAX function (detected by tracing it, or forced with
     `jax_objective`) or any Python callable on NumPy arrays. `options` go to the optimizer's
-    constructor (e.g. `omega=0.1, form="optimistic"` for VOO).
+    constructor (e.g. `omega=0.1, form="optimistic"` for VOO). A host objective's float64 values reach
+    VOO's float32 archive relative to the best so far, so that values closer than |f_opt|·1e-7 still
+    rank; the result holds the values as `f` returned them.
     """
     if not isinstance(space, Box):
         raise ValueError(f"space must be a gtamp_jax.Box, got {type(space).__name__}")
@@ -206,6 +208,8 @@ def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) 
     ys = np.zeros(budget)
     t0 = time.perf_counter()
     state = opt.init(k_init)
+    shift = getattr(opt, "shift", None)  # an archive of float32 values told relative to the best so far
+    origin = None
     done, i = 0, 0
     while done < budget:
         n = min(batch, budget - done)
@@ -214,7 +218,13 @@ def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) 
         y = np.asarray(f(x_host), dtype=np.float64)
         if y.shape != (n,):
             raise ValueError(f"f must return shape [{n}] for a batch of {n} points, got {y.shape}")
-        state = opt.tell(state, x, y)
+        if shift is not None and np.isfinite(y).any():
+            top = float(np.max(y[np.isfinite(y)]))
+            if origin is None:
+                origin = top
+            elif top > origin:
+                state, origin = shift(state, top - origin), top
+        state = opt.tell(state, x, y if origin is None else y - origin)
         xs[done : done + n], ys[done : done + n] = x_host, y
         done, i = done + n, i + 1
     wall_s = time.perf_counter() - t0

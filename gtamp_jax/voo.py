@@ -152,6 +152,12 @@ class VOO:
             )
         return self._tell(state, x, y)
 
+    def shift(self, state: VOOState, delta: float) -> VOOState:
+        """The archive with every value lowered by `delta`. VOO's choices depend only on differences of
+        values, so a caller that tells values relative to the best so far — float32 cannot rank values
+        closer than about |f_opt|·1e-7 — moves that origin with this (`maximize` does on the host)."""
+        return state._replace(values=state.values - jnp.float32(delta))
+
     @functools.partial(jax.jit, static_argnames=("self",))
     def _tell(self, state: VOOState, x: jax.Array, y: jax.Array) -> VOOState:
         n = x.shape[0]

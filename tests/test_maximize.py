@@ -104,3 +104,17 @@ def test_a_buggy_jax_objective_raises_instead_of_running_on_the_host():
     host = maximize(lambda x: -np.sum(np.asarray(x) ** 2, -1), SPACE, 8, batch=4)
     assert jitted.path == "jit" and host.path == "host"
 
+
+def test_a_host_objective_ranks_values_closer_than_float32_resolves():
+    """At f ≈ −1000 float32 values are 6e-5 apart; told relative to the best so far they rank to the end."""
+    c = np.linspace(-1.0, 1.0, 5)
+
+    def f(x):
+        return -(np.sum((x - c) ** 2, -1) + 1e3)
+
+    res = maximize(f, Box([-5.0] * 5, [5.0] * 5), 500, seed=0, jax_objective=False, quadratic=0.0)
+    assert res.path == "host" and np.sum((res.best_x - c) ** 2) < 1e-9
+    assert res.best_y == f(res.best_x[None])[0] and res.values.dtype == np.float64  # the values as f returned them
+    opt = g.VOO(Box([-5.0] * 5, [5.0] * 5))
+    state = opt.tell(opt.init(), np.zeros((2, 5)), np.array([1.0, -np.inf]))
+    assert np.asarray(opt.shift(state, 0.5).values[:2]).tolist() == [0.5, -np.inf]
