@@ -8,6 +8,7 @@ calls the objective on NumPy arrays.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -202,30 +203,56 @@ def _loop(f, opt, space: Box, budget: int, batch: int) -> Callable:
     return run
 
 
+@functools.partial(jax.jit, static_argnames=("opt", "n"))
+def _tell_then_ask(opt, state, x, y, shift, key, i, n: int):
+    """A jit-able optimizer's work of one host iteration in one call: move the values' origin by
+    `shift`, tell `x, y`, ask the next `n` points with `fold_in(key, i)`."""
+    if hasattr(opt, "shift"):
+        state = opt.shift(state, shift)
+    state = opt.tell(state, x, y)
+    return opt.ask(jax.random.fold_in(key, i), state, n)
+
+
 def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) -> MaximizeResult:
+    """Python drives the loop. A jit-able optimizer's tell and next ask are one jitted call an iteration
+    (the host's cost per evaluation is then mostly dispatch); its float32 values are told relative to the
+    best value so far, moved with `shift` when that rises, so that values closer than |f_opt|·1e-7 rank."""
     k_init, k_loop = jax.random.split(key)
     xs = np.zeros((budget, space.dim))
     ys = np.zeros(budget)
     t0 = time.perf_counter()
     state = opt.init(k_init)
-    shift = getattr(opt, "shift", None)  # an archive of float32 values told relative to the best so far
+    relative = hasattr(opt, "shift")
     origin = None
     done, i = 0, 0
-    while done < budget:
+    x, state = opt.ask(jax.random.fold_in(k_loop, 0), state, min(batch, budget))
+    while True:
         n = min(batch, budget - done)
-        x, state = opt.ask(jax.random.fold_in(k_loop, i), state, n)
         x_host = np.asarray(x, np.float64)
         y = np.asarray(f(x_host), dtype=np.float64)
         if y.shape != (n,):
             raise ValueError(f"f must return shape [{n}] for a batch of {n} points, got {y.shape}")
-        if shift is not None and np.isfinite(y).any():
+        xs[done : done + n], ys[done : done + n] = x_host, y
+        done, i = done + n, i + 1
+        if done >= budget:
+            break
+        moved = 0.0
+        if relative and np.isfinite(y).any():
             top = float(np.max(y[np.isfinite(y)]))
             if origin is None:
                 origin = top
             elif top > origin:
-                state, origin = shift(state, top - origin), top
-        state = opt.tell(state, x, y if origin is None else y - origin)
-        xs[done : done + n], ys[done : done + n] = x_host, y
-        done, i = done + n, i + 1
+                moved, origin = top - origin, top
+        told = y if origin is None else y - origin
+        following = min(batch, budget - done)
+        if opt.jittable:
+            x, state = _tell_then_ask(
+                opt, state, x, told.astype(np.float32), np.float32(moved), k_loop, np.int32(i), following
+            )
+        else:
+            state = opt.tell(state, x, told)
+            x, state = opt.ask(
+                jax.random.fold_in(k_loop, i) if getattr(opt, "uses_key", True) else k_loop, state, following
+            )
     wall_s = time.perf_counter() - t0
     return _result(xs, ys, wall_s, 0.0, "host")

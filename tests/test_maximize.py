@@ -1,3 +1,4 @@
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -118,3 +119,27 @@ def test_a_host_objective_ranks_values_closer_than_float32_resolves():
     opt = g.VOO(Box([-5.0] * 5, [5.0] * 5))
     state = opt.tell(opt.init(), np.zeros((2, 5)), np.array([1.0, -np.inf]))
     assert np.asarray(opt.shift(state, 0.5).values[:2]).tolist() == [0.5, -np.inf]
+
+
+def test_the_host_loop_is_voos_ask_and_tell_with_the_values_relative_to_the_best():
+    """The host path fuses each tell with the next ask; written out with VOO's public calls it is the same."""
+    space = Box([-2.0] * 3, [2.0] * 3)
+
+    def f(x):
+        return -np.sum((x - 0.5) ** 2, -1) - 10.0
+
+    res = maximize(f, space, 40, seed=3, batch=2, jax_objective=False)
+    opt = g.VOO(space, capacity=40)
+    k_init, k_loop = jax.random.split(jax.random.key(3))
+    state, origin, points = opt.init(k_init), None, []
+    x, state = opt.ask(jax.random.fold_in(k_loop, 0), state, 2)
+    for i in range(1, 20):
+        points.append(np.asarray(x))
+        y = f(np.asarray(x, np.float64))
+        top = float(y.max())
+        moved = 0.0 if origin is None else max(top - origin, 0.0)
+        origin = top if origin is None else max(origin, top)
+        state = opt.tell(opt.shift(state, moved), x, y - origin)
+        x, state = opt.ask(jax.random.fold_in(k_loop, i), state, 2)
+    points.append(np.asarray(x))
+    np.testing.assert_allclose(res.points, np.concatenate(points), atol=1e-6)

@@ -3,6 +3,8 @@
 Every optimizer is a frozen object built from a `Box` and options; `init(key) -> state`,
 `ask(key, state, n) -> (x [n, d], state)`, `tell(state, x, y) -> state`. Those with
 `jittable = True` are pure JAX and run inside one jitted loop; the rest (pycma) run on the host.
+One with `uses_key = False` (pycma, which draws from its own seeded generator) ignores ask's key, so
+the host loop hands it the same key rather than deriving one per iteration (a JAX call each).
 """
 
 from __future__ import annotations

@@ -39,6 +39,7 @@ class CMAES:
     popsize: int | None = None  # pycma's population (default: its own, rounded up to the ask size)
 
     jittable = False
+    uses_key = False  # pycma draws from its own generator, seeded at init
 
     def __post_init__(self):
         if not (isinstance(self.sigma0, (int, float)) and self.sigma0 > 0):
