@@ -93,11 +93,12 @@ def check_gtamp(argv: list[str], capsys) -> None:
 
 
 def check_module(argv: list[str], capsys) -> None:
-    """A `python -m experiments.X` command: the module's parser knows every option the page gives it."""
+    """A `python -m X` command (ours or a tool's, such as cocopp): the module's parser knows every option
+    the page gives it."""
     module = importlib.import_module(argv[0])
     with pytest.raises(SystemExit) as stop:
         module.main(["--help"])
-    assert stop.value.code == 0
+    assert stop.value.code in (0, None)  # sys.exit() and sys.exit(0) both succeed
     text = capsys.readouterr().out
     missing = [a for a in argv[1:] if a.startswith("--") and a not in text]
     assert not missing, f"{argv[0]} has no options {missing}"
