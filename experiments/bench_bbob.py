@@ -11,11 +11,12 @@ evaluations, averaged per method and dimension and per function group, and the p
 reached on the sphere (f1) and the linear slope (f5). Precision is computed in float64 from the values
 the problem returned, whatever an optimizer stores. Instances 1–5 evaluate; 6–15 are BBOB's tuning
 instances (`--instances 6 … 15`), and none of the settings here was tuned on BBOB: VOO's library
-defaults, pycma with σ0 = 2 restarted from COCO's next initial proposal whenever it stops, and `cmaes`, the
-library's wrapper of pycma through `maximize` (σ0 = 2, 0.2 of the box, no restarts), timed beside it. NGOpt is not
-among them: nevergrad 1.0.12 (the newest release) fails on every BBOB problem with numpy 2.4 (its
-meta-model calls `float()` on a one-element array). The seconds per run include each method's own
-overhead per evaluation (batch 1, a host objective), reported beside the table.
+defaults; `voo-faces`, the same with draws past the box moved onto its faces; pycma with σ0 = 2,
+restarted from COCO's next initial proposal whenever it stops; and `cmaes`, the library's wrapper of
+pycma through `maximize` (σ0 = 2, 0.2 of the box, no restarts), timed beside it. NGOpt is not among
+them: nevergrad 1.0.12 (the newest release) fails on every BBOB problem with numpy 2.4 (its meta-model
+calls `float()` on a one-element array). The seconds per run include each method's own overhead per
+evaluation (batch 1, a host objective), reported beside the table.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 from experiments import bench, results
 from experiments.bench_blackbox import write_section
 
-METHODS = ("voo", "pycma", "cmaes", "uniform")
+METHODS = ("voo", "voo-faces", "pycma", "cmaes", "uniform")
 DIMS = (2, 5, 10, 20)
 BUDGETS = (10, 30, 100)  # evaluations per dimension at which targets are read
 EXPONENTS = np.linspace(2.0, -8.0, 51)  # the standard targets f_opt + 10^k
@@ -48,11 +49,15 @@ def reached(best: float) -> float:
     return float(np.mean(best <= 10.0**EXPONENTS))
 
 
-def _voo(problem, budget: int, seed: int) -> None:
+def _voo(problem, budget: int, seed: int, **options) -> None:
     import gtamp_jax as g
 
     space = g.Box(problem.lower_bounds, problem.upper_bounds)
-    g.maximize(lambda x: -np.array([problem(xi) for xi in x]), space, budget, method="voo", seed=seed)
+    g.maximize(lambda x: -np.array([problem(xi) for xi in x]), space, budget, method="voo", seed=seed, **options)
+
+
+def _voo_faces(problem, budget: int, seed: int) -> None:
+    _voo(problem, budget, seed, faces=True)
 
 
 def _cmaes(problem, budget: int, seed: int) -> None:
@@ -89,7 +94,7 @@ def _pycma(problem, budget: int, seed: int) -> None:
         restart += 1
 
 
-RUNNERS = {"voo": _voo, "pycma": _pycma, "cmaes": _cmaes, "uniform": _uniform}
+RUNNERS = {"voo": _voo, "voo-faces": _voo_faces, "pycma": _pycma, "cmaes": _cmaes, "uniform": _uniform}
 
 
 class Bowl:

@@ -70,7 +70,9 @@ class VOO:
     the cell radii of the optimistic form. `quadratic`: probability that a cell proposal follows the
     step of a quadratic model fitted to the generator's nearest evaluated points
     (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0: off, as in the tree searches'
-    proposers).
+    proposers). `faces`: a cell draw past the box is moved onto its faces (clipped) instead of being
+    rejected, so that optima on the boundary, or in a corner, are reached (off by default: the
+    planners' proposals and the benchmarks' numbers were made with rejection).
 
     Defaults (ω = 0.3, mixed, quadratic 0.5) were chosen on the benchmark for robustness: the
     reference's ω = 0.001 with the centered-uniform chain loses to uniform random search on deceptive
@@ -90,6 +92,7 @@ class VOO:
     max_levels: int = 16
     mc_samples: int = 2048
     quadratic: float = 0.5
+    faces: bool = False
 
     jittable = True
 
@@ -104,6 +107,8 @@ class VOO:
             raise ValueError(f"VOO: optimism must be 'quantile' or 'lipschitz', got {self.optimism!r}")
         if self.proposal not in ("centered_uniform", "gaussian", "mixed"):
             raise ValueError(f"VOO: proposal must be 'centered_uniform', 'gaussian' or 'mixed', got {self.proposal!r}")
+        if not isinstance(self.faces, bool):
+            raise ValueError(f"VOO: faces must be True or False, got {self.faces!r}")
         if not (isinstance(self.quadratic, (int, float)) and 0.0 <= self.quadratic <= 1.0):
             raise ValueError(f"VOO: quadratic must be a probability in [0, 1], got {self.quadratic!r}")
         if not (isinstance(self.lam, (int, float)) and np.isfinite(self.lam) and self.lam >= 0):
@@ -271,6 +276,9 @@ class VOO:
             levels = level + jnp.arange(chunk)
             offsets = draw(jax.random.fold_in(key, level), levels)
             x = b + offsets
+            if self.faces:  # a draw past the box lands on its faces instead of being rejected
+                x = jnp.clip(x, lo, hi)
+                offsets = x - b
             ok = inside(offsets.reshape(n * chunk, d)).reshape(n, chunk)
             ok &= jnp.all((x >= lo) & (x <= hi), axis=-1) & (levels <= self.max_levels)[None, :]
             first = jnp.argmax(ok, axis=1)

@@ -292,3 +292,17 @@ def test_bad_ask_and_tell_arguments():
         opt.ask(jax.random.key(0), opt.init(), 0)
     with pytest.raises(ValueError, match=r"x must be \[n, 2\]"):
         opt.tell(opt.init(), jnp.zeros((3, 3)), jnp.zeros(3))
+
+
+def test_with_faces_draws_past_the_box_reach_a_corner_optimum():
+    space = Box([-1.0] * 3, [1.0] * 3)
+
+    def f(x):
+        return jnp.sum(x, -1)  # a slope: the optimum is the corner (1, 1, 1)
+
+    on = maximize(f, space, 200, seed=0, faces=True)
+    off = maximize(f, space, 200, seed=0)
+    assert on.best_y == pytest.approx(3.0, abs=1e-6) and np.allclose(on.best_x, 1.0)
+    assert off.best_y < 3.0 - 1e-4  # rejected draws seldom land on a face
+    with pytest.raises(ValueError, match="faces must be True or False"):
+        VOO(space, faces=1)  # type: ignore[arg-type]
