@@ -280,7 +280,9 @@ def main(argv: list[str] | None = None) -> int:
         + ([f"--functions {' '.join(map(str, args.functions))}"] if len(args.functions) < 24 else [])
         + ([f"--methods {' '.join(args.methods)}"] if tuple(args.methods) != METHODS else [])
     )
-    write_section(Path(args.results), "bbob", summarise(writer.rows, list(args.methods), args.dims, command))
+    shown = [m for m in METHODS if any(r["method"] == m for r in writer.rows)]  # the kept methods' too
+    dims = sorted({r["dim"] for r in writer.rows})
+    write_section(Path(args.results), "bbob", summarise(writer.rows, shown, dims, command))
     print(f"wrote {args.results} and {out}/")
     return 0
 

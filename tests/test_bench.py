@@ -147,5 +147,11 @@ def test_bbob_runs_through_cocos_observer_and_reads_precision_from_the_values(tm
         assert (out / "exdata" / m / "bbobexp_f1.info").exists() and (out / "exdata" / m / "data_f5").is_dir()
     section = (tmp_path / "RESULTS.md").read_text()
     assert "<!-- bbob:start -->" in section and "| 2 | 100·d |" in section and "functions f1, f5" in section
+    again = ["--dims", "2", "--instances", "1", "--functions", "1", "--methods", "uniform", "--out", str(out)]
+    assert bench_bbob.main([*again, "--results", str(tmp_path / "RESULTS.md")]) == 0  # one method run again
+    rows = results.read(out / "runs.jsonl")
+    assert sorted(r["function"] for r in rows if r["method"] == "uniform") == [1]  # its rows replaced
+    assert sum(r["method"] == "voo" for r in rows) == 2  # the others kept, and still in the table
+    assert "| d | budget | " + " | ".join(bench_bbob.METHODS) + " |" in (tmp_path / "RESULTS.md").read_text()
     with pytest.raises(SystemExit, match="--dims \\[3\\]"):
         bench_bbob.main(["--dims", "3", "--out", str(out)])
