@@ -195,6 +195,17 @@ class Packing(GTAMP):
             options["roadmap"] = {**REFERENCE_ROADMAP, **options.get("roadmap", {})}
         super().__init__(spec, engine=engine, skeleton=skeleton, pick_kappa=pick, rewards=Rewards(), **options)
         size = np.array([o.size for o in spec.objects])
+        # what `slid` tests each candidate against, fixed for the instance: box half sizes, wall rectangles
+        self._half = size[:, :2].astype(np.float64) / 2
+        self._walls = (
+            corners(
+                np.array([w.center for w in spec.walls]),
+                np.array([w.yaw for w in spec.walls]),
+                np.array([w.size[:2] for w in spec.walls]) / 2,
+            )
+            if spec.walls
+            else np.zeros((0, 4, 2))
+        )
         reach = 0.5 * np.hypot(size[:, 0], size[:, 1]) + pick[3] * spec.robot.reach + spec.robot.footprint[0] / 2
         self.arrival = (
             np.stack([BELT[0] + reach, np.full(n, BELT[1]), np.zeros(n)], -1)
@@ -230,18 +241,10 @@ class Packing(GTAMP):
         ahead = target[:, :2] - operators.holding_at(target, s.carry)[:, :2]
         axis = np.argmax(np.abs(ahead), -1)
         sign = np.sign(ahead[np.arange(b), axis])
-        half = np.array([o.size[:2] for o in self.spec.objects], np.float64)[obj] / 2
-        half = np.where((quarter % 2 == 1)[:, None], half[:, ::-1], half)
+        half = np.where((quarter % 2 == 1)[:, None], self._half[obj, ::-1], self._half[obj])
         lo, hi = target[:, :2] - half, target[:, :2] + half
-        quads = [corners(s.objects[..., :2], s.objects[..., 2], np.array([o.size[:2] for o in self.spec.objects]) / 2)]
-        if self.spec.walls:
-            walls = corners(
-                np.array([w.center for w in self.spec.walls]),
-                np.array([w.yaw for w in self.spec.walls]),
-                np.array([w.size[:2] for w in self.spec.walls]) / 2,
-            )
-            quads.append(np.broadcast_to(walls, (b, *walls.shape)))
-        quad = np.concatenate(quads, 1)  # [B, M, 4, 2]
+        boxes = corners(s.objects[..., :2], s.objects[..., 2], self._half)
+        quad = np.concatenate([boxes, np.broadcast_to(self._walls, (b, *self._walls.shape))], 1)  # [B, M, 4, 2]
         other = np.ones(quad.shape[1], bool)[None].repeat(b, 0)
         other[np.arange(b), obj] = False
         i = np.arange(b)
