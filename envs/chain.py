@@ -13,19 +13,22 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
 
-from envs.decompose import APPROACH, Unsolvable, decompose, subproblem
+from envs.bound import Bound, lower_bound
+from envs.decompose import APPROACH, DETOUR_CANDIDATES, Subproblem, Unsolvable, decompose, placing_path, subproblem
 from envs.fetching import Fetching
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
-from envs.spec import Spec
+from envs.spec import Spec, corners, overlap
 from gtamp_jax.voot import SearchResult
 
 __all__ = ["Chained", "Solver", "solve"]
 
+PER_OBJECT = 4096  # the roadmap's per-object verdict memory for a chain (`envs.motion.Roadmap`): same answers, sooner
 Search = Callable[[GTAMP, int, int], SearchResult]  # (problem, budget, seed) -> the search's result
 
 
@@ -45,10 +48,17 @@ class Chained:
     wall_s: float  # search seconds, compiles excluded
     compile_s: float
     total_s: float  # end to end: decomposition, searches, compiles and the final replay
+    bound: Bound | None = None  # the lower bound on any plan's operations (`envs.bound`), when asked for
+    bound_s: float = 0.0  # seconds the bound took, outside `total_s`
 
     @property
     def num_operations(self) -> int:
         return len(self.plan)
+
+    @property
+    def gap(self) -> int | None:
+        """Operations above the lower bound, for a solved plan with a bound."""
+        return self.num_operations - self.bound.operations if self.bound and self.status == "solved" else None
 
 
 def _unbatched(world: World) -> World:
@@ -90,6 +100,35 @@ def _reachable(base: GTAMP, world: World, objects: list[str]) -> dict[str, bool]
     return out
 
 
+def _volumes(base: GTAMP, world: World, park: str, seed: int) -> dict[str, np.ndarray]:
+    """Per task object, the rectangles `[M, 4, 2]` its reaching and placing motions sweep when planned
+    now with every movable object removed: where the chain will need the floor for it."""
+    spec = base.spec
+    out = {}
+    for goal in spec.task:
+        for name in goal.objects:
+            obj = spec.index(name)
+            try:
+                reach = Fetching(spec, target=name, region=park, fetch=False, approach=APPROACH, init=world, share=base)
+                rng = np.random.default_rng(seed)
+                path, local = placing_path(base, world, obj, goal.region, reach, rng, candidates=DETOUR_CANDIDATES)
+                out[name] = np.concatenate([reach.volume, reach.swept(path, (obj, local))])
+            except ValueError:  # no motion even without movables: the subproblem itself will say why
+                out[name] = np.zeros((0, 4, 2))
+    return out
+
+
+def _in_way(base: GTAMP, world: World, volume: np.ndarray, obj: int) -> int:
+    """How many movable objects (neither packed nor `obj`) stand in `volume` in `world`."""
+    spec = base.spec
+    half = np.array([o.size[:2] for o in spec.objects]) / 2
+    objects = np.asarray(world.objects, np.float64)
+    hit = overlap(corners(objects[:, :2], objects[:, 2], half)[:, None], volume[None]).any(-1)
+    hit &= ~np.asarray(world.placed, bool)
+    hit[obj] = False
+    return int(hit.sum())
+
+
 def solve(
     spec: Spec,
     search: Search,
@@ -99,11 +138,23 @@ def solve(
     lookahead: bool = True,
     retries: int = 2,
     engine: str = "mujoco",
+    fewest_operations: bool = True,
+    bound: bool = False,
     **options,
 ) -> Chained:
     """Solve every subproblem of `spec` with `search(problem, budget, seed)` (`budget` simulations each,
     and up to `retries` fresh searches with other seeds when one ends without its goal); each subproblem
-    keeps its best plan that reaches the goal.
+    keeps its plan that reaches the goal with the fewest operations (then the best return).
+
+    `fewest_operations` makes the chain's own choices for a short plan (seed §8: the quality of a plan is
+    its number of operations): a clearing motion goes around the obstacles it can instead of through
+    them (`fewest_crossed`); nothing is set down where a later subproblem's motion passes (the volumes of
+    `_volumes`: no obstacle parked there, no task object packed there unless that motion ends in the
+    same region, whose room test speaks for it; a search that finds no goal so is searched again
+    without that constraint); an unordered region takes next the object with the fewest movable objects in its way,
+    so a task object in another's way is packed before it rather than parked. False: the plain
+    decomposition (shortest motions, obstacles kept out of the open key regions only, the best-return
+    goal plan). `bound`: also compute the lower bound on the operations of any plan (`envs.bound`).
 
     `park`: the region cleared obstacles go to (default: the first region that is no task's key region, else
     the first region). `lookahead=False` places greedily, without the room test. `options`: `GTAMP`
@@ -116,67 +167,42 @@ def solve(
     engine_options = {
         k: options.pop(k) for k in list(options) if k not in ("rewards", "settle", "settle_tol", "estimate_motion")
     }
+    # the chain plans among the same objects at the same poses over and over: verdicts kept per object
+    engine_options.setdefault("roadmap", {"per_object": PER_OBJECT})
     base = GTAMP(spec, engine=engine, **options, **engine_options)
-    world = _unbatched(jax.tree.map(lambda a: np.asarray(a)[None], base.init_state()))
-    skeleton, plan, rows, assumptions, history = [], [], [], [], []
-    done: set[str] = set()
-    failure, wall, compile_s, started = None, 0.0, 0.0, time.perf_counter()
-    subs = decompose(spec)
-    for i, sub in enumerate(subs):
-        t0 = time.perf_counter()
-        row = {"name": sub.name, "simulations": 0, "evaluations": 0, "operations": 0, "wall_s": 0.0, "compile_s": 0.0}
-        try:
-            problem = subproblem(sub, world, base, park, done, lookahead=lookahead, seed=seed + i, **options)
-        except Unsolvable as err:
-            failure = str(err)
-            rows.append(row | {"status": "failed", "why": failure})
-            break
-        if problem is None:
-            rows.append(row | {"status": "skipped: nothing in the way", "wall_s": time.perf_counter() - t0})
-            continue
-        for attempt in range(retries + 1):
-            res = search(problem, budget, seed + i + 1000 * attempt)
-            wall, compile_s = wall + res.wall_s, compile_s + res.compile_s
-            row["simulations"] += res.num_simulations
-            row["evaluations"] += res.num_evaluations
-            row["wall_s"] += res.wall_s
-            row["compile_s"] += res.compile_s
-            history.append(np.full(res.num_simulations, float(len(done))))
-            if res.status == "goal":
-                break
-        row |= {"searches": attempt + 1, "status": res.status}
-        if res.status != "goal":
-            failure = f"{sub.name}: {_why(problem, res)}" + (f" (in each of {retries + 1} searches)" if retries else "")
-            rows.append(row | {"why": failure})
-            break
-        goal_plan, row["return"] = _best_goal_plan(problem, res)
-        keep = 2 if sub.kind == "pack" else len(goal_plan)
-        ops, kappa, world = _concrete(problem, goal_plan, keep)
-        skeleton += ops
-        plan += kappa
-        row["operations"] = len(ops)
-        rows.append(row)
-        if sub.kind == "pack":
-            done.add(sub.obj)
-            history[-1][-1] = len(done)
-            goal = next(g for g in spec.task if sub.obj in g.objects)
-            if set(goal.objects) <= done:
-                later = [o for g in spec.task for o in g.objects if o not in done]
-                reach = _reachable(base, world, later)
-                assumptions.append(
-                    {
-                        "after": goal.region,
-                        "holds": all(reach.values()),
-                        "unreachable": [o for o, ok in reach.items() if not ok],
-                    }
-                )
+    run = _Run(spec, search, budget, seed, base, park, lookahead, retries, fewest_operations, options)
+    started = time.perf_counter()
+    volumes = _volumes(base, run.world, park, seed) if fewest_operations else {}
+    region_of = {n: g.region for g in spec.task for n in g.objects}
+    failure, i = None, -1
+    for goal in spec.task:
+        left = [s.obj for s in decompose(dataclasses.replace(spec, task=(goal,))) if s.kind == "pack"]
+        while left and failure is None:
+            name = left[0]
+            if fewest_operations and not goal.ordered:
+                name = min(left, key=lambda n: (_in_way(base, run.world, volumes[n], spec.index(n)), left.index(n)))
+            left.remove(name)
+            for kind in ("clear-reach", "clear-place", "pack"):
+                i += 1
+                # where later motions pass; a region's own later objects are the room test's (`Pack.ahead`)
+                later = [
+                    v
+                    for n, v in volumes.items()
+                    if n not in run.done and n != name and (kind != "pack" or region_of[n] != goal.region)
+                ]
+                if kind == "clear-reach" and name in volumes:
+                    later.append(volumes[name])
+                keep_out = np.concatenate(later) if later else None
+                sub = Subproblem(kind, name, goal.region, tuple(left) if kind == "pack" else ())
+                if (failure := run.one(sub, i, keep_out)) is not None:
+                    break
     status, best = "failed", -np.inf
     operations = []
-    if skeleton:
-        whole = GTAMP(spec, skeleton=skeleton, share=base, **options)
-        steps = whole.replay(plan)
+    if run.skeleton:
+        whole = GTAMP(spec, skeleton=run.skeleton, share=base, **options)
+        steps = whole.replay(run.plan)
         operations = whole.describe()
-        ok = len(steps) == len(plan) and all(bool(s.feasible[0]) for s in steps)
+        ok = len(steps) == len(run.plan) and all(bool(s.feasible[0]) for s in steps)
         best = float(sum(s.reward[0] for s in steps))
         if failure is None:
             if ok and bool(whole.is_goal(steps[-1].state)[0]):
@@ -185,34 +211,119 @@ def solve(
                 failure = "the chained plan does not replay to the goal as one problem"
     elif failure is None:
         failure = "the task needs no operation"
+    total_s = time.perf_counter() - started
+    least = lower_bound(spec, base, park, seed) if bound else None
     return Chained(
         status,
-        skeleton,
-        plan,
+        run.skeleton,
+        run.plan,
         operations,
         best,
-        rows,
-        assumptions,
-        np.concatenate(history) if history else np.zeros(0),
+        run.rows,
+        run.assumptions,
+        np.concatenate(run.history) if run.history else np.zeros(0),
         failure,
-        wall,
-        compile_s,
-        time.perf_counter() - started,
+        run.wall_s,
+        run.compile_s,
+        total_s,
+        least,
+        time.perf_counter() - started - total_s,
     )
 
 
-def _best_goal_plan(problem: GTAMP, res) -> tuple[list[np.ndarray], float]:
-    """κ per depth of the best-return path of `res.tree` that ends in a goal, and its return."""
+@dataclasses.dataclass
+class _Run:
+    """One chain's searches so far: the world they left, the plan they made and each subproblem's row."""
+
+    spec: Spec
+    search: Search
+    budget: int
+    seed: int
+    base: GTAMP
+    park: str
+    lookahead: bool
+    retries: int
+    fewest: bool
+    options: dict
+    world: World = dataclasses.field(init=False)
+    done: set[str] = dataclasses.field(default_factory=set)
+    skeleton: list[Operator] = dataclasses.field(default_factory=list)
+    plan: list[np.ndarray] = dataclasses.field(default_factory=list)
+    rows: list[dict] = dataclasses.field(default_factory=list)
+    history: list[np.ndarray] = dataclasses.field(default_factory=list)
+    assumptions: list[dict] = dataclasses.field(default_factory=list)
+    wall_s: float = 0.0
+    compile_s: float = 0.0
+
+    def __post_init__(self):
+        self.world = _unbatched(jax.tree.map(lambda a: np.asarray(a)[None], self.base.init_state()))
+
+    def one(self, sub: Subproblem, i: int, keep_out: np.ndarray | None) -> str | None:
+        """Search `sub` (the chain's `i`-th subproblem) from the current world and append its operations to
+        the plan; the failure, if it ends without its goal. `keep_out`: where no obstacle may be parked."""
+        t0 = time.perf_counter()
+        row = {"name": sub.name, "simulations": 0, "evaluations": 0, "operations": 0, "wall_s": 0.0, "compile_s": 0.0}
+        build: dict[str, Any] = dict(lookahead=self.lookahead, seed=self.seed + i, detour=self.fewest, **self.options)
+        try:
+            problem = subproblem(sub, self.world, self.base, self.park, self.done, keep_out=keep_out, **build)
+        except Unsolvable as err:
+            self.rows.append(row | {"status": "failed", "why": str(err)})
+            return str(err)
+        if problem is None:
+            self.rows.append(row | {"status": "skipped: nothing in the way", "wall_s": time.perf_counter() - t0})
+            return None
+        for attempt in range(self.retries + 1):
+            if attempt and keep_out is not None:  # searched again, setting down anywhere the plain chain would
+                again = subproblem(sub, self.world, self.base, self.park, self.done, **build)
+                problem, keep_out = again or problem, None
+            res = self.search(problem, self.budget, self.seed + i + 1000 * attempt)
+            self.wall_s, self.compile_s = self.wall_s + res.wall_s, self.compile_s + res.compile_s
+            row["simulations"] += res.num_simulations
+            row["evaluations"] += res.num_evaluations
+            row["wall_s"] += res.wall_s
+            row["compile_s"] += res.compile_s
+            self.history.append(np.full(res.num_simulations, float(len(self.done))))
+            if res.status == "goal":
+                break
+        row |= {"searches": attempt + 1, "status": res.status, "kept_out": keep_out is not None}
+        if res.status != "goal":
+            retried = f" (in each of {self.retries + 1} searches)" if self.retries else ""
+            failure = f"{sub.name}: {_why(problem, res)}{retried}"
+            self.rows.append(row | {"why": failure})
+            return failure
+        goal_plan, row["return"] = _best_goal_plan(problem, res, self.fewest)
+        keep = 2 if sub.kind == "pack" else len(goal_plan)
+        ops, kappa, self.world = _concrete(problem, goal_plan, keep)
+        self.skeleton += ops
+        self.plan += kappa
+        row["operations"] = len(ops)
+        self.rows.append(row)
+        if sub.kind == "pack":
+            self.done.add(sub.obj)
+            self.history[-1][-1] = len(self.done)
+            goal = next(g for g in self.spec.task if sub.obj in g.objects)
+            if set(goal.objects) <= self.done:
+                later = [o for g in self.spec.task for o in g.objects if o not in self.done]
+                reach = _reachable(self.base, self.world, later)
+                unreachable = [o for o, ok in reach.items() if not ok]
+                self.assumptions.append({"after": goal.region, "holds": not unreachable, "unreachable": unreachable})
+        return None
+
+
+def _best_goal_plan(problem: GTAMP, res, fewest: bool = True) -> tuple[list[np.ndarray], float]:
+    """κ per depth of the path of `res.tree` that ends in a goal with the fewest operations (then the
+    best return; `fewest=False`: the best return alone), and its return."""
     t = res.tree
-    best, plan = -np.inf, []
+    best, plan = (np.inf, -np.inf), []
     for edge in np.flatnonzero(t.edge_goal[: t.num_edges]):
         path = t.path_to(int(t.edge_node[edge])) + [int(edge)]
         g = 0.0
         for e in reversed(path):
             g = float(t.edge_reward[e]) + problem.discount * g
-        if g > best:
-            best, plan = g, [t.edge_kappa[e].copy() for e in path]
-    return plan, best
+        score = (len(path) if fewest else 0, -g)
+        if score < best:
+            best, plan = score, [t.edge_kappa[e].copy() for e in path]
+    return plan, -best[1]
 
 
 def _why(problem: GTAMP, res) -> str:
@@ -240,9 +351,12 @@ class Solver:
         self.spec, self.options = spec, options
 
     def solve(self, search: Search, budget: int, seed: int = 0) -> Chained:
-        return solve(self.spec, search, budget, seed, **self.options)
+        """`solve` with the lower bound reported beside the plan."""
+        return solve(self.spec, search, budget, seed, bound=True, **self.options)
 
     def plan_problem(self, skeleton: list[Operator]) -> GTAMP:
         """The chained plan's skeleton as one problem (to replay or render it)."""
-        options = {k: v for k, v in self.options.items() if k not in ("park", "lookahead", "retries")}
+        options = {
+            k: v for k, v in self.options.items() if k not in ("park", "lookahead", "retries", "fewest_operations")
+        }
         return GTAMP(self.spec, skeleton=skeleton, **options)

@@ -22,21 +22,32 @@ to be packed; objects already packed are never moved.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import Any, Literal
 
 import numpy as np
 
 from envs import operators
-from envs.fetching import FETCH_PICK, Fetching
+from envs.fetching import FETCH_PICK, Fetching, fewest_crossed
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
-from envs.spec import Spec, corners
+from envs.spec import Spec, clear_of, corners
 
-__all__ = ["APPROACH", "Pack", "Subproblem", "Unsolvable", "decompose", "subproblem"]
+__all__ = [
+    "APPROACH",
+    "DETOUR_CANDIDATES",
+    "Pack",
+    "Subproblem",
+    "Unsolvable",
+    "decompose",
+    "placing_path",
+    "subproblem",
+]
 
 APPROACH = tuple(np.arange(8) * np.pi / 4 - np.pi)  # pick angles (around the object) tried for reach motions
 PLACE_CANDIDATES = 1024  # placements (drawn from a 2.5 cm grid) of the carried object tried for a placing motion's end
+DETOUR_CANDIDATES = 256  # the same where a placing motion is planned several times (detours): a fifth of the time
 
 
 class Unsolvable(ValueError):
@@ -79,10 +90,20 @@ class Pack(GTAMP):
     The reaching and placing motions are one search because the grasp couples them: the pick's κ fixes
     where the base must stand for every placement, so a grasp chosen for the shortest reach alone can
     make the region unreachable. The look-ahead is part of the place's verdict: a placement that leaves
-    no room is infeasible, a dead end that the search backs up from at once."""
+    no room is infeasible, a dead end that the search backs up from at once. So is one overlapping
+    `keep_out` (rectangles `[M, 4, 2]`): where later subproblems' motions pass."""
 
-    def __init__(self, spec: Spec, obj: int, region: str, ahead: tuple[int, ...] = (), **options):
+    def __init__(
+        self,
+        spec: Spec,
+        obj: int,
+        region: str,
+        ahead: tuple[int, ...] = (),
+        keep_out: np.ndarray | None = None,
+        **options,
+    ):
         self.obj, self.region, self.ahead = obj, region, tuple(ahead)
+        self.keep_out = np.zeros((0, 4, 2)) if keep_out is None else np.asarray(keep_out, np.float64).reshape(-1, 4, 2)
         self.num_no_room = 0  # placements feasible on their own but leaving no room for `ahead`
         super().__init__(spec, skeleton=[Operator("pick", (obj,)), Operator("place", (obj,), region)], **options)
 
@@ -93,6 +114,9 @@ class Pack(GTAMP):
             ok[rows] = operators.room(self.spec, World(*(a[rows] for a in after)), self.ahead, self.region)
             self.num_no_room += int((~ok[rows]).sum())
         return after, ok, reward
+
+    def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return clear_of(self.spec, obj, target, self.keep_out)
 
     def is_goal(self, s: World) -> np.ndarray:
         half = np.array(self.spec.objects[self.obj].size[:2]) / 2
@@ -114,11 +138,19 @@ def _movable(spec: Spec, world: World, obj: int) -> list[int]:
     return [i for i in range(len(spec.objects)) if not world.placed[i] and i != obj and i != int(world.held)]
 
 
-def _placing_path(
-    base: GTAMP, world: World, obj: int, region: str, clear: Fetching, rng: np.random.Generator
+def placing_path(
+    base: GTAMP,
+    world: World,
+    obj: int,
+    region: str,
+    clear: Fetching,
+    rng: np.random.Generator,
+    detour: bool = False,
+    candidates: int = PLACE_CANDIDATES,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The shortest motion carrying `obj` from a pick pose (grasped from one of the `APPROACH` angles)
-    to a placement in `region` that fits, planned with every movable object removed."""
+    to a placement in `region` that fits, planned with every movable object removed (with `detour`, the
+    one crossing the fewest movable objects, `fewest_crossed`); `candidates`: placements × grasps tried."""
     spec = base.spec
     r = spec.regions[region]
     grid = np.stack(
@@ -130,42 +162,58 @@ def _placing_path(
         ),
         -1,
     ).reshape(-1, 3)
-    template = clear.without_movables(world.objects, len(grid))
-    state = World(*(np.repeat(np.asarray(a)[None], len(grid), 0) for a in world))._replace(
-        objects=template.objects, held=np.full(len(grid), -1)
-    )
-    _, fits = operators.fit(spec, state, np.full(len(grid), obj), region, grid)
-    if not fits.any():
-        raise Unsolvable(
-            f"clear-place({spec.objects[obj].name}, {region}): no placement fits in {region} "
-            f"beside the walls and packed objects ({len(grid)} poses tried)"
-        )
     a = len(APPROACH)
     grasp = np.tile(np.asarray(FETCH_PICK), (a, 1))
     grasp[:, 4] = APPROACH
     s0 = World(*(np.repeat(np.asarray(v)[None], a, 0) for v in world))
     starts = operators.pick(spec, s0, np.full(a, obj), grasp).goal_base  # [A, 3]
     local = operators.to_base(starts, np.broadcast_to(np.asarray(world.objects[obj], np.float64), starts.shape))
-    kappa = rng.permutation(grid[fits])[: max(1, PLACE_CANDIDATES // a)]
-    start = np.repeat(starts, len(kappa), 0)
-    carry = np.repeat(local, len(kappa), 0)
-    goals = operators.holding_at(np.tile(kappa, (a, 1)), carry)
-    m = len(goals)
-    carrying = template._replace(
-        robot=np.zeros((m, 6)),
-        objects=template.objects[:1].repeat(m, 0),
-        held=np.full(m, obj),
-        carry=carry,
-        touch=np.full(m, -1),
-    )
-    motion = base.roadmap.plan(start, goals, carrying)
-    if not motion.feasible.any():
-        raise Unsolvable(
-            f"clear-place({spec.objects[obj].name}, {region}): no motion carries it into {region} "
-            f"even with every movable object removed ({len(kappa)} placements × {a} grasps tried)"
+    why = {}
+
+    def plan(removed: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], float] | None:
+        template = clear.without_movables(world.objects, len(grid), removed)
+        state = World(*(np.repeat(np.asarray(v)[None], len(grid), 0) for v in world))._replace(
+            objects=template.objects, held=np.full(len(grid), -1)
         )
-    best = int(np.argmin(np.where(motion.feasible, motion.length, np.inf)))
-    return motion.paths[best], carry[best]
+        _, fits = operators.fit(spec, state, np.full(len(grid), obj), region, grid)
+        if not fits.any():
+            why["fit"] = len(grid)
+            return None
+        kappa = copy.deepcopy(rng).permutation(grid[fits])[: max(1, candidates // a)]  # same draws each call
+        start = np.repeat(starts, len(kappa), 0)
+        carry = np.repeat(local, len(kappa), 0)
+        goals = operators.holding_at(np.tile(kappa, (a, 1)), carry)
+        m = len(goals)
+        carrying = template._replace(
+            robot=np.zeros((m, 6)),
+            objects=template.objects[:1].repeat(m, 0),
+            held=np.full(m, obj),
+            carry=carry,
+            touch=np.full(m, -1),
+        )
+        motion = base.roadmap.plan(start, goals, carrying)
+        if not motion.feasible.any():
+            why["motion"] = len(kappa)
+            return None
+        best = int(np.argmin(np.where(motion.feasible, motion.length, np.inf)))
+        return (motion.paths[best], carry[best]), float(motion.length[best])
+
+    def crossed(answer: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        return clear.crossing(np.asarray(world.objects, np.float64), clear.swept(answer[0], (obj, answer[1])))
+
+    found = fewest_crossed(plan, crossed, clear.movable) if detour else plan(clear.movable)
+    if found is None:
+        name = spec.objects[obj].name
+        if "motion" not in why:
+            raise Unsolvable(
+                f"clear-place({name}, {region}): no placement fits in {region} "
+                f"beside the walls and packed objects ({why['fit']} poses tried)"
+            )
+        raise Unsolvable(
+            f"clear-place({name}, {region}): no motion carries it into {region} "
+            f"even with every movable object removed ({why['motion']} placements × {a} grasps tried)"
+        )
+    return found[0]
 
 
 def subproblem(
@@ -176,27 +224,36 @@ def subproblem(
     done: set[str],
     lookahead: bool = True,
     seed: int = 0,
+    detour: bool = False,
+    keep_out: np.ndarray | None = None,
     **options,
 ) -> GTAMP | None:
     """The protocol problem of `sub` starting from `world` (one unbatched `World`), sharing `base`'s
     scene, checker and roadmap; `None` when a clearing subproblem finds its volume already clear.
     `done`: task objects packed so far. `lookahead=False` drops the pack's room test (the greedy
-    placement). `options`: `GTAMP` keyword arguments (rewards, settle, estimate_motion)."""
+    placement). `detour`: a clearing subproblem's motion is the one crossing the fewest movable objects
+    (`fewest_crossed`), not the shortest. `keep_out` (rectangles `[M, 4, 2]`): where nothing may be set
+    down — no obstacle parked, no task object packed (the later subproblems' volumes); a clearing
+    subproblem keeps obstacles out of the open key regions as well. `options`: `GTAMP` keyword
+    arguments (rewards, settle, estimate_motion)."""
     spec = base.spec
     obj = spec.index(sub.obj)
     common: dict[str, Any] = dict(init=world, share=base, **options)
     if sub.kind == "pack":
         ahead = tuple(spec.index(o) for o in sub.ahead) if lookahead else ()
-        return Pack(spec, obj, sub.region, ahead, **common)
+        return Pack(spec, obj, sub.region, ahead, keep_out, **common)
     keep = _open_regions(spec, done)
-    clearing = dict(target=sub.obj, region=park, movable=_movable(spec, world, obj), keep_clear=keep, fetch=False)
+    clearing = dict(
+        target=sub.obj, region=park, movable=_movable(spec, world, obj), keep_clear=keep, keep_out=keep_out, fetch=False
+    )
     try:
-        reach = Fetching(spec, approach=APPROACH, **clearing, **common)
+        reach = Fetching(spec, approach=APPROACH, detour=detour and sub.kind == "clear-reach", **clearing, **common)
     except ValueError as err:
         raise Unsolvable(f"{sub.name}: {err}") from None
     clear = reach
     if sub.kind == "clear-place":
-        path, local = _placing_path(base, world, obj, sub.region, reach, np.random.default_rng(seed))
+        tried = DETOUR_CANDIDATES if detour else PLACE_CANDIDATES
+        path, local = placing_path(base, world, obj, sub.region, reach, np.random.default_rng(seed), detour, tried)
         clear = Fetching(spec, path=path, carried=(obj, local), **clearing, **common)
     s0 = World(*(np.asarray(a)[None] for a in world))
     return clear if clear.obstacles_remaining(s0)[0] > 0 else None

@@ -11,7 +11,9 @@ pick that follows a clearing place 1. Goal: the volume clear and the target in h
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import itertools
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +67,37 @@ def sweep(spec: Spec, path: np.ndarray, carried: tuple[int, np.ndarray] | None =
     return np.concatenate([quads, held])
 
 
-__all__ = ["FETCH_PICK", "Fetching", "NEXT", "moved", "sweep"]
+def fewest_crossed(
+    plan: Callable[[np.ndarray], tuple[Any, float] | None],
+    crossed: Callable[[Any], np.ndarray],
+    movable: np.ndarray,
+    limit: int = 4,
+) -> tuple[Any, float] | None:
+    """The motion whose swept volume crosses the fewest `movable` objects (`[N]` bool), length breaking
+    ties: `plan(removed)` plans with the objects of `removed` (`[N]` bool) taken out of the world and the
+    other movables in place (the shortest motion and its length, or None), `crossed(motion)` says which
+    objects a motion's volume overlaps. The shortest path with every movable removed names the candidates; plans that
+    take out fewer of them come first, up to subsets of `limit`, so a detour around an obstacle wins over
+    moving it — every object in the volume costs a pick and a place."""
+    first = plan(movable)
+    if first is None:
+        return None
+    best = (int((crossed(first[0]) & movable).sum()), first[1], first)
+    candidates = np.flatnonzero(crossed(first[0]) & movable)
+    for k in range(min(len(candidates), limit + 1)):
+        if best[0] <= k:
+            break
+        for subset in itertools.combinations(candidates.tolist(), k):
+            removed = np.zeros_like(movable)
+            removed[list(subset)] = True
+            if (found := plan(removed)) is not None:
+                count = int((crossed(found[0]) & movable).sum())
+                if (count, found[1]) < best[:2]:
+                    best = (count, found[1], found)
+    return best[2]
+
+
+__all__ = ["FETCH_PICK", "Fetching", "NEXT", "fewest_crossed", "moved", "sweep"]
 
 NEXT = -1  # an operator's object chosen by the state: the next obstacle in the volume, else the target
 FETCH_PICK = (0.0, 0.5, 0.5, 0.2, np.pi, 0.0)  # how the fetch path ends: the base west of the target, facing it
@@ -82,9 +114,12 @@ class Fetching(GTAMP):
     (object index, its pose in the base frame) swept along it; `keep_clear` (rectangles `[M, 4, 2]`) adds
     areas no obstacle may be left in; `fetch=False` ends at a clear volume with the hand empty, no pick of
     the target; `approach` are the angles around the target tried for the fetch path's end (the shortest
-    path wins). `instance` > 0 moves the obstacles (`moved`), so that instances differ. `forbidden`: names
+    path wins); `detour=True` takes the path that crosses the fewest movable objects instead, the shortest
+    among those (`fewest_crossed`), so a subproblem of a larger task moves no obstacle it can go around.
+    `instance` > 0 moves the obstacles (`moved`), so that instances differ. `forbidden`: names
     of regions where no obstacle may be set down (a place overlapping one is infeasible), the reference's
-    forbidden zone.
+    forbidden zone; `keep_out` (rectangles `[M, 4, 2]`) likewise, where a larger task needs the floor later
+    (the volumes of its later motions), while an object already standing there is no obstacle of this one.
     """
 
     def __init__(
@@ -103,6 +138,8 @@ class Fetching(GTAMP):
         approach: Sequence[float] = (np.pi,),
         instance: int = 0,
         forbidden: Sequence[str] = (),
+        detour: bool = False,
+        keep_out: np.ndarray | None = None,
         **options,
     ):
         spec = specs.load(spec) if isinstance(spec, str) else spec
@@ -115,7 +152,7 @@ class Fetching(GTAMP):
         for name in forbidden:
             if name not in spec.regions:
                 raise ValueError(f"forbidden: unknown region {name!r}; regions are {sorted(spec.regions)}")
-        self.forbidden = [
+        zones = [
             corners(
                 np.array([(r.lo[0] + r.hi[0]) / 2, (r.lo[1] + r.hi[1]) / 2]),
                 np.zeros(()),
@@ -123,6 +160,9 @@ class Fetching(GTAMP):
             )
             for r in (spec.regions[name] for name in forbidden)
         ]
+        if keep_out is not None:
+            zones += list(np.asarray(keep_out, np.float64).reshape(-1, 4, 2))
+        self.forbidden = np.array(zones).reshape(-1, 4, 2)  # [Z, 4, 2] where no obstacle may be set down
         self.target, self.fetch = spec.index(target), bool(fetch)
         self.movable = np.zeros(len(spec.objects), bool)
         self.movable[list(movable) if movable is not None else range(len(spec.objects))] = True
@@ -134,6 +174,7 @@ class Fetching(GTAMP):
         if self.fetch or not skeleton:
             skeleton.append(Operator("pick", (self.target,)))
         super().__init__(spec, engine=engine, skeleton=skeleton, **options)
+        self.detour, self.sweep_step = bool(detour), sweep_step
         self.path = self._fetch_path(approach) if path is None else np.asarray(path, np.float64)
         self.path = _resample(self.path, sweep_step)
         self.volume = sweep(spec, self.path, carried)
@@ -142,36 +183,56 @@ class Fetching(GTAMP):
 
     def _fetch_path(self, approach: Sequence[float]) -> np.ndarray:
         """The shortest roadmap path to a pick pose of the target (base facing it from one of the
-        `approach` angles) with every movable object out of the way."""
+        `approach` angles) with every movable object out of the way (with `detour`, the one crossing
+        the fewest movable objects)."""
         s0 = World(
             *(
                 np.asarray(a)[None].astype(np.float64 if np.asarray(a).dtype.kind == "f" else np.asarray(a).dtype)
                 for a in self.init_state()
             )
         )
-        k = np.tile(np.asarray(FETCH_PICK), (len(approach), 1))
+        a = len(approach)
+        k = np.tile(np.asarray(FETCH_PICK), (a, 1))
         k[:, 4] = approach
-        goal = operators.pick(
-            self.spec, World(*(np.repeat(a, len(approach), 0) for a in s0)), np.full(len(approach), self.target), k
-        ).goal_base
-        m = self.roadmap.plan(
-            np.repeat(s0.robot, len(approach), 0), goal, self.without_movables(s0.objects, len(approach))
+        goal = operators.pick(self.spec, World(*(np.repeat(v, a, 0) for v in s0)), np.full(a, self.target), k).goal_base
+
+        def plan(removed: np.ndarray) -> tuple[np.ndarray, float] | None:
+            m = self.roadmap.plan(np.repeat(s0.robot, a, 0), goal, self.without_movables(s0.objects, a, removed))
+            if not m.feasible.any():
+                return None
+            best = int(np.argmin(np.where(m.feasible, m.length, np.inf)))
+            return m.paths[best], float(m.length[best])
+
+        found = (
+            fewest_crossed(plan, lambda p: self.crossing(s0.objects[0], self.swept(p)), self.movable)
+            if self.detour
+            else plan(self.movable)
         )
-        if not m.feasible.any():
+        if found is None:
             raise ValueError(
                 f"{self.spec.name}: no path to {self.spec.objects[self.target].name!r} even with every "
                 "movable object removed"
             )
-        return m.paths[int(np.argmin(np.where(m.feasible, m.length, np.inf)))]
+        return found[0]
 
-    def without_movables(self, objects: np.ndarray, b: int) -> checks.Configs:
-        """A bare-robot configuration template `[b]` with the movable objects (and the target) parked
-        far outside the workspace."""
+    def swept(self, path: np.ndarray, carried: tuple[int, np.ndarray] | None = None) -> np.ndarray:
+        """The volume `[M, 4, 2]` of `path` at this problem's sweep step."""
+        return sweep(self.spec, _resample(path, self.sweep_step), carried)
+
+    def crossing(self, objects: np.ndarray, volume: np.ndarray) -> np.ndarray:
+        """`[N]` which objects (poses `[N, 3]`) overlap the rectangles `volume [M, 4, 2]`."""
+        half = np.array([o.size[:2] for o in self.spec.objects]) / 2
+        quads = corners(objects[:, :2], objects[:, 2], half)
+        return np.asarray(specs.overlap(quads[:, None], volume[None]).any(-1))
+
+    def without_movables(self, objects: np.ndarray, b: int, removed: np.ndarray | None = None) -> checks.Configs:
+        """A bare-robot configuration template `[b]` with the movable objects (or those of `removed`, `[N]`
+        bool) and the target parked far outside the workspace."""
         n = len(self.spec.objects)
         far = np.stack(
             [np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1
         )
-        away = self.movable.copy()
+        away = (self.movable if removed is None else np.asarray(removed, bool)).copy()
         away[self.target] = True
         objs = np.where(away[:, None], far, np.asarray(objects, np.float64).reshape(n, 3))
         return checks.Configs(
@@ -189,14 +250,8 @@ class Fetching(GTAMP):
         return first
 
     def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """No object set down overlapping a `forbidden` region: `[B]` bool."""
-        ok = np.ones(len(obj), bool)
-        if self.forbidden:
-            half = np.array([o.size[:2] for o in self.spec.objects])[obj] / 2
-            quad = corners(target[:, :2], target[:, 2], half)
-            for zone in self.forbidden:
-                ok &= ~specs.overlap(quad, zone[None])
-        return ok
+        """No object set down overlapping a `forbidden` region or a `keep_out` rectangle: `[B]` bool."""
+        return specs.clear_of(self.spec, obj, target, self.forbidden)
 
     def resolve(self, op: Operator, s: World) -> np.ndarray:
         if op.objects[0] != NEXT:

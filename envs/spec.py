@@ -12,7 +12,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Connecting", "Goal", "Object", "Region", "Robot", "Spec", "Wall", "corners", "load", "overlap", "parse"]
+__all__ = [
+    "Connecting",
+    "Goal",
+    "Object",
+    "Region",
+    "Robot",
+    "Spec",
+    "Wall",
+    "clear_of",
+    "corners",
+    "load",
+    "overlap",
+    "parse",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +119,15 @@ def corners(center: np.ndarray, yaw: np.ndarray, half: np.ndarray) -> np.ndarray
     x = c * local[..., 0] - s * local[..., 1]
     y = s * local[..., 0] + c * local[..., 1]
     return np.stack([x, y], -1) + np.asarray(center)[..., None, :]
+
+
+def clear_of(spec: Spec, obj: np.ndarray, pose: np.ndarray, zones: np.ndarray) -> np.ndarray:
+    """Whether object `obj[b]` set down at `pose [B, 3]` overlaps none of the rectangles `zones [Z, 4, 2]`: `[B]`."""
+    if not len(zones):
+        return np.ones(len(obj), bool)
+    half = np.array([o.size[:2] for o in spec.objects])[obj] / 2
+    quad = corners(pose[:, :2], pose[:, 2], half)
+    return np.asarray(~overlap(quad[:, None], zones[None]).any(-1))
 
 
 def overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> np.ndarray:

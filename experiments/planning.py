@@ -33,7 +33,9 @@ class ProblemConfig:
     `domain = "spec"`: any problem file solved subproblem by subproblem
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
     region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
-    fresh searches of a subproblem that ends without its goal. The G-TAMP domains take
+    fresh searches of a subproblem that ends without its goal, the chain's choices made for the fewest
+    operations unless `fewest_operations = false` (then the plain decomposition: shortest motions, the
+    best-return goal plan). The G-TAMP domains take
     `engine`, `settle` and `estimate_motion` too. `discount`: γ of the return (synthetic, tracking, G-TAMP
     and the reference domains)."""
 
@@ -56,6 +58,7 @@ class ProblemConfig:
     park: str = ""
     lookahead: bool = True
     retries: int = 2
+    fewest_operations: bool = True
     instance: int = 0
 
     def validate(self, prefix: str) -> None:
@@ -63,6 +66,8 @@ class ProblemConfig:
             raise ConfigError(f"{prefix}.layout: only the packing domain has layouts")
         if self.slide and self.domain != "packing":
             raise ConfigError(f"{prefix}.slide: only the packing domain slides its placements")
+        if not self.fewest_operations and self.domain != "spec":
+            raise ConfigError(f"{prefix}.fewest_operations: only the spec domain chains subproblems")
         if self.forbidden and self.domain != "fetching":
             raise ConfigError(f"{prefix}.forbidden: only the fetching domain has forbidden regions")
         if self.instance and self.domain not in ("tracking", "packing", "fetching"):
@@ -127,7 +132,12 @@ class ProblemConfig:
 
             world.pop("discount")
             return chain.Solver(
-                spec.load(self.spec), park=self.park or None, lookahead=self.lookahead, retries=self.retries, **world
+                spec.load(self.spec),
+                park=self.park or None,
+                lookahead=self.lookahead,
+                retries=self.retries,
+                fewest_operations=self.fewest_operations,
+                **world,
             )
         if self.domain == "packing":
             from envs.packing import Packing
@@ -164,7 +174,7 @@ class ProblemConfig:
             "gtamp": ("spec", "discount", *world),
             "packing": ("layout", "num_big", "num_small", "per_node", "slide", "instance", "discount", *world),
             "fetching": ("spec", "target", "forbidden", "instance", "discount", *world),
-            "spec": ("spec", "park", "lookahead", "retries", *world),
+            "spec": ("spec", "park", "lookahead", "retries", "fewest_operations", *world),
         }[self.domain]
         return {"domain": self.domain} | {k: getattr(self, k) for k in keys}
 
@@ -401,6 +411,10 @@ def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver
         "failure": out.failure,
         "plan_length": out.num_operations,
         "num_operations": out.num_operations,
+        "operations_bound": out.bound.operations if out.bound else None,
+        "operations_gap": out.gap,
+        "necessary_obstacles": list(out.bound.necessary) if out.bound else [],
+        "bound_s": out.bound_s,
         "best_plan": [k.tolist() for k in out.plan],
         "operators": out.operations,
         "skeleton": [[op.kind, list(op.objects), op.region] for op in out.skeleton],
@@ -484,20 +498,31 @@ def summary_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def bound_cells(solved: list[dict]) -> tuple[str, str]:
+    """The lower bound of solved spec runs and the share of them within 2 operations of it ("–" for rows
+    made before the bound was recorded)."""
+    gaps = [r["operations_gap"] for r in solved if r.get("operations_gap") is not None]
+    if not gaps:
+        return "–", "–"
+    bounds = sorted({r["operations_bound"] for r in solved if r.get("operations_bound") is not None})
+    return "/".join(map(str, bounds)), f"{np.mean(np.array(gaps) <= 2):.0%}"
+
+
 def spec_table(rows: list[dict]) -> str:
     """Markdown table of specs solved by subproblems: success, operations, return and time, per method."""
     lines = [
-        "| method | runs | solved | operations (solved runs) | return (mean ± 95% CI) | search s / run | compile s / "
-        "run | total s / run |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | runs | solved | operations (solved runs) | lower bound | within bound + 2 | return (mean ± 95% CI) "
+        "| search s / run | compile s / run | total s / run |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
         solved = [r for r in mine if r["status"] == "solved"]
         ret = results.cell([r["best_return"] for r in solved]) if solved else "–"
         ops = f"{np.mean([r['num_operations'] for r in solved]):.1f}" if solved else "–"
+        bound, near = bound_cells(solved)
         lines.append(
-            f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {ret} "
+            f"| {method} | {len(mine)} | {len(solved)}/{len(mine)} | {ops} | {bound} | {near} | {ret} "
             f"| {np.mean([r['wall_s'] for r in mine]):.1f} | {np.mean([r['compile_s'] for r in mine]):.1f} "
             f"| {np.mean([r['total_s'] for r in mine]):.1f} |"
         )

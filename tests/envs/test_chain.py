@@ -5,9 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from envs import chain, operators
+from envs import bound, chain, fetching, operators
 from envs import spec as specs
-from envs.decompose import decompose, subproblem
+from envs.decompose import APPROACH, decompose, placing_path, subproblem
+from envs.fetching import Fetching
 from envs.gtamp import GTAMP
 from envs.operators import World
 from gtamp_jax import sequence_search, voot
@@ -103,3 +104,78 @@ def test_an_object_walled_in_fails_in_its_clearing_subproblem_and_names_it():
     assert out.status == "failed"
     assert out.failure.startswith("clear-reach(b1): ") and "no path to 'b1'" in out.failure
     assert [r["status"] for r in out.subproblems] == ["failed"]
+
+
+def _voot_to_goal(problem, budget, seed):
+    return voot.search(problem, budget, seed=seed, batch=8, stop_at_goal=True)
+
+
+def test_the_bound_counts_an_obstacle_only_where_every_motion_must_cross_it():
+    sp = specs.load("configs/problems/doorway.toml")
+    b = bound.lower_bound(sp)
+    assert (b.operations, b.task_objects, b.necessary) == (6, 2, ("crate",))
+    # out of the doorway, the crate blocks nothing
+    aside = tuple(dataclasses.replace(o, pose=(0.4, 0.4, 0.0)) if o.name == "crate" else o for o in sp.objects)
+    assert bound.lower_bound(dataclasses.replace(sp, objects=aside)).operations == 4
+    # three_regions' crate stands in a 1.4 m doorway that the robot can pass beside it
+    assert bound.lower_bound(specs.load("configs/problems/three_regions.toml")).necessary == ()
+
+
+def test_a_detour_around_an_obstacle_wins_over_moving_it():
+    sp = specs.load("configs/problems/three_regions.toml")
+    base = GTAMP(sp)
+    world = World(*(np.asarray(a) for a in base.init_state()))
+    crossed = []
+    for detour in (False, True):
+        reach = Fetching(sp, target="k1", region="store", fetch=False, approach=APPROACH, init=world, share=base)
+        path, local = placing_path(base, world, sp.index("k1"), "kitchen", reach, np.random.default_rng(0), detour)
+        hit = reach.crossing(world.objects, reach.swept(path, (sp.index("k1"), local))) & reach.movable
+        crossed.append([sp.objects[i].name for i in np.flatnonzero(hit)])
+    assert crossed[0] and "crate" in crossed[0]  # the shortest motion goes through the crate (and p1)
+    assert crossed[1] == []
+
+
+@pytest.mark.slow
+def test_the_doorway_comes_out_at_its_known_fewest_operations_and_the_plain_chain_above_it():
+    sp = specs.load("configs/problems/doorway.toml")
+    for seed in (0, 1):
+        out = chain.solve(sp, _voot_to_goal, 1000, seed=seed, bound=True)
+        assert out.status == "solved", out.failure
+        assert out.operations == [
+            "pick(crate)",
+            "place(crate, store)",
+            "pick(t1)",
+            "place(t1, room)",
+            "pick(t2)",
+            "place(t2, room)",
+        ]
+        assert (out.bound.operations, out.gap) == (6, 0)
+    plain = chain.solve(sp, _voot_to_goal, 1000, seed=1, fewest_operations=False)
+    assert plain.status == "solved" and plain.num_operations >= 8  # t2 first: t1 parked and fetched again
+
+
+@pytest.mark.slow
+def test_no_obstacle_is_parked_where_a_later_motion_passes_or_in_an_open_key_region():
+    sp = specs.load("configs/problems/doorway.toml")
+    for seed in range(3):
+        instance = fetching.moved(sp, "t2", seed + 1, shift=0.1, turn=0.3)
+        out = chain.solve(instance, _voot_to_goal, 1000, seed=seed)
+        assert out.status == "solved", out.failure
+        base = GTAMP(instance)
+        world = World(*(np.asarray(a) for a in base.init_state()))
+        volumes = chain._volumes(base, world, "store", seed)
+        whole = GTAMP(instance, skeleton=out.skeleton)
+        steps = whole.replay(out.plan)
+        half = np.array([o.size[:2] for o in instance.objects]) / 2
+        packed = []
+        for op, step in zip(out.skeleton, steps, strict=True):
+            obj = op.objects[0]
+            name = instance.objects[obj].name
+            if op.kind == "place" and name in instance.obstacles:
+                pose = np.asarray(step.state.objects[0, obj], np.float64)
+                quad = specs.corners(pose[:2], pose[2], half[obj])[None]
+                later = np.concatenate([v for n, v in volumes.items() if n not in packed])
+                assert not specs.overlap(quad[:, None], later[None]).any(), (seed, name, pose)
+                assert not instance.regions["room"].contains(quad)[0]
+            elif op.kind == "place":
+                packed.append(name)
