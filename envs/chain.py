@@ -102,7 +102,9 @@ def _reachable(base: GTAMP, world: World, objects: list[str]) -> dict[str, bool]
 
 def _volumes(base: GTAMP, world: World, park: str, seed: int) -> dict[str, np.ndarray]:
     """Per task object, the rectangles `[M, 4, 2]` its reaching and placing motions sweep when planned
-    now with every movable object removed: where the chain will need the floor for it."""
+    now with every movable object removed: where the chain will need the floor for it. The placing
+    motion is planned from two grasps, not eight: each is a search of its own, and the volume only
+    has to show the way the motion goes."""
     spec = base.spec
     out = {}
     for goal in spec.task:
@@ -111,7 +113,9 @@ def _volumes(base: GTAMP, world: World, park: str, seed: int) -> dict[str, np.nd
             try:
                 reach = Fetching(spec, target=name, region=park, fetch=False, approach=APPROACH, init=world, share=base)
                 rng = np.random.default_rng(seed)
-                path, local = placing_path(base, world, obj, goal.region, reach, rng, candidates=DETOUR_CANDIDATES)
+                path, local = placing_path(
+                    base, world, obj, goal.region, reach, rng, candidates=DETOUR_CANDIDATES, approach=APPROACH[::4]
+                )
                 out[name] = np.concatenate([reach.volume, reach.swept(path, (obj, local))])
             except ValueError:  # no motion even without movables: the subproblem itself will say why
                 out[name] = np.zeros((0, 4, 2))

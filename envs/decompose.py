@@ -147,10 +147,12 @@ def placing_path(
     rng: np.random.Generator,
     detour: bool = False,
     candidates: int = PLACE_CANDIDATES,
+    approach: tuple[float, ...] = APPROACH,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The shortest motion carrying `obj` from a pick pose (grasped from one of the `APPROACH` angles)
     to a placement in `region` that fits, planned with every movable object removed (with `detour`, the
-    one crossing the fewest movable objects, `fewest_crossed`); `candidates`: placements × grasps tried."""
+    one crossing the fewest movable objects, `fewest_crossed`); `candidates`: placements × grasps tried,
+    `approach`: the grasps' angles (a carrying motion is planned from each)."""
     spec = base.spec
     r = spec.regions[region]
     grid = np.stack(
@@ -162,9 +164,9 @@ def placing_path(
         ),
         -1,
     ).reshape(-1, 3)
-    a = len(APPROACH)
+    a = len(approach)
     grasp = np.tile(np.asarray(FETCH_PICK), (a, 1))
-    grasp[:, 4] = APPROACH
+    grasp[:, 4] = approach
     s0 = World(*(np.repeat(np.asarray(v)[None], a, 0) for v in world))
     starts = operators.pick(spec, s0, np.full(a, obj), grasp).goal_base  # [A, 3]
     local = operators.to_base(starts, np.broadcast_to(np.asarray(world.objects[obj], np.float64), starts.shape))

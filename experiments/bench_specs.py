@@ -3,7 +3,8 @@
 operations beside the spec's lower bound (`envs.bound`); VOOT against uniform proposals and sequence
 search on the same decomposition; look-ahead placement against greedy placement.
 
-    python -m experiments.bench_specs [--seeds 10] [--jobs 2] [--methods voot] [--chains fewest plain] [--resume]
+    python -m experiments.bench_specs [--seeds 10] [--jobs 2] [--configs C ...] [--methods voot]
+        [--chains fewest plain] [--resume]
 
 Runs the planning configs `configs/planning/spec_*.toml` (their budgets: simulations per subproblem),
 every config × chain × method × seed in its own worker process, appending each finished row to
@@ -117,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/specs")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument("--configs", nargs="+", choices=CONFIGS, default=CONFIGS, help="planning configs to run")
     parser.add_argument("--methods", nargs="+", help="method labels to run (default: every config's)")
     parser.add_argument("--chains", nargs="+", choices=CHAINS, default=list(CHAINS))
     parser.add_argument("--resume", action="store_true")
@@ -127,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     jobs = [
         (c, chain, m, s)
-        for c in CONFIGS
+        for c in args.configs
         for chain in args.chains
         for m in methods(c)
         if args.methods is None or m in args.methods
