@@ -155,7 +155,8 @@ def solve(
     them (`fewest_crossed`); nothing is set down where a later subproblem's motion passes (the volumes of
     `_volumes`: no obstacle parked there, no task object packed there unless that motion ends in the
     same region, whose room test speaks for it; a search that finds no goal so is searched again
-    without that constraint); an unordered region takes next the object with the fewest movable objects in its way,
+    without that constraint); a placement that boxes the robot in is no goal (`Pack`'s `leave`); an
+    unordered region takes next the object with the fewest movable objects in its way,
     so a task object in another's way is packed before it rather than parked. False: the plain
     decomposition (shortest motions, obstacles kept out of the open key regions only, the best-return
     goal plan). `bound`: also compute the lower bound on the operations of any plan (`envs.bound`).
@@ -267,7 +268,9 @@ class _Run:
         the plan; the failure, if it ends without its goal. `keep_out`: where no obstacle may be parked."""
         t0 = time.perf_counter()
         row = {"name": sub.name, "simulations": 0, "evaluations": 0, "operations": 0, "wall_s": 0.0, "compile_s": 0.0}
-        build: dict[str, Any] = dict(lookahead=self.lookahead, seed=self.seed + i, detour=self.fewest, **self.options)
+        build: dict[str, Any] = dict(
+            lookahead=self.lookahead, seed=self.seed + i, detour=self.fewest, leave=self.fewest, **self.options
+        )
         try:
             problem = subproblem(sub, self.world, self.base, self.park, self.done, keep_out=keep_out, **build)
         except Unsolvable as err:

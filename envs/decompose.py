@@ -28,7 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from envs import operators
+from envs import checks, operators
 from envs.fetching import FETCH_PICK, Fetching, fewest_crossed
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
@@ -91,7 +91,9 @@ class Pack(GTAMP):
     where the base must stand for every placement, so a grasp chosen for the shortest reach alone can
     make the region unreachable. The look-ahead is part of the place's verdict: a placement that leaves
     no room is infeasible, a dead end that the search backs up from at once. So is one overlapping
-    `keep_out` (rectangles `[M, 4, 2]`): where later subproblems' motions pass."""
+    `keep_out` (rectangles `[M, 4, 2]`): where later subproblems' motions pass. With `leave`, a placement
+    is a goal only if the bare robot still has a motion from where it stands back to its start pose among
+    the walls and packed objects (one set down around it can box it in, and no later motion would start)."""
 
     def __init__(
         self,
@@ -100,9 +102,10 @@ class Pack(GTAMP):
         region: str,
         ahead: tuple[int, ...] = (),
         keep_out: np.ndarray | None = None,
+        leave: bool = False,
         **options,
     ):
-        self.obj, self.region, self.ahead = obj, region, tuple(ahead)
+        self.obj, self.region, self.ahead, self.leave = obj, region, tuple(ahead), bool(leave)
         self.keep_out = np.zeros((0, 4, 2)) if keep_out is None else np.asarray(keep_out, np.float64).reshape(-1, 4, 2)
         self.num_no_room = 0  # placements feasible on their own but leaving no room for `ahead`
         super().__init__(spec, skeleton=[Operator("pick", (obj,)), Operator("place", (obj,), region)], **options)
@@ -121,7 +124,23 @@ class Pack(GTAMP):
     def is_goal(self, s: World) -> np.ndarray:
         half = np.array(self.spec.objects[self.obj].size[:2]) / 2
         pose = s.objects[:, self.obj]
-        return (s.held < 0) & self.spec.regions[self.region].contains(corners(pose[:, :2], pose[:, 2], half))
+        done = (s.held < 0) & self.spec.regions[self.region].contains(corners(pose[:, :2], pose[:, 2], half))
+        if self.leave and done.any():
+            rows = np.flatnonzero(done)
+            done[rows] = self.can_leave(World(*(np.asarray(a)[rows] for a in s)))
+        return done
+
+    def can_leave(self, s: World) -> np.ndarray:
+        """`[B]` whether the bare robot has a motion from its pose to the spec's start pose, with only the
+        walls and the packed objects in the way (the others can be moved)."""
+        b, n = len(s.held), len(self.spec.objects)
+        far = np.stack(
+            [np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1
+        )
+        objects = np.where(np.asarray(s.placed, bool)[..., None], np.asarray(s.objects, np.float64), far[None])
+        template = checks.Configs(np.zeros((b, 6)), objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
+        home = np.repeat(np.asarray(self.spec.robot.start, np.float64)[None], b, 0)
+        return self.roadmap.plan(np.asarray(s.robot, np.float64), home, template).feasible
 
 
 def _open_regions(spec: Spec, done: set[str]) -> np.ndarray:
@@ -228,6 +247,7 @@ def subproblem(
     seed: int = 0,
     detour: bool = False,
     keep_out: np.ndarray | None = None,
+    leave: bool = False,
     **options,
 ) -> GTAMP | None:
     """The protocol problem of `sub` starting from `world` (one unbatched `World`), sharing `base`'s
@@ -236,14 +256,15 @@ def subproblem(
     placement). `detour`: a clearing subproblem's motion is the one crossing the fewest movable objects
     (`fewest_crossed`), not the shortest. `keep_out` (rectangles `[M, 4, 2]`): where nothing may be set
     down — no obstacle parked, no task object packed (the later subproblems' volumes); a clearing
-    subproblem keeps obstacles out of the open key regions as well. `options`: `GTAMP` keyword
+    subproblem keeps obstacles out of the open key regions as well. `leave`: a pack's goal needs a way
+    out for the robot (`Pack`). `options`: `GTAMP` keyword
     arguments (rewards, settle, estimate_motion)."""
     spec = base.spec
     obj = spec.index(sub.obj)
     common: dict[str, Any] = dict(init=world, share=base, **options)
     if sub.kind == "pack":
         ahead = tuple(spec.index(o) for o in sub.ahead) if lookahead else ()
-        return Pack(spec, obj, sub.region, ahead, keep_out, **common)
+        return Pack(spec, obj, sub.region, ahead, keep_out, leave, **common)
     keep = _open_regions(spec, done)
     clearing = dict(
         target=sub.obj, region=park, movable=_movable(spec, world, obj), keep_clear=keep, keep_out=keep_out, fetch=False
