@@ -217,7 +217,7 @@ def solve(
     elif failure is None:
         failure = "the task needs no operation"
     total_s = time.perf_counter() - started
-    least = lower_bound(spec, base, park, seed) if bound else None
+    least = lower_bound(spec, base, park) if bound else None
     return Chained(
         status,
         run.skeleton,
@@ -356,10 +356,14 @@ class Solver:
 
     def __init__(self, spec: Spec, **options):
         self.spec, self.options = spec, options
+        self.bound: Bound | None = None
 
     def solve(self, search: Search, budget: int, seed: int = 0) -> Chained:
-        """`solve` with the lower bound reported beside the plan."""
-        return solve(self.spec, search, budget, seed, bound=True, **self.options)
+        """`solve` with the lower bound reported beside the plan (computed on the first call: it depends
+        on the spec alone)."""
+        out = solve(self.spec, search, budget, seed, bound=self.bound is None, **self.options)
+        self.bound = self.bound or out.bound
+        return dataclasses.replace(out, bound=self.bound)
 
     def plan_problem(self, skeleton: list[Operator]) -> GTAMP:
         """The chained plan's skeleton as one problem (to replay or render it)."""
