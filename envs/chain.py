@@ -23,7 +23,7 @@ from envs.decompose import APPROACH, DETOUR_CANDIDATES, Subproblem, Unsolvable, 
 from envs.fetching import Fetching
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
-from envs.spec import Spec, corners, overlap
+from envs.spec import Spec, clear_of
 from gtamp_jax.voot import SearchResult
 
 __all__ = ["Chained", "Solver", "solve"]
@@ -125,9 +125,7 @@ def _volumes(base: GTAMP, world: World, park: str, seed: int) -> dict[str, np.nd
 def _in_way(base: GTAMP, world: World, volume: np.ndarray, obj: int) -> int:
     """How many movable objects (neither packed nor `obj`) stand in `volume` in `world`."""
     spec = base.spec
-    half = np.array([o.size[:2] for o in spec.objects]) / 2
-    objects = np.asarray(world.objects, np.float64)
-    hit = overlap(corners(objects[:, :2], objects[:, 2], half)[:, None], volume[None]).any(-1)
+    hit = ~clear_of(spec, np.arange(len(spec.objects)), np.asarray(world.objects, np.float64), volume)
     hit &= ~np.asarray(world.placed, bool)
     hit[obj] = False
     return int(hit.sum())

@@ -29,7 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from envs import checks, operators
-from envs.fetching import FETCH_PICK, Fetching, fewest_crossed
+from envs.fetching import FETCH_PICK, Fetching, fewest_crossed, parked
 from envs.gtamp import GTAMP
 from envs.operators import Operator, World
 from envs.spec import Spec, clear_of, corners
@@ -133,11 +133,8 @@ class Pack(GTAMP):
     def can_leave(self, s: World) -> np.ndarray:
         """`[B]` whether the bare robot has a motion from its pose to the spec's start pose, with only the
         walls and the packed objects in the way (the others can be moved)."""
-        b, n = len(s.held), len(self.spec.objects)
-        far = np.stack(
-            [np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1
-        )
-        objects = np.where(np.asarray(s.placed, bool)[..., None], np.asarray(s.objects, np.float64), far[None])
+        b = len(s.held)
+        objects = parked(self.spec, np.asarray(s.objects, np.float64), ~np.asarray(s.placed, bool))
         template = checks.Configs(np.zeros((b, 6)), objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
         home = np.repeat(np.asarray(self.spec.robot.start, np.float64)[None], b, 0)
         return self.roadmap.plan(np.asarray(s.robot, np.float64), home, template).feasible

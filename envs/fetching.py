@@ -67,6 +67,14 @@ def sweep(spec: Spec, path: np.ndarray, carried: tuple[int, np.ndarray] | None =
     return np.concatenate([quads, held])
 
 
+def parked(spec: Spec, objects: np.ndarray, away: np.ndarray) -> np.ndarray:
+    """Object poses `objects [..., N, 3]` with those of `away` (`[..., N]` bool) parked far outside the
+    workspace, one apart from the next, where no motion meets them."""
+    n = len(spec.objects)
+    far = np.stack([np.full(n, spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1)
+    return np.where(np.asarray(away, bool)[..., None], far, objects)
+
+
 def fewest_crossed(
     plan: Callable[[np.ndarray], tuple[Any, float] | None],
     crossed: Callable[[Any], np.ndarray],
@@ -97,7 +105,7 @@ def fewest_crossed(
     return best[2]
 
 
-__all__ = ["FETCH_PICK", "Fetching", "NEXT", "fewest_crossed", "moved", "sweep"]
+__all__ = ["FETCH_PICK", "Fetching", "NEXT", "fewest_crossed", "moved", "parked", "sweep"]
 
 NEXT = -1  # an operator's object chosen by the state: the next obstacle in the volume, else the target
 FETCH_PICK = (0.0, 0.5, 0.5, 0.2, np.pi, 0.0)  # how the fetch path ends: the base west of the target, facing it
@@ -221,20 +229,15 @@ class Fetching(GTAMP):
 
     def crossing(self, objects: np.ndarray, volume: np.ndarray) -> np.ndarray:
         """`[N]` which objects (poses `[N, 3]`) overlap the rectangles `volume [M, 4, 2]`."""
-        half = np.array([o.size[:2] for o in self.spec.objects]) / 2
-        quads = corners(objects[:, :2], objects[:, 2], half)
-        return np.asarray(specs.overlap(quads[:, None], volume[None]).any(-1))
+        return ~specs.clear_of(self.spec, np.arange(len(self.spec.objects)), objects, volume)
 
     def without_movables(self, objects: np.ndarray, b: int, removed: np.ndarray | None = None) -> checks.Configs:
         """A bare-robot configuration template `[b]` with the movable objects (or those of `removed`, `[N]`
         bool) and the target parked far outside the workspace."""
         n = len(self.spec.objects)
-        far = np.stack(
-            [np.full(n, self.spec.workspace.hi[0] + 100.0) + 10.0 * np.arange(n), np.zeros(n), np.zeros(n)], -1
-        )
         away = (self.movable if removed is None else np.asarray(removed, bool)).copy()
         away[self.target] = True
-        objs = np.where(away[:, None], far, np.asarray(objects, np.float64).reshape(n, 3))
+        objs = parked(self.spec, np.asarray(objects, np.float64).reshape(n, 3), away)
         return checks.Configs(
             np.zeros((b, 6)), np.repeat(objs[None], b, 0), np.full(b, -1), np.zeros((b, 3)), np.full(b, -1)
         )
