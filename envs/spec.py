@@ -131,17 +131,32 @@ def clear_of(spec: Spec, obj: np.ndarray, pose: np.ndarray, zones: np.ndarray) -
 
 
 def overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """Separating-axis test of convex quads `a, b [..., 4, 2]`: True where they overlap by more than `tol`."""
+    """Separating-axis test of convex quads `a, b [..., 4, 2]`: True where they overlap by more than `tol`.
+    Pairs whose bounding circles are apart are apart: only the others get the axis test (most pairs of a
+    room's objects are far from each other)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    ca, cb = a.mean(-2), b.mean(-2)
+    ra = np.linalg.norm(a - ca[..., None, :], axis=-1).max(-1)
+    rb = np.linalg.norm(b - cb[..., None, :], axis=-1).max(-1)
+    near = np.linalg.norm(ca - cb, axis=-1) < ra + rb
+    out = np.zeros(near.shape, bool)
+    if near.any():
+        a, b = np.broadcast_arrays(a, b)
+        out[near] = _separating_axes(a[near], b[near], tol)
+    return out
+
+
+def _separating_axes(a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
+    """The separating-axis test of quads `a, b [K, 4, 2]`, row by row."""
 
     def axes(p):
         e = np.roll(p, -1, axis=-2) - p
         return np.stack([-e[..., 1], e[..., 0]], -1)[..., :2, :]
 
-    a, b = np.broadcast_arrays(a, b)
     normals = np.concatenate([axes(a), axes(b)], axis=-2)
     normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
-    pa = np.einsum("...kd,...md->...km", normals, a)
-    pb = np.einsum("...kd,...md->...km", normals, b)
+    pa = np.einsum("kad,kmd->kam", normals, a)
+    pb = np.einsum("kad,kmd->kam", normals, b)
     gap = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1))
     return (gap < -tol).all(-1)
 
