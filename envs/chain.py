@@ -267,7 +267,12 @@ class _Run:
         t0 = time.perf_counter()
         row = {"name": sub.name, "simulations": 0, "evaluations": 0, "operations": 0, "wall_s": 0.0, "compile_s": 0.0}
         build: dict[str, Any] = dict(
-            lookahead=self.lookahead, seed=self.seed + i, detour=self.fewest, leave=self.fewest, **self.options
+            lookahead=self.lookahead,
+            seed=self.seed + i,
+            detour=self.fewest,
+            leave=self.fewest,
+            fill=self.fewest,
+            **self.options,
         )
         try:
             problem = subproblem(sub, self.world, self.base, self.park, self.done, keep_out=keep_out, **build)

@@ -36,10 +36,13 @@ from envs.spec import Spec, clear_of, corners
 
 __all__ = [
     "APPROACH",
+    "DETOUR_APPROACH",
     "DETOUR_CANDIDATES",
+    "FILL_CANDIDATES",
     "Pack",
     "Subproblem",
     "Unsolvable",
+    "carrying_motion",
     "decompose",
     "placing_path",
     "subproblem",
@@ -48,6 +51,8 @@ __all__ = [
 APPROACH = tuple(np.arange(8) * np.pi / 4 - np.pi)  # pick angles (around the object) tried for reach motions
 PLACE_CANDIDATES = 1024  # placements (drawn from a 2.5 cm grid) of the carried object tried for a placing motion's end
 DETOUR_CANDIDATES = 256  # the same where a placing motion is planned several times (detours): a fifth of the time
+DETOUR_APPROACH = APPROACH[::2]  # the grasps a detour's placing motions are planned from: each subset costs a plan
+FILL_CANDIDATES = 64  # the same where a pack's goal test asks whether a later object can still be carried in
 
 
 class Unsolvable(ValueError):
@@ -93,7 +98,9 @@ class Pack(GTAMP):
     no room is infeasible, a dead end that the search backs up from at once. So is one overlapping
     `keep_out` (rectangles `[M, 4, 2]`): where later subproblems' motions pass. With `leave`, a placement
     is a goal only if the bare robot still has a motion from where it stands back to its start pose among
-    the walls and packed objects (one set down around it can box it in, and no later motion would start)."""
+    the walls and packed objects (one set down around it can box it in, and no later motion would start).
+    With `fill`, only if each of `ahead` still has a motion carrying it into the region among the same
+    (the room test finds space, not the way to it: objects packed in a doorway can wall off the rest)."""
 
     def __init__(
         self,
@@ -103,9 +110,11 @@ class Pack(GTAMP):
         ahead: tuple[int, ...] = (),
         keep_out: np.ndarray | None = None,
         leave: bool = False,
+        fill: bool = False,
         **options,
     ):
-        self.obj, self.region, self.ahead, self.leave = obj, region, tuple(ahead), bool(leave)
+        self.obj, self.region, self.ahead = obj, region, tuple(ahead)
+        self.leave, self.fill = bool(leave), bool(fill)
         self.keep_out = np.zeros((0, 4, 2)) if keep_out is None else np.asarray(keep_out, np.float64).reshape(-1, 4, 2)
         self.num_no_room = 0  # placements feasible on their own but leaving no room for `ahead`
         super().__init__(spec, skeleton=[Operator("pick", (obj,)), Operator("place", (obj,), region)], **options)
@@ -128,6 +137,9 @@ class Pack(GTAMP):
         if self.leave and done.any():
             rows = np.flatnonzero(done)
             done[rows] = self.can_leave(World(*(np.asarray(a)[rows] for a in s)))
+        if self.fill and self.ahead and done.any():
+            rows = np.flatnonzero(done)
+            done[rows] = self.can_fill(World(*(np.asarray(a)[rows] for a in s)))
         return done
 
     def can_leave(self, s: World) -> np.ndarray:
@@ -138,6 +150,20 @@ class Pack(GTAMP):
         template = checks.Configs(np.zeros((b, 6)), objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
         home = np.repeat(np.asarray(self.spec.robot.start, np.float64)[None], b, 0)
         return self.roadmap.plan(np.asarray(s.robot, np.float64), home, template).feasible
+
+    def can_fill(self, s: World) -> np.ndarray:
+        """`[B]` whether every object of `ahead` has a motion carrying it into the region in `s`, with only
+        the walls and the packed objects in the way (`FILL_CANDIDATES` placements × `DETOUR_APPROACH` grasps)."""
+        out = np.ones(len(s.held), bool)
+        for b in range(len(out)):
+            row = World(*(np.asarray(a)[b] for a in s))
+            away = ~np.asarray(row.placed, bool)
+            for o in self.ahead:
+                rng = np.random.default_rng(o)
+                if carrying_motion(self, row, o, self.region, away, rng, FILL_CANDIDATES, DETOUR_APPROACH) is None:
+                    out[b] = False
+                    break
+        return out
 
 
 def _open_regions(spec: Spec, done: set[str]) -> np.ndarray:
@@ -154,22 +180,24 @@ def _movable(spec: Spec, world: World, obj: int) -> list[int]:
     return [i for i in range(len(spec.objects)) if not world.placed[i] and i != obj and i != int(world.held)]
 
 
-def placing_path(
+def carrying_motion(
     base: GTAMP,
     world: World,
     obj: int,
     region: str,
-    clear: Fetching,
+    away: np.ndarray,
     rng: np.random.Generator,
-    detour: bool = False,
     candidates: int = PLACE_CANDIDATES,
     approach: tuple[float, ...] = APPROACH,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The shortest motion carrying `obj` from a pick pose (grasped from one of the `APPROACH` angles)
-    to a placement in `region` that fits, planned with every movable object removed (with `detour`, the
-    one crossing the fewest movable objects, `fewest_crossed`); `candidates`: placements × grasps tried,
-    `approach`: the grasps' angles (a carrying motion is planned from each)."""
+    why: dict | None = None,
+) -> tuple[tuple[np.ndarray, np.ndarray], float] | None:
+    """The shortest motion carrying `obj` from a pick pose (grasped from each of the `approach` angles) to
+    a placement in `region` that fits, with the objects of `away` (`[N]` bool) and `obj` itself taken out
+    of `world`: `((path, the object's pose in the base frame), length)`, or None — then `why` gets "fit"
+    (no placement fits) or "motion" (none is reached), with the number tried. `candidates`: placements ×
+    grasps tried (the same draws of `rng` on every call)."""
     spec = base.spec
+    why = {} if why is None else why
     r = spec.regions[region]
     grid = np.stack(
         np.meshgrid(
@@ -186,35 +214,48 @@ def placing_path(
     s0 = World(*(np.repeat(np.asarray(v)[None], a, 0) for v in world))
     starts = operators.pick(spec, s0, np.full(a, obj), grasp).goal_base  # [A, 3]
     local = operators.to_base(starts, np.broadcast_to(np.asarray(world.objects[obj], np.float64), starts.shape))
-    why = {}
+    out = np.asarray(away, bool).copy()
+    out[obj] = True
+    objects = parked(spec, np.asarray(world.objects, np.float64), out)
+    state = World(*(np.repeat(np.asarray(v)[None], len(grid), 0) for v in world))._replace(
+        objects=np.repeat(objects[None], len(grid), 0), held=np.full(len(grid), -1)
+    )
+    _, fits = operators.fit(spec, state, np.full(len(grid), obj), region, grid)
+    if not fits.any():
+        why["fit"] = len(grid)
+        return None
+    kappa = copy.deepcopy(rng).permutation(grid[fits])[: max(1, candidates // a)]
+    carry = np.repeat(local, len(kappa), 0)
+    m = a * len(kappa)
+    carrying = checks.Configs(np.zeros((m, 6)), np.repeat(objects[None], m, 0), np.full(m, obj), carry, np.full(m, -1))
+    goals = operators.holding_at(np.tile(kappa, (a, 1)), carry)
+    motion = base.roadmap.plan(np.repeat(starts, len(kappa), 0), goals, carrying)
+    if not motion.feasible.any():
+        why["motion"] = len(kappa)
+        return None
+    best = int(np.argmin(np.where(motion.feasible, motion.length, np.inf)))
+    return (motion.paths[best], carry[best]), float(motion.length[best])
+
+
+def placing_path(
+    base: GTAMP,
+    world: World,
+    obj: int,
+    region: str,
+    clear: Fetching,
+    rng: np.random.Generator,
+    detour: bool = False,
+    candidates: int = PLACE_CANDIDATES,
+    approach: tuple[float, ...] = APPROACH,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The shortest motion carrying `obj` into `region` (`carrying_motion`) planned with every movable
+    object of `clear` removed (with `detour`, the one crossing the fewest movable objects,
+    `fewest_crossed`); `candidates`: placements × grasps tried, `approach`: the grasps' angles."""
+    spec = base.spec
+    why: dict = {}
 
     def plan(removed: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], float] | None:
-        template = clear.without_movables(world.objects, len(grid), removed)
-        state = World(*(np.repeat(np.asarray(v)[None], len(grid), 0) for v in world))._replace(
-            objects=template.objects, held=np.full(len(grid), -1)
-        )
-        _, fits = operators.fit(spec, state, np.full(len(grid), obj), region, grid)
-        if not fits.any():
-            why["fit"] = len(grid)
-            return None
-        kappa = copy.deepcopy(rng).permutation(grid[fits])[: max(1, candidates // a)]  # same draws each call
-        start = np.repeat(starts, len(kappa), 0)
-        carry = np.repeat(local, len(kappa), 0)
-        goals = operators.holding_at(np.tile(kappa, (a, 1)), carry)
-        m = len(goals)
-        carrying = template._replace(
-            robot=np.zeros((m, 6)),
-            objects=template.objects[:1].repeat(m, 0),
-            held=np.full(m, obj),
-            carry=carry,
-            touch=np.full(m, -1),
-        )
-        motion = base.roadmap.plan(start, goals, carrying)
-        if not motion.feasible.any():
-            why["motion"] = len(kappa)
-            return None
-        best = int(np.argmin(np.where(motion.feasible, motion.length, np.inf)))
-        return (motion.paths[best], carry[best]), float(motion.length[best])
+        return carrying_motion(base, world, obj, region, removed, rng, candidates, approach, why)
 
     def crossed(answer: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         return clear.crossing(np.asarray(world.objects, np.float64), clear.swept(answer[0], (obj, answer[1])))
@@ -229,7 +270,7 @@ def placing_path(
             )
         raise Unsolvable(
             f"clear-place({name}, {region}): no motion carries it into {region} "
-            f"even with every movable object removed ({why['motion']} placements × {a} grasps tried)"
+            f"even with every movable object removed ({why['motion']} placements × {len(approach)} grasps tried)"
         )
     return found[0]
 
@@ -245,6 +286,7 @@ def subproblem(
     detour: bool = False,
     keep_out: np.ndarray | None = None,
     leave: bool = False,
+    fill: bool = False,
     **options,
 ) -> GTAMP | None:
     """The protocol problem of `sub` starting from `world` (one unbatched `World`), sharing `base`'s
@@ -254,14 +296,14 @@ def subproblem(
     (`fewest_crossed`), not the shortest. `keep_out` (rectangles `[M, 4, 2]`): where nothing may be set
     down — no obstacle parked, no task object packed (the later subproblems' volumes); a clearing
     subproblem keeps obstacles out of the open key regions as well. `leave`: a pack's goal needs a way
-    out for the robot (`Pack`). `options`: `GTAMP` keyword
+    out for the robot, `fill` one in for the region's later objects (`Pack`). `options`: `GTAMP` keyword
     arguments (rewards, settle, estimate_motion)."""
     spec = base.spec
     obj = spec.index(sub.obj)
     common: dict[str, Any] = dict(init=world, share=base, **options)
     if sub.kind == "pack":
         ahead = tuple(spec.index(o) for o in sub.ahead) if lookahead else ()
-        return Pack(spec, obj, sub.region, ahead, keep_out, leave, **common)
+        return Pack(spec, obj, sub.region, ahead, keep_out, leave, fill, **common)
     keep = _open_regions(spec, done)
     clearing = dict(
         target=sub.obj, region=park, movable=_movable(spec, world, obj), keep_clear=keep, keep_out=keep_out, fetch=False
@@ -272,8 +314,15 @@ def subproblem(
         raise Unsolvable(f"{sub.name}: {err}") from None
     clear = reach
     if sub.kind == "clear-place":
-        tried = DETOUR_CANDIDATES if detour else PLACE_CANDIDATES
-        path, local = placing_path(base, world, obj, sub.region, reach, np.random.default_rng(seed), detour, tried)
+        rng = np.random.default_rng(seed)
+        if detour:  # planned once per subset of obstacles left in place: grasps from four angles, eight if none do
+            try:
+                found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES, DETOUR_APPROACH)
+            except Unsolvable:
+                found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES)
+            path, local = found
+        else:
+            path, local = placing_path(base, world, obj, sub.region, reach, rng, False, PLACE_CANDIDATES)
         clear = Fetching(spec, path=path, carried=(obj, local), **clearing, **common)
     s0 = World(*(np.asarray(a)[None] for a in world))
     return clear if clear.obstacles_remaining(s0)[0] > 0 else None

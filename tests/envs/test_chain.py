@@ -7,7 +7,7 @@ import pytest
 
 from envs import bound, chain, fetching, operators
 from envs import spec as specs
-from envs.decompose import APPROACH, DETOUR_CANDIDATES, decompose, placing_path, subproblem
+from envs.decompose import APPROACH, DETOUR_CANDIDATES, Pack, decompose, placing_path, subproblem
 from envs.fetching import Fetching
 from envs.gtamp import GTAMP
 from envs.operators import World
@@ -57,6 +57,39 @@ def test_the_lookahead_instance_is_solved_and_its_chained_plan_replays_to_the_go
     assert all(bool(t.feasible[0]) for t in steps) and bool(whole.is_goal(steps[-1].state)[0])
     assert out.best_return == pytest.approx(float(sum(t.reward[0] for t in steps)))
     assert out.assumptions == [{"after": "shelf", "holds": True, "unreachable": []}]
+
+
+CLOSET = {
+    "workspace": {"lo": [0.0, 0.0], "hi": [6.0, 4.0]},
+    "robot": {"start": [1.0, 2.0, 0.0]},
+    "regions": {"floor": {"lo": [0.0, 0.0], "hi": [3.0, 4.0]}, "closet": {"lo": [3.8, 1.0], "hi": [5.8, 3.0]}},
+    "walls": [  # the closet opens west through a 0.8 m gap (y 1.6 .. 2.4)
+        {"name": "west_s", "center": [3.5, 1.25], "size": [0.1, 0.7, 0.5]},
+        {"name": "west_n", "center": [3.5, 2.75], "size": [0.1, 0.7, 0.5]},
+        {"name": "south", "center": [4.7, 0.9], "size": [2.4, 0.1, 0.5]},
+        {"name": "north", "center": [4.7, 3.1], "size": [2.4, 0.1, 0.5]},
+    ],
+    "objects": [
+        {"name": "plug", "size": [0.3, 0.8, 0.3], "pose": [1.0, 0.6, 0.0]},
+        {"name": "box", "size": [0.3, 0.3, 0.3], "pose": [2.0, 0.6, 0.0]},
+    ],
+    "task": [{"region": "closet", "objects": ["plug", "box"], "ordered": True}],
+}
+
+
+def test_a_pack_that_walls_off_its_region_from_the_objects_still_to_come_is_no_goal():
+    sp = specs.parse(CLOSET, "closet")
+    pack = Pack(sp, 0, "closet", (1,), leave=True, fill=True)
+    s = World(*(np.repeat(np.asarray(a)[None], 2, 0).copy() for a in pack.init_state()))
+    objects, placed = s.objects.astype(np.float64), s.placed.copy()
+    objects[0, 0] = [3.95, 2.0, 0.0]  # across the gap, inside the closet
+    objects[1, 0] = [5.6, 2.0, 0.0]  # at the back wall
+    placed[:, 0] = True
+    after = s._replace(objects=objects, placed=placed, robot=np.tile([2.5, 2.0, 0.0], (2, 1)))
+    # the room test finds space for the box either way; only the carrying motion tells them apart
+    assert operators.room(sp, after, (1,), "closet").all()
+    assert pack.can_fill(after).tolist() == [False, True]
+    assert pack.is_goal(after).tolist() == [False, True]
 
 
 @pytest.mark.slow
