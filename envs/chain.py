@@ -193,7 +193,7 @@ def solve(
                     for n, v in volumes.items()
                     if n not in run.done and n != name and (kind != "pack" or region_of[n] != goal.region)
                 ]
-                if kind == "clear-reach" and name in volumes:
+                if kind != "pack" and name in volumes:  # its own pick still to come: no obstacle parked on its way
                     later.append(volumes[name])
                 keep_out = np.concatenate(later) if later else None
                 sub = Subproblem(kind, name, goal.region, tuple(left) if kind == "pack" else ())
