@@ -296,7 +296,8 @@ def subproblem(
     (`fewest_crossed`), not the shortest. `keep_out` (rectangles `[M, 4, 2]`): where nothing may be set
     down — no obstacle parked, no task object packed (the later subproblems' volumes); a clearing
     subproblem keeps obstacles out of the open key regions as well. `leave`: a pack's goal needs a way
-    out for the robot, `fill` one in for the region's later objects (`Pack`). `options`: `GTAMP` keyword
+    out for the robot, `fill` one in for the region's later objects (`Pack`), and a clearing
+    goal a motion to its object's pick pose (`Fetching(reachable=True)`). `options`: `GTAMP` keyword
     arguments (rewards, settle, estimate_motion)."""
     spec = base.spec
     obj = spec.index(sub.obj)
@@ -306,7 +307,13 @@ def subproblem(
         return Pack(spec, obj, sub.region, ahead, keep_out, leave, fill, **common)
     keep = _open_regions(spec, done)
     clearing = dict(
-        target=sub.obj, region=park, movable=_movable(spec, world, obj), keep_clear=keep, keep_out=keep_out, fetch=False
+        target=sub.obj,
+        region=park,
+        movable=_movable(spec, world, obj),
+        keep_clear=keep,
+        keep_out=keep_out,
+        fetch=False,
+        reachable=leave,
     )
     try:
         reach = Fetching(spec, approach=APPROACH, detour=detour and sub.kind == "clear-reach", **clearing, **common)

@@ -128,6 +128,9 @@ class Fetching(GTAMP):
     of regions where no obstacle may be set down (a place overlapping one is infeasible), the reference's
     forbidden zone; `keep_out` (rectangles `[M, 4, 2]`) likewise, where a larger task needs the floor later
     (the volumes of its later motions), while an object already standing there is no obstacle of this one.
+    `reachable=True` (with `fetch=False`): a goal also needs a motion of the bare robot from where it
+    stands to the target's pick pose that starts or ends the path, among the objects where they are — the
+    last obstacle set down beside the robot can box it in, and the target's pick would be infeasible.
     """
 
     def __init__(
@@ -148,6 +151,7 @@ class Fetching(GTAMP):
         forbidden: Sequence[str] = (),
         detour: bool = False,
         keep_out: np.ndarray | None = None,
+        reachable: bool = False,
         **options,
     ):
         spec = specs.load(spec) if isinstance(spec, str) else spec
@@ -184,6 +188,8 @@ class Fetching(GTAMP):
         super().__init__(spec, engine=engine, skeleton=skeleton, **options)
         self.detour, self.sweep_step = bool(detour), sweep_step
         self.path = self._fetch_path(approach) if path is None else np.asarray(path, np.float64)
+        self.pick_pose = self.path[-1 if path is None else 0].copy()  # the fetch path ends there, a carrying one starts
+        self.reachable = bool(reachable)
         self.path = _resample(self.path, sweep_step)
         self.volume = sweep(spec, self.path, carried)
         if keep_clear is not None:
@@ -291,7 +297,15 @@ class Fetching(GTAMP):
 
     def is_goal(self, s: World) -> np.ndarray:
         done = (s.held == self.target) if self.fetch else (s.held < 0)
-        return done & (self.obstacles_remaining(s) == 0)
+        done &= self.obstacles_remaining(s) == 0
+        if self.reachable and done.any():
+            rows = np.flatnonzero(done)
+            b = len(rows)
+            objects = np.asarray(s.objects, np.float64)[rows]
+            template = checks.Configs(np.zeros((b, 6)), objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
+            start = np.asarray(s.robot, np.float64)[rows, :3]
+            done[rows] = self.roadmap.plan(start, np.repeat(self.pick_pose[None], b, 0), template).feasible
+        return done
 
     def describe(self) -> list[str]:
         def name(i):

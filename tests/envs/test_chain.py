@@ -92,6 +92,18 @@ def test_a_pack_that_walls_off_its_region_from_the_objects_still_to_come_is_no_g
     assert pack.is_goal(after).tolist() == [False, True]
 
 
+def test_a_clearing_that_boxes_the_robot_in_away_from_its_object_is_no_goal():
+    sp = specs.parse(CLOSET, "closet")
+    clear = Fetching(sp, target="box", region="floor", movable=[], fetch=False, reachable=True)
+    s = World(*(np.repeat(np.asarray(a)[None], 2, 0).copy() for a in clear.init_state()))
+    objects, robot = s.objects.astype(np.float64), s.robot.astype(np.float64)
+    objects[:, 0] = [3.95, 2.0, 0.0]  # the plug across the closet's gap
+    robot[0] = [5.5, 2.0, 0.0]  # shut in the closet
+    boxed = s._replace(objects=objects, robot=robot)
+    assert (clear.obstacles_remaining(boxed) == 0).all()
+    assert clear.is_goal(boxed).tolist() == [False, True]
+
+
 @pytest.mark.slow
 def test_sequence_search_solves_the_chain_and_clears_past_grasps_that_lead_nowhere():
     sp = specs.load("configs/problems/lookahead.toml")
