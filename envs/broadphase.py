@@ -20,6 +20,7 @@ from envs.scene import Scene
 __all__ = ["footprints", "reach", "separated", "swept_apart"]
 
 GAP = 1e-6  # metres two footprints must be apart to count as separated
+SLACK = 1e-9  # metres added to the robot's disk: rounding never lets it drop a pair the footprints keep
 
 
 def _rot(yaw: np.ndarray) -> np.ndarray:
@@ -86,22 +87,39 @@ def _apart(ca, ya, ha, cb, yb, hb) -> np.ndarray:
 
 def separated(scene: Scene, c: Configs) -> np.ndarray:
     """`[B]` bool: every robot footprint is apart from every wall, every object on the floor and the
-    workspace's sides — such a configuration is collision-free. Pairs whose bounding circles are apart
-    are settled at once; the separating-axis test runs on the rest."""
+    workspace's sides — such a configuration is collision-free. The disk about the base that holds the
+    whole robot settles most pairs at once (far from a side, far from an obstacle's bounding circle);
+    each footprint's bounding circle and then the separating-axis test decide the rest, exactly as if
+    every pair had gone through them."""
     spec = scene.spec
     centres, yaws, halves, present = footprints(scene, c)
-    signs = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]])
-    cos, sin = np.cos(yaws)[..., None], np.sin(yaws)[..., None]
-    hx, hy = halves[..., None, 0] * signs[:, 0], halves[..., None, 1] * signs[:, 1]  # [B, 3, 4]
-    px, py = centres[..., None, 0] + cos * hx - sin * hy, centres[..., None, 1] + sin * hx + cos * hy
+    half_norm = np.linalg.norm(halves, axis=-1)  # [B, 3]
+    base = centres[:, 0]
+    disk = np.where(present, np.linalg.norm(centres - base[:, None], axis=-1) + half_norm, 0.0).max(-1) + SLACK
     (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
-    inside = ((px > x0 + GAP) & (px < x1 - GAP) & (py > y0 + GAP) & (py < y1 - GAP)).all(-1)
-    ok = np.asarray((inside | ~present).all(-1))
+    ok = np.ones(len(base), bool)
+    edge = np.flatnonzero(
+        (base[:, 0] - disk <= x0 + GAP)
+        | (base[:, 0] + disk >= x1 - GAP)
+        | (base[:, 1] - disk <= y0 + GAP)
+        | (base[:, 1] + disk >= y1 - GAP)
+    )
+    if len(edge):
+        signs = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]])
+        cos, sin = np.cos(yaws[edge])[..., None], np.sin(yaws[edge])[..., None]
+        hx, hy = halves[edge][..., None, 0] * signs[:, 0], halves[edge][..., None, 1] * signs[:, 1]  # [E, 3, 4]
+        cx, cy = centres[edge][..., None, 0], centres[edge][..., None, 1]
+        px, py = cx + cos * hx - sin * hy, cy + sin * hx + cos * hy
+        inside = ((px > x0 + GAP) & (px < x1 - GAP) & (py > y0 + GAP) & (py < y1 - GAP)).all(-1)
+        ok[edge] = (inside | ~present[edge]).all(-1)
     oc, oy, sizes, on = _obstacles(scene, c)
-    reach = np.linalg.norm(halves, axis=-1)[:, :, None] + np.linalg.norm(sizes, axis=-1)[None, None] + GAP
-    d = centres[:, :, None] - oc[:, None]
-    near = (d[..., 0] ** 2 + d[..., 1] ** 2 < reach**2) & present[:, :, None] & on[:, None]  # [B, 3, O]
-    i, g, o = np.nonzero(near)
+    size_norm = np.linalg.norm(sizes, axis=-1)  # [O]
+    d = base[:, None] - oc
+    b, o = np.nonzero((d[..., 0] ** 2 + d[..., 1] ** 2 < (disk[:, None] + size_norm + GAP) ** 2) & on)
+    d = centres[b] - oc[b, o][:, None]  # [P, 3, 2]
+    reach = half_norm[b] + size_norm[o][:, None] + GAP
+    p, g = np.nonzero((d[..., 0] ** 2 + d[..., 1] ** 2 < reach**2) & present[b])
+    i, o = b[p], o[p]
     touching = ~_apart(centres[i, g], yaws[i, g], halves[i, g], oc[i, o], oy[i, o], sizes[o])
     ok[i[touching]] = False
     return ok

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from envs.checks import Configs
-from envs.spec import Spec, corners, overlap
+from envs.spec import Spec, corners, overlap_boxes
 
 __all__ = [
     "Operator",
@@ -214,21 +214,15 @@ def fit(
     rows = np.arange(b)
     half = np.array([o.size[:2] for o in spec.objects], np.float64) / 2
     target = np.concatenate([kappa[:, :2], _wrap(kappa[:, 2:3])], -1)
-    quad = corners(target[:, :2], target[:, 2], half[obj] + margin)  # [B, 4, 2]
-    ok = spec.regions[region].contains(quad) & (state.held != obj)
-    others = corners(
-        state.objects[..., :2], state.objects[..., 2], np.broadcast_to(half, state.objects.shape[:-1] + (2,))
-    )
-    hit = overlap(quad[:, None], others)  # [B, N]
+    size = half[obj] + margin
+    ok = spec.regions[region].contains(corners(target[:, :2], target[:, 2], size)) & (state.held != obj)
+    at, yaw, size = target[:, None, :2], target[:, None, 2], size[:, None]
+    hit = overlap_boxes(at, yaw, size, state.objects[..., :2], state.objects[..., 2], half[None])  # [B, N]
     n = np.arange(state.objects.shape[1])[None]
     ok &= ~(hit & (n != obj[:, None]) & (n != np.asarray(state.held)[:, None])).any(-1)
     if spec.walls:
-        walls = corners(
-            np.array([w.center for w in spec.walls]),
-            np.array([w.yaw for w in spec.walls]),
-            np.array([w.size[:2] for w in spec.walls]) / 2,
-        )
-        ok &= ~overlap(quad[:, None], walls[None]).any(-1)
+        walls = [np.array([getattr(w, f) for w in spec.walls], np.float64)[None] for f in ("center", "yaw", "size")]
+        ok &= ~overlap_boxes(at, yaw, size, walls[0], walls[1], walls[2][..., :2] / 2).any(-1)
     objects = state.objects.copy()
     objects[rows, obj] = np.where(ok[:, None], target, objects[rows, obj])
     return state._replace(objects=objects), ok

@@ -24,6 +24,7 @@ __all__ = [
     "corners",
     "load",
     "overlap",
+    "overlap_boxes",
     "parse",
 ]
 
@@ -143,6 +144,29 @@ def overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     if near.any():
         a, b = np.broadcast_arrays(a, b)
         out[near] = _separating_axes(a[near], b[near], tol)
+    return out
+
+
+def overlap_boxes(
+    ca: np.ndarray, ya: np.ndarray, ha: np.ndarray, cb: np.ndarray, yb: np.ndarray, hb: np.ndarray, tol: float = 1e-6
+) -> np.ndarray:
+    """`overlap` of rectangles given by centres `[..., 2]`, yaws `[...]` and half extents `[..., 2]`,
+    broadcast against each other: the same verdicts, with corners built only for the pairs whose
+    bounding circles meet — a placement grid against a room's objects is mostly far pairs."""
+    ca, ya, ha, cb, yb, hb = (np.asarray(v, np.float64) for v in (ca, ya, ha, cb, yb, hb))
+    shape = np.broadcast_shapes(ca.shape[:-1], ya.shape, ha.shape[:-1], cb.shape[:-1], yb.shape, hb.shape[:-1])
+    reach = np.linalg.norm(ha, axis=-1) + np.linalg.norm(hb, axis=-1)
+    near = np.broadcast_to((ca[..., 0] - cb[..., 0]) ** 2 + (ca[..., 1] - cb[..., 1]) ** 2 < reach**2, shape)
+    out = np.zeros(shape, bool)
+    if near.any():
+        idx = np.nonzero(near)
+
+        def pick(v, tail):
+            return np.broadcast_to(v, shape + tail)[idx]
+
+        a = corners(pick(ca, (2,)), pick(ya, ()), pick(ha, (2,)))
+        b = corners(pick(cb, (2,)), pick(yb, ()), pick(hb, (2,)))
+        out[idx] = _separating_axes(a, b, tol)
     return out
 
 

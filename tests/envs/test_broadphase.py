@@ -81,6 +81,27 @@ def test_a_configuration_apart_in_the_plane_is_one_the_engine_finds_clear(make):
     assert apart.sum() > 0.5 * clear.sum()  # and most clear ones need no engine
 
 
+def test_the_robot_disk_settles_no_pair_other_than_every_pair_tested_alone():
+    s = crowded_spec()
+    sc = scene.build(s)
+    c = random_configs(s, 3000, seed=4)
+    centres, yaws, halves, present = broadphase.footprints(sc, c)
+    oc, oy, sizes, on = broadphase._obstacles(sc, c)
+    b, g, o = (a.ravel() for a in np.meshgrid(np.arange(len(c.robot)), np.arange(3), np.arange(len(sizes)), indexing="ij"))
+    keep = present[b, g] & on[b, o]
+    b, g, o = b[keep], g[keep], o[keep]
+    apart = broadphase._apart(centres[b, g], yaws[b, g], halves[b, g], oc[b, o], oy[b, o], sizes[o])
+    every = np.ones(len(c.robot), bool)
+    every[b[~apart]] = False
+    quads = spec.corners(centres, yaws, halves)  # [B, 3, 4, 2]
+    (x0, y0), (x1, y1) = s.workspace.lo, s.workspace.hi
+    gap = broadphase.GAP
+    inside = ((quads > [x0 + gap, y0 + gap]) & (quads < [x1 - gap, y1 - gap])).all((-1, -2))
+    every &= (inside | ~present).all(-1)
+    np.testing.assert_array_equal(broadphase.separated(sc, c), every)
+    assert 0.1 < every.mean() < 0.9
+
+
 def test_a_segment_whose_swept_disk_is_apart_is_clear_at_every_pose():
     s = crowded_spec()
     sc = scene.build(s)

@@ -2,6 +2,7 @@ import copy
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from envs import spec
@@ -89,3 +90,17 @@ def test_missing_and_broken_files(tmp_path):
     bad.write_text("workspace = [")
     with pytest.raises(ValueError, match="not valid TOML"):
         spec.load(bad)
+
+
+def test_overlap_of_boxes_is_overlap_of_their_corners():
+    rng = np.random.default_rng(0)
+    ca, cb = rng.uniform(0, 2, (400, 1, 2)), rng.uniform(0, 2, (1, 30, 2))
+    ya, yb = rng.uniform(-np.pi, np.pi, (400, 1)), rng.uniform(-np.pi, np.pi, (1, 30))
+    ha, hb = rng.uniform(0.05, 0.4, (400, 1, 2)), rng.uniform(0.05, 0.4, (1, 30, 2))
+    yb[0, :10] = ya[:10, 0]  # faces that touch, turned alike
+    along = np.stack([np.cos(ya[:10, 0]), np.sin(ya[:10, 0])], -1)
+    cb[0, :10] = ca[:10, 0] + along * (ha[:10, 0, :1] + hb[0, :10, :1])
+    expected = spec.overlap(spec.corners(ca, ya, ha), spec.corners(cb, yb, hb))
+    got = spec.overlap_boxes(ca, ya, ha, cb, yb, hb)
+    np.testing.assert_array_equal(got, expected)
+    assert 0.02 < got.mean() < 0.5
