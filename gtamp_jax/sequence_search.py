@@ -78,7 +78,9 @@ class SequenceConfig:
     valued by the best of them, so its own cell is split next instead of drawing after it forever.
     `learn_heuristic`: learn ĥ from the search even where the problem has a `heuristic`
     (without it, the problem's own, admissible by contract, is used where there is one). `graft`: an
-    extension's first κ is the one the best prefix took at that depth, where it went that deep."""
+    extension's first κ is the one the best prefix took at that depth, where it went that deep.
+    `stop_at_goal`: end the search after the iteration that reaches its first goal (a chain's subproblem
+    wants a goal, not the best return)."""
 
     batch: int = 8
     lam: float = 0.2
@@ -93,6 +95,7 @@ class SequenceConfig:
     dead_end_scale: float = 16.0
     learn_heuristic: bool = False
     graft: bool = True
+    stop_at_goal: bool = False
 
     def validate(self) -> None:
         if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
@@ -119,6 +122,8 @@ class SequenceConfig:
             raise ValueError(f"sequence search: graft must be true or false, got {self.graft!r}")
         if not isinstance(self.learn_heuristic, bool):
             raise ValueError(f"sequence search: learn_heuristic must be true or false, got {self.learn_heuristic!r}")
+        if not isinstance(self.stop_at_goal, bool):
+            raise ValueError(f"sequence search: stop_at_goal must be true or false, got {self.stop_at_goal!r}")
 
 
 @quick_jit(static_argnames=("first_level",))
@@ -421,12 +426,12 @@ def search(
     rng = np.random.default_rng(seed)  # which refinements draw over the whole box (ω)
     history = np.full(budget, -np.inf)
     best, best_at, incumbent = -np.inf, (0, -1), -np.inf
-    done, certificate, compile_s = 0, None, 0.0
+    done, certificate, compile_s, reached = 0, None, 0.0, False
     admissible = all(r.learned is None for r in runs)
     exact = all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
     proven = cfg.lam_units == "absolute" and exact and admissible
     t0 = time.perf_counter()
-    while done < budget:
+    while done < budget and not (reached and cfg.stop_at_goal):
         live = [r for r in runs if r.pruned is None]
         open_ = [r.bounds() for r in live]
         bound = np.concatenate([b for b, _, _ in open_]) if live else np.zeros(0)
@@ -483,6 +488,7 @@ def search(
                 history[done + i] = best
             done += len(new)
             incumbent = max(incumbent, run.complete_best())
+            reached |= bool(run.tree.edge_goal[new].any())
         for run in runs if cfg.use_radius and admissible else []:
             if run.pruned is None:
                 _, _, top = run.bounds()

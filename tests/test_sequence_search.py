@@ -61,6 +61,17 @@ def test_same_seed_same_search():
     np.testing.assert_array_equal(a.tree.edge_kappa[: a.tree.num_edges], b.tree.edge_kappa[: b.tree.num_edges])
 
 
+def test_stop_at_goal_ends_the_search_at_its_first_goal():
+    full = sequence_search.search(TwoStep(), 300, seed=0)
+    first = sequence_search.search(TwoStep(), 300, seed=0, stop_at_goal=True)
+    assert full.num_evaluations == 300 and first.status == "goal"
+    reached = int(np.flatnonzero(full.tree.edge_goal[: full.tree.num_edges])[0])
+    assert reached < first.num_evaluations <= reached + 8  # the iteration that found it, one batch of 8
+    np.testing.assert_array_equal(
+        first.tree.edge_kappa[: first.tree.num_edges], full.tree.edge_kappa[: first.tree.num_edges]
+    )
+
+
 def _first_feasible(res) -> float:
     found = np.flatnonzero(res.history > -1)
     return found[0] + 1 if found.size else np.inf
