@@ -147,7 +147,7 @@ class Pack(GTAMP):
         walls and the packed objects in the way (the others can be moved)."""
         b = len(s.held)
         objects = parked(self.spec, np.asarray(s.objects, np.float64), ~np.asarray(s.placed, bool))
-        template = checks.Configs(np.zeros((b, 6)), objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
+        template = checks.configs(np.zeros((b, 6)), objects)
         home = np.repeat(np.asarray(self.spec.robot.start, np.float64)[None], b, 0)
         return self.roadmap.plan(np.asarray(s.robot, np.float64), home, template).feasible
 

@@ -244,9 +244,7 @@ class Fetching(GTAMP):
         away = (self.movable if removed is None else np.asarray(removed, bool)).copy()
         away[self.target] = True
         objs = parked(self.spec, np.asarray(objects, np.float64).reshape(n, 3), away)
-        return checks.Configs(
-            np.zeros((b, 6)), np.repeat(objs[None], b, 0), np.full(b, -1), np.zeros((b, 3)), np.full(b, -1)
-        )
+        return checks.configs(np.zeros((b, 6)), np.repeat(objs[None], b, 0))
 
     def blocking(self, objects: np.ndarray) -> np.ndarray:
         """`[B, N]` the first path index whose footprint each object overlaps (a large number if none;
@@ -302,7 +300,7 @@ class Fetching(GTAMP):
             rows = np.flatnonzero(done)
             b = len(rows)
             objects = np.asarray(s.objects, np.float64)[rows]
-            template = checks.Configs(np.zeros((b, 6)), objects, np.full(b, -1), np.zeros((b, 3)), np.full(b, -1))
+            template = checks.configs(np.zeros((b, 6)), objects)
             start = np.asarray(s.robot, np.float64)[rows, :3]
             done[rows] = self.roadmap.plan(start, np.repeat(self.pick_pose[None], b, 0), template).feasible
         return done

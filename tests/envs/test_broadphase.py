@@ -87,7 +87,8 @@ def test_the_robot_disk_settles_no_pair_other_than_every_pair_tested_alone():
     c = random_configs(s, 3000, seed=4)
     centres, yaws, halves, present = broadphase.footprints(sc, c)
     oc, oy, sizes, on = broadphase._obstacles(sc, c)
-    b, g, o = (a.ravel() for a in np.meshgrid(np.arange(len(c.robot)), np.arange(3), np.arange(len(sizes)), indexing="ij"))
+    grid = np.meshgrid(np.arange(len(c.robot)), np.arange(3), np.arange(len(sizes)), indexing="ij")
+    b, g, o = (a.ravel() for a in grid)
     keep = present[b, g] & on[b, o]
     b, g, o = b[keep], g[keep], o[keep]
     apart = broadphase._apart(centres[b, g], yaws[b, g], halves[b, g], oc[b, o], oy[b, o], sizes[o])
