@@ -13,10 +13,11 @@ the problem returned, whatever an optimizer stores. Instances 1–5 evaluate; 6�
 instances (`--instances 6 … 15`), and none of the settings here was tuned on BBOB: VOO's library
 defaults; `voo-faces`, the same with draws past the box moved onto its faces; pycma with σ0 = 2,
 restarted from COCO's next initial proposal whenever it stops; and `cmaes`, the library's wrapper of
-pycma through `maximize` (σ0 = 2, 0.2 of the box, no restarts), timed beside it. NGOpt is not among
-them: nevergrad 1.0.12 (the newest release) fails on every BBOB problem with numpy 2.4 (its meta-model
-calls `float()` on a one-element array). The seconds per run include each method's own overhead per
-evaluation (batch 1, a host objective), reported beside the table.
+pycma through `maximize` (σ0 = 2, 0.2 of the box, no restarts), timed beside it. `ngopt` (nevergrad's NGOpt,
+seeded, budget told) runs only when named: nevergrad 1.0.12, its newest release, fails on every BBOB
+problem with numpy 2.4 (its meta-model calls `float()` on a one-element array), so it runs from an
+environment of its own with numpy < 2.4, its rows kept beside the others'. The seconds per run include
+each method's own overhead per evaluation (batch 1, a host objective), reported beside the table.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from experiments import bench, results
 from experiments.bench_blackbox import write_section
 
 METHODS = ("voo", "voo-faces", "pycma", "cmaes", "uniform")
+OPTIONAL = ("ngopt",)  # run on request: nevergrad needs numpy < 2.4, an environment of its own
 DIMS = (2, 5, 10, 20)
 BUDGETS = (10, 30, 100)  # evaluations per dimension at which targets are read
 EXPONENTS = np.linspace(2.0, -8.0, 51)  # the standard targets f_opt + 10^k
@@ -94,7 +96,38 @@ def _pycma(problem, budget: int, seed: int) -> None:
         restart += 1
 
 
-RUNNERS = {"voo": _voo, "voo-faces": _voo_faces, "pycma": _pycma, "cmaes": _cmaes, "uniform": _uniform}
+def _can_run_ngopt() -> None:
+    """Refuse `ngopt` before anything is written where nevergrad is missing or cannot run."""
+    try:
+        import nevergrad  # noqa: F401
+    except ImportError:
+        raise SystemExit("bench_bbob: ngopt needs nevergrad: pip install nevergrad==1.0.12") from None
+    if tuple(int(v) for v in np.__version__.split(".")[:2]) >= (2, 4):
+        raise SystemExit(
+            f"bench_bbob: nevergrad 1.0.12 fails with numpy {np.__version__} (its meta-model calls float() on "
+            "an array); run ngopt from an environment with numpy < 2.4 (e.g. pip install 'numpy<2.4')"
+        )
+
+
+def _ngopt(problem, budget: int, seed: int) -> None:
+    import nevergrad as ng
+
+    param = ng.p.Array(init=problem.initial_solution_proposal()).set_bounds(problem.lower_bounds, problem.upper_bounds)
+    param.random_state.seed(seed)
+    opt = ng.optimizers.NGOpt(parametrization=param, budget=budget, num_workers=1)
+    for _ in range(budget):
+        x = opt.ask()
+        opt.tell(x, problem(x.value))
+
+
+RUNNERS = {
+    "voo": _voo,
+    "voo-faces": _voo_faces,
+    "pycma": _pycma,
+    "cmaes": _cmaes,
+    "uniform": _uniform,
+    "ngopt": _ngopt,
+}
 
 
 class Bowl:
@@ -236,7 +269,7 @@ def summarise(rows: list[dict], methods: list[str], dims: list[int], command: st
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS + OPTIONAL)
     parser.add_argument("--dims", nargs="*", type=int, default=list(DIMS))
     parser.add_argument("--instances", nargs="*", type=int, default=[1, 2, 3, 4, 5])
     parser.add_argument("--functions", nargs="*", type=int, default=list(range(1, 25)))
@@ -252,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         bad = [v for v in values if v not in allowed]
         if bad or not values:
             raise SystemExit(f"bench_bbob: {name} {bad or '(none)'}: choose from {list(allowed)}")
+    if "ngopt" in args.methods:
+        _can_run_ngopt()
     out = Path(args.out).resolve()
     for m in args.methods:  # COCO numbers a folder that exists instead of replacing it
         folder = out / "exdata" / m
@@ -280,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
         + ([f"--functions {' '.join(map(str, args.functions))}"] if len(args.functions) < 24 else [])
         + ([f"--methods {' '.join(args.methods)}"] if tuple(args.methods) != METHODS else [])
     )
-    shown = [m for m in METHODS if any(r["method"] == m for r in writer.rows)]  # the kept methods' too
+    shown = [m for m in METHODS + OPTIONAL if any(r["method"] == m for r in writer.rows)]  # the kept methods' too
     dims = sorted({r["dim"] for r in writer.rows})
     write_section(Path(args.results), "bbob", summarise(writer.rows, shown, dims, command))
     print(f"wrote {args.results} and {out}/")

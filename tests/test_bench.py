@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from experiments import bench, bench_domains, render, results
@@ -126,6 +127,22 @@ def test_bbob_targets_are_the_51_standard_ones():
     assert bench_bbob.reached(1e-8) == 1.0 and bench_bbob.reached(1e-9) == 1.0
     assert bench_bbob.reached(100.0) == pytest.approx(1 / 51) and bench_bbob.reached(101.0) == 0.0
     assert bench_bbob.reached(1.0) == pytest.approx(11 / 51)  # 10^2 … 10^0 in steps of 0.2
+
+
+def test_bbob_refuses_ngopt_where_nevergrad_cannot_run_before_writing_anything(tmp_path):
+    from experiments import bench_bbob
+
+    try:
+        import nevergrad  # noqa: F401
+    except ImportError:
+        missing = True
+    else:
+        missing = False
+    if not missing and tuple(int(v) for v in np.__version__.split(".")[:2]) < (2, 4):
+        pytest.skip("nevergrad runs here: ngopt is not refused")
+    with pytest.raises(SystemExit, match="nevergrad" if missing else "numpy < 2.4"):
+        bench_bbob.main(["--methods", "ngopt", "--out", str(tmp_path / "bbob"), "--results", str(tmp_path / "R.md")])
+    assert not (tmp_path / "bbob").exists() and not (tmp_path / "R.md").exists()
 
 
 @pytest.mark.slow
