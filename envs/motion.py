@@ -15,7 +15,7 @@ goal walled off by many blocked edges costs at most one sweep of the roadmap, no
 Configurations and whole segments apart from everything in the plane (`envs.broadphase`, exact) are
 clear without the engine; the engine checks the rest. Shortest paths come from
 `scipy.sparse.csgraph.dijkstra`. When the start and goal lie in two regions that the spec connects,
-the path passes through their connecting region. Cost = metres driven + `turn` metres per radian turned.
+the path passes through one of their connecting regions. Cost = metres driven + `turn` metres per radian turned.
 """
 
 from __future__ import annotations
@@ -231,18 +231,22 @@ class Roadmap:
         return ok
 
     def _via(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
-        """Roadmap nodes of the connecting region between the regions of `start` and `goal`, if any."""
+        """Roadmap nodes of the connecting regions between the regions of `start` and `goal`, if any: with
+        more than one (two doorways between the same rooms), the search takes the shortest valid path
+        through any of them."""
         spec = self.scene.spec
 
         def where(p):
             return {n for n, r in spec.regions.items() if r.contains(p[None, None, :2])[0]}
 
         a, b = where(start), where(goal)
-        for c in spec.connecting:
-            i, j = c.between
-            if (i in a and j in b and i not in b) or (j in a and i in b and j not in b):
-                return np.flatnonzero(c.region.contains(self.nodes[:, None, :2]))
-        return None
+        nodes = [
+            np.flatnonzero(c.region.contains(self.nodes[:, None, :2]))
+            for c in spec.connecting
+            if (c.between[0] in a and c.between[1] in b and c.between[0] not in b)
+            or (c.between[1] in a and c.between[0] in b and c.between[1] not in b)
+        ]
+        return np.unique(np.concatenate(nodes)) if nodes else None
 
     def plan(self, start: np.ndarray, goal: np.ndarray, template: Configs) -> Motion:
         """Paths from `start [B, 3]` to `goal [B, 3]` among `template`'s objects, carrying what it carries

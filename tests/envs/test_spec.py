@@ -104,3 +104,13 @@ def test_overlap_of_boxes_is_overlap_of_their_corners():
     got = spec.overlap_boxes(ca, ya, ha, cb, yb, hb)
     np.testing.assert_array_equal(got, expected)
     assert 0.02 < got.mean() < 0.5
+
+
+def test_the_ten_object_specs_are_at_the_scale_they_claim():
+    for name in ("warehouse_orders", "warehouse_vault", "warehouse_shared"):
+        s = spec.load(ROOT / "configs" / "problems" / f"{name}.toml")
+        assert sum(len(g.objects) for g in s.task) >= 10 and len(s.task) >= 3 and len(s.obstacles) >= 8, name
+        assert (ROOT / "configs" / "planning" / f"spec_{name}.toml").exists()
+        assert (ROOT / "benchmarks" / "specs" / f"plan-{name}.png").exists()
+    orders = spec.load(ROOT / "configs" / "problems" / "warehouse_orders.toml")
+    assert {g.ordered for g in orders.task} == {True, False}  # an ordered and an unordered region

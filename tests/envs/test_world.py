@@ -334,6 +334,35 @@ def test_a_motion_between_connected_regions_passes_through_their_connecting_regi
     assert m.length[1] == pytest.approx(motion.estimate(np.array([[1.0, 1.0, 0.0]]), np.array([[1.5, 3.0, 0.0]]))[0])
 
 
+def test_with_two_connecting_regions_a_motion_takes_the_one_left_open():
+    north = {"between": ["a", "b"], "lo": [2.6, 3.0], "hi": [3.4, 3.8]}
+    south = {"between": ["a", "b"], "lo": [2.6, 0.2], "hi": [3.4, 1.0]}
+
+    def rooms(connecting):
+        return spec.parse(
+            {
+                "workspace": {"lo": [0, 0], "hi": [6, 4]},
+                "regions": {"a": {"lo": [0, 0], "hi": [2, 4]}, "b": {"lo": [4, 0], "hi": [6, 4]}},
+                "connecting": connecting,
+                "robot": {"start": [1.0, 2.0, 0.0]},
+                "objects": [
+                    {"name": "plug", "size": [0.8, 0.8, 0.3], "pose": [3.0, 3.4, 0.0]},  # fills the north one
+                    {"name": "box", "size": [0.3, 0.3, 0.3], "pose": [5.0, 3.0, 0.0]},
+                ],
+                "task": [{"region": "b", "objects": ["box"]}],
+            }
+        )
+
+    start, goal = np.array([[1.0, 2.0, 0.0]]), np.array([[5.0, 2.0, 0.0]])
+    objects = np.array([[[3.0, 3.4, 0.0], [5.0, 3.0, 0.0]]])
+    both = rooms([north, south])
+    m = gtamp.GTAMP(both).roadmap.plan(start, goal, checks.configs(np.zeros((1, 6)), objects))
+    assert m.feasible[0]
+    assert both.connecting[1].region.contains(m.paths[0][:, None, :2]).any()
+    blocked = gtamp.GTAMP(rooms([north])).roadmap.plan(start, goal, checks.configs(np.zeros((1, 6)), objects))
+    assert not blocked.feasible[0]
+
+
 def carrying_queries(seed: int, n: int, remember: int = 0):
     """The corridor scene and `n` motions from its start to random goals, carrying the target (edge
     verdicts not remembered between queries unless `remember`, so that each query searches afresh)."""
