@@ -44,11 +44,17 @@ class VOOState(NamedTuple):
 
 
 def best_index(key: jax.Array, values: jax.Array, valid: jax.Array) -> jax.Array:
-    """Index of the largest valid value, ties broken uniformly at random by `key`."""
+    """Index of the largest valid value, ties broken uniformly at random by `key`. The tie-break's
+    draw over the whole archive is made only where there is a tie: on the CPU it costs more than the
+    rest of a host ask's choice of cell, and a unique best needs none."""
     masked = jnp.where(valid, values, -jnp.inf)
     top = jnp.max(masked)
     ties = valid & (masked == top)
-    return jnp.argmax(jnp.where(ties, jax.random.uniform(key, values.shape), -1.0))
+    return jax.lax.cond(
+        jnp.sum(ties) > 1,
+        lambda: jnp.argmax(jnp.where(ties, jax.random.uniform(key, values.shape), -1.0)),
+        lambda: jnp.argmax(ties),
+    )
 
 
 @dataclasses.dataclass(frozen=True)
