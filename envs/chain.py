@@ -50,6 +50,7 @@ class Chained:
     total_s: float  # end to end: decomposition, searches, compiles and the final replay
     bound: Bound | None = None  # the lower bound on any plan's operations (`envs.bound`), when asked for
     bound_s: float = 0.0  # seconds the bound took, outside `total_s`
+    backtracks: int = 0  # times an object's failed subproblem sent the chain back to the object packed before it
 
     @property
     def num_operations(self) -> int:
@@ -139,6 +140,7 @@ def solve(
     park: str | None = None,
     lookahead: bool = True,
     retries: int = 2,
+    backtrack: int = 1,
     engine: str = "mujoco",
     fewest_operations: bool = True,
     bound: bool = False,
@@ -159,6 +161,12 @@ def solve(
     decomposition (shortest motions, obstacles kept out of the open key regions only, the best-return
     goal plan). `bound`: also compute the lower bound on the operations of any plan (`envs.bound`).
 
+    `backtrack`: how many times per task region an object whose subproblems fail (no goal after the
+    retries, or no placement left at all) sends the chain back to the object packed before it in that
+    region, whose placement may have left room that the room test counts but no search finds, or none
+    (without the room test): that object's subproblems are searched again with fresh seeds from the
+    world before them, their spent simulations still counted. 0: never.
+
     `park`: the region cleared obstacles go to (default: the first region that is no task's key region, else
     the first region). `lookahead=False` places greedily, without the room test. `options`: `GTAMP`
     keyword arguments shared by every subproblem (rewards, settle, estimate_motion, engine options).
@@ -167,6 +175,8 @@ def solve(
     park = park or next((r for r in spec.regions if r not in keys), next(iter(spec.regions)))
     if park not in spec.regions:
         raise ValueError(f"park: unknown region {park!r}; regions are {sorted(spec.regions)}")
+    if isinstance(backtrack, bool) or not isinstance(backtrack, int) or backtrack < 0:
+        raise ValueError(f"backtrack: must be an integer >= 0 (0: never go back), got {backtrack!r}")
     engine_options = {
         k: options.pop(k) for k in list(options) if k not in ("rewards", "settle", "settle_tol", "estimate_motion")
     }
@@ -180,7 +190,10 @@ def solve(
     failure, i = None, -1
     for goal in spec.task:
         left = [s.obj for s in decompose(dataclasses.replace(spec, task=(goal,))) if s.kind == "pack"]
+        before: list[tuple[tuple, list[str]]] = []  # the chain before each object of this region was taken up
+        went_back = 0
         while left and failure is None:
+            before.append((run.save(), list(left)))
             name = left[0]
             if fewest_operations and not goal.ordered:
                 name = min(left, key=lambda n: (_in_way(base, run.world, volumes[n], spec.index(n)), left.index(n)))
@@ -199,6 +212,16 @@ def solve(
                 sub = Subproblem(kind, name, goal.region, tuple(left) if kind == "pack" else ())
                 if (failure := run.one(sub, i, keep_out)) is not None:
                     break
+            if failure is not None and len(before) > 1 and went_back < backtrack:
+                saved, left = before[-2]
+                del before[-2:]
+                run.restore(saved)
+                run.rows[-1]["backtracked"] = True
+                run.backtracks += 1
+                # seeds of their own from here: `seed + i` would repeat the searches of a neighbouring seed's chain
+                run.seed = int(np.random.SeedSequence([seed, run.backtracks]).generate_state(1)[0] >> 1)
+                went_back += 1
+                failure = None
     status, best = "failed", -np.inf
     operations = []
     if run.skeleton:
@@ -231,6 +254,7 @@ def solve(
         total_s,
         least,
         time.perf_counter() - started - total_s,
+        run.backtracks,
     )
 
 
@@ -257,9 +281,19 @@ class _Run:
     assumptions: list[dict] = dataclasses.field(default_factory=list)
     wall_s: float = 0.0
     compile_s: float = 0.0
+    backtracks: int = 0
 
     def __post_init__(self):
         self.world = _unbatched(jax.tree.map(lambda a: np.asarray(a)[None], self.base.init_state()))
+
+    def save(self) -> tuple:
+        """What a backtrack restores: the world and the plan so far (rows, history and seconds stay spent)."""
+        return self.world, set(self.done), list(self.skeleton), list(self.plan), list(self.assumptions)
+
+    def restore(self, saved: tuple) -> None:
+        world, done, skeleton, plan, assumptions = saved
+        self.world, self.done, self.skeleton = world, set(done), list(skeleton)
+        self.plan, self.assumptions = list(plan), list(assumptions)
 
     def one(self, sub: Subproblem, i: int, keep_out: np.ndarray | None) -> str | None:
         """Search `sub` (the chain's `i`-th subproblem) from the current world and append its operations to
@@ -371,6 +405,6 @@ class Solver:
     def plan_problem(self, skeleton: list[Operator]) -> GTAMP:
         """The chained plan's skeleton as one problem (to replay or render it)."""
         options = {
-            k: v for k, v in self.options.items() if k not in ("park", "lookahead", "retries", "fewest_operations")
+            k: v for k, v in self.options.items() if k not in ("park", "lookahead", "retries", "backtrack", "fewest_operations")
         }
         return GTAMP(self.spec, skeleton=skeleton, **options)

@@ -33,7 +33,8 @@ class ProblemConfig:
     `domain = "spec"`: any problem file solved subproblem by subproblem
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
     region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
-    fresh searches of a subproblem that ends without its goal, the chain's choices made for the fewest
+    fresh searches of a subproblem that ends without its goal, up to `backtrack` returns per region to the
+    object packed before one whose subproblems still fail (searched again, new seeds), the chain's choices made for the fewest
     operations unless `fewest_operations = false` (then the plain decomposition: shortest motions, the
     best-return goal plan). The G-TAMP domains take
     `engine`, `settle` and `estimate_motion` too. `discount`: γ of the return (synthetic, tracking, G-TAMP
@@ -58,6 +59,7 @@ class ProblemConfig:
     park: str = ""
     lookahead: bool = True
     retries: int = 2
+    backtrack: int = 1
     fewest_operations: bool = True
     instance: int = 0
 
@@ -105,10 +107,10 @@ class ProblemConfig:
                 raise ConfigError(
                     f"{prefix}.forbidden: no region {unknown[0]!r} in {self.spec}; regions are {sorted(loaded.regions)}"
                 )
-            if self.domain == "spec" and (
-                isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0
-            ):
-                raise ConfigError(f"{prefix}.retries: must be an integer >= 0, got {self.retries!r}")
+            for name in ("retries", "backtrack"):
+                value = getattr(self, name)
+                if self.domain == "spec" and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+                    raise ConfigError(f"{prefix}.{name}: must be an integer >= 0, got {value!r}")
             if self.domain == "spec" and self.park and self.park not in loaded.regions:
                 raise ConfigError(
                     f"{prefix}.park: no region {self.park!r} in {self.spec}; regions are {sorted(loaded.regions)}"
@@ -136,6 +138,7 @@ class ProblemConfig:
                 park=self.park or None,
                 lookahead=self.lookahead,
                 retries=self.retries,
+                backtrack=self.backtrack,
                 fewest_operations=self.fewest_operations,
                 **world,
             )
@@ -174,7 +177,7 @@ class ProblemConfig:
             "gtamp": ("spec", "discount", *world),
             "packing": ("layout", "num_big", "num_small", "per_node", "slide", "instance", "discount", *world),
             "fetching": ("spec", "target", "forbidden", "instance", "discount", *world),
-            "spec": ("spec", "park", "lookahead", "retries", "fewest_operations", *world),
+            "spec": ("spec", "park", "lookahead", "retries", "backtrack", "fewest_operations", *world),
         }[self.domain]
         return {"domain": self.domain} | {k: getattr(self, k) for k in keys}
 
@@ -419,6 +422,7 @@ def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver
         "operators": out.operations,
         "skeleton": [[op.kind, list(op.objects), op.region] for op in out.skeleton],
         "subproblems": out.subproblems,
+        "backtracks": out.backtracks,
         "assumptions": out.assumptions,
         "objects_packed": int(out.history[-1]) if len(out.history) else 0,
         "curve_at": at,

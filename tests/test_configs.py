@@ -42,3 +42,13 @@ def test_shipped_sweeps_expand_to_valid_runs(path):
 
     jobs, table = sweep.jobs(read(path))
     assert jobs and len({j.key for j in jobs}) == len(jobs) and table["params"]
+
+
+@pytest.mark.parametrize("field", ["retries", "backtrack"])
+def test_a_spec_chain_count_below_zero_is_refused_naming_its_field(field):
+    from experiments.config import ConfigError
+
+    raw = read(ROOT / "planning/spec_lookahead.toml")
+    raw["problem"][field] = -1
+    with pytest.raises(ConfigError, match=rf"problem\.{field}: must be an integer >= 0, got -1"):
+        from_dict(PlanningConfig, raw)

@@ -155,6 +155,31 @@ def _voot_to_goal(problem, budget, seed):
     return voot.search(problem, budget, seed=seed, batch=8, stop_at_goal=True)
 
 
+@pytest.mark.slow
+def test_an_object_left_no_room_sends_the_chain_back_to_the_object_packed_before_it():
+    # placed greedily, seed 5's first box leaves no pose on the shelf for the second: the chain goes
+    # back, packs the first box again with a fresh seed, and then both fit
+    sp = specs.load("configs/problems/lookahead.toml")
+    stuck = chain.solve(sp, _voot_to_goal, 2000, seed=5, lookahead=False, backtrack=0)
+    assert stuck.status == "failed" and stuck.failure.startswith("clear-place(b2, shelf): no placement fits")
+    out = chain.solve(sp, _voot_to_goal, 2000, seed=5, lookahead=False)
+    assert out.status == "solved", out.failure
+    assert out.backtracks == 1
+    searched = [r["name"] for r in out.subproblems if r["status"] != "skipped: nothing in the way"]
+    assert searched == ["pack(b1, shelf)", "clear-place(b2, shelf)", "pack(b1, shelf)", "pack(b2, shelf)"]
+    assert [r.get("backtracked", False) for r in out.subproblems if r["name"] == "clear-place(b2, shelf)"] == [
+        True,
+        False,
+    ]
+    assert out.operations == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"]
+    assert len(out.history) == sum(r["simulations"] for r in out.subproblems)  # the first try stays counted
+    whole = GTAMP(sp, skeleton=out.skeleton)
+    steps = whole.replay(out.plan)
+    assert all(bool(t.feasible[0]) for t in steps) and bool(whole.is_goal(steps[-1].state)[0])
+    with pytest.raises(ValueError, match="backtrack: must be an integer >= 0"):
+        chain.solve(sp, _voot_to_goal, 10, backtrack=-1)
+
+
 def test_the_bound_counts_an_obstacle_only_where_every_motion_must_cross_it():
     sp = specs.load("configs/problems/doorway.toml")
     b = bound.lower_bound(sp)
