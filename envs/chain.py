@@ -405,6 +405,8 @@ class Solver:
     def plan_problem(self, skeleton: list[Operator]) -> GTAMP:
         """The chained plan's skeleton as one problem (to replay or render it)."""
         options = {
-            k: v for k, v in self.options.items() if k not in ("park", "lookahead", "retries", "backtrack", "fewest_operations")
+            k: v
+            for k, v in self.options.items()
+            if k not in ("park", "lookahead", "retries", "backtrack", "fewest_operations")
         }
         return GTAMP(self.spec, skeleton=skeleton, **options)

@@ -322,11 +322,15 @@ def subproblem(
     clear = reach
     if sub.kind == "clear-place":
         rng = np.random.default_rng(seed)
-        if detour:  # planned once per subset of obstacles left in place: grasps from four angles, eight if none do
+        if detour:  # planned once per subset of obstacles left in place: grasps from four angles, eight if none do,
+            # then the plain chain's wider sample of placements (the few admitting a motion can miss a small one)
             try:
                 found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES, DETOUR_APPROACH)
             except Unsolvable:
-                found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES)
+                try:
+                    found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES)
+                except Unsolvable:
+                    found = placing_path(base, world, obj, sub.region, reach, rng, True, PLACE_CANDIDATES)
             path, local = found
         else:
             path, local = placing_path(base, world, obj, sub.region, reach, rng, False, PLACE_CANDIDATES)

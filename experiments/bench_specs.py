@@ -71,14 +71,17 @@ def summarise(rows: list[dict], command: str) -> str:
         "evaluations); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
         "Chain `fewest`: the choices for the fewest operations (detours, parking out of later motions' way, "
         "blockers packed first); `plain`: shortest motions and the best-return goal plan, on the same seeds. "
-        "Up to 2 fresh searches of a subproblem that ends without its goal. Operations and return over the "
+        "Up to 2 fresh searches of a subproblem that ends without its goal, then once per region a return to "
+        "the object packed before (`backtracks`: how many over the runs; a run solved without one is the same "
+        "at every commit since the option came, so earlier solved rows count 0). Operations and return over the "
         'solved runs (mean ± 95% CI); "above plain": solved seeds where the fewest-operations chain used '
         "more operations than the plain chain on the same seed and method; search seconds exclude compiles, "
         "total seconds are end to end (the bound's own seconds excluded).",
         "",
         "| config | chain | method | sims / search | solved | operations | lower bound | within bound + 2 "
-        "| above plain | return | search s / run | compile s / run | total s / run | most frequent failure |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| above plain | return | backtracks | search s / run | compile s / run | total s / run "
+        "| most frequent failure |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     ops_of = {
         (r["config_name"], r["chain"], r["method"], r["seed"]): r["num_operations"]
@@ -105,7 +108,8 @@ def summarise(rows: list[dict], command: str) -> str:
                 worst = f"{fails.most_common(1)[0][0]} ({fails.most_common(1)[0][1]})" if fails else "–"
                 out.append(
                     f"| {name} | {chain} | {method} | {mine[0]['budget']} | {len(solved)}/{len(mine)} | {ops} "
-                    f"| {bound} | {near} | {above} | {ret} | {np.mean([r['wall_s'] for r in mine]):.1f} "
+                    f"| {bound} | {near} | {above} | {ret} | {sum(r.get('backtracks', 0) for r in mine)} "
+                    f"| {np.mean([r['wall_s'] for r in mine]):.1f} "
                     f"| {np.mean([r['compile_s'] for r in mine]):.1f} | {np.mean([r['total_s'] for r in mine]):.1f} "
                     f"| {worst} |"
                 )

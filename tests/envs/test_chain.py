@@ -6,8 +6,19 @@ import numpy as np
 import pytest
 
 from envs import bound, chain, fetching, operators
+from envs import decompose as decompose_module
 from envs import spec as specs
-from envs.decompose import APPROACH, DETOUR_CANDIDATES, Pack, decompose, placing_path, subproblem
+from envs.decompose import (
+    APPROACH,
+    DETOUR_CANDIDATES,
+    PLACE_CANDIDATES,
+    Pack,
+    Subproblem,
+    Unsolvable,
+    decompose,
+    placing_path,
+    subproblem,
+)
 from envs.fetching import Fetching
 from envs.gtamp import GTAMP
 from envs.operators import World
@@ -248,3 +259,38 @@ def test_no_obstacle_is_parked_where_a_later_motion_passes_or_in_an_open_key_reg
                 assert not instance.regions["room"].contains(quad)[0]
             elif op.kind == "place":
                 packed.append(name)
+
+
+@pytest.mark.slow
+def test_a_clear_place_whose_small_sample_of_placements_has_no_motion_tries_the_wider_one():
+    # the world of warehouse_shared (sequence search, seed 5) before clear-place(n3, north): the motions
+    # into the north room that its pack's fill test found lie outside the 32 placements × 8 grasps of a
+    # detour's sample, inside the plain chain's 128 × 8
+    sp = specs.load("configs/problems/warehouse_shared.toml")
+    base = GTAMP(sp, roadmap={"per_object": chain.PER_OBJECT})
+    data = np.load("tests/envs/data/warehouse_shared_n3.npz")
+    world = World(*(data[f] for f in World._fields))
+    done = {"n1", "n2"}
+    n3 = sp.index("n3")
+    reach = Fetching(  # as `subproblem` builds it
+        sp,
+        approach=APPROACH,
+        target="n3",
+        region="store",
+        movable=decompose_module._movable(sp, world, n3),
+        keep_clear=decompose_module._open_regions(sp, done),
+        keep_out=data["keep_out"],
+        fetch=False,
+        reachable=True,
+        init=world,
+        share=base,
+    )
+    with pytest.raises(Unsolvable, match="no motion carries it into north"):
+        placing_path(base, world, n3, "north", reach, np.random.default_rng(12), True, DETOUR_CANDIDATES)
+    path, _ = placing_path(base, world, n3, "north", reach, np.random.default_rng(12), True, PLACE_CANDIDATES)
+    assert len(path) > 1
+    sub = Subproblem("clear-place", "n3", "north", ())
+    # where it raised, the subproblem now takes the wider sample's motion, which crosses no movable object
+    assert (
+        subproblem(sub, world, base, "store", done, seed=12, detour=True, keep_out=data["keep_out"], leave=True) is None
+    )
