@@ -53,6 +53,11 @@ PLACE_CANDIDATES = 1024  # placements (drawn from a 2.5 cm grid) of the carried 
 DETOUR_CANDIDATES = 256  # the same where a placing motion is planned several times (detours): a fifth of the time
 DETOUR_APPROACH = APPROACH[::2]  # the grasps a detour's placing motions are planned from: each subset costs a plan
 FILL_CANDIDATES = 64  # the same where a pack's goal test asks whether a later object can still be carried in
+DETOUR_SAMPLES = (  # (placements × grasps, grasp angles) a detour's placing motion tries, in turn
+    (DETOUR_CANDIDATES, DETOUR_APPROACH),
+    (DETOUR_CANDIDATES, APPROACH),
+    (PLACE_CANDIDATES, APPROACH),
+)
 
 
 class Unsolvable(ValueError):
@@ -324,14 +329,14 @@ def subproblem(
         rng = np.random.default_rng(seed)
         if detour:  # planned once per subset of obstacles left in place: grasps from four angles, eight if none do,
             # then the plain chain's wider sample of placements (the few admitting a motion can miss a small one)
-            try:
-                found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES, DETOUR_APPROACH)
-            except Unsolvable:
+            for candidates, approach in DETOUR_SAMPLES[:-1]:
                 try:
-                    found = placing_path(base, world, obj, sub.region, reach, rng, True, DETOUR_CANDIDATES)
+                    path, local = placing_path(base, world, obj, sub.region, reach, rng, True, candidates, approach)
+                    break
                 except Unsolvable:
-                    found = placing_path(base, world, obj, sub.region, reach, rng, True, PLACE_CANDIDATES)
-            path, local = found
+                    continue
+            else:  # the widest sample's failure is the subproblem's
+                path, local = placing_path(base, world, obj, sub.region, reach, rng, True, *DETOUR_SAMPLES[-1])
         else:
             path, local = placing_path(base, world, obj, sub.region, reach, rng, False, PLACE_CANDIDATES)
         clear = Fetching(spec, path=path, carried=(obj, local), **clearing, **common)

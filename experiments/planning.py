@@ -107,9 +107,9 @@ class ProblemConfig:
                 raise ConfigError(
                     f"{prefix}.forbidden: no region {unknown[0]!r} in {self.spec}; regions are {sorted(loaded.regions)}"
                 )
-            for name in ("retries", "backtrack"):
+            for name in ("retries", "backtrack") if self.domain == "spec" else ():
                 value = getattr(self, name)
-                if self.domain == "spec" and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                     raise ConfigError(f"{prefix}.{name}: must be an integer >= 0, got {value!r}")
             if self.domain == "spec" and self.park and self.park not in loaded.regions:
                 raise ConfigError(
