@@ -51,24 +51,23 @@ def _repeated(proposer, key, tree, nodes, depth, n):
     return u.reshape(len(nodes), n, -1), spent
 
 
-@quick_jit(static_argnames=("omega", "form", "lam", "first_level"))
+@quick_jit(static_argnames=("form", "lam", "first_level"))
 def _voo_propose(
     key: jax.Array,
     points: jax.Array,
     values: jax.Array,
     count: jax.Array,
+    omega: jax.Array,
     rows: jax.Array,
-    omega: float,
     form: Literal["sampling", "optimistic"],
     lam: float,
     first_level: int,
 ) -> jax.Array:
     """One VOO proposal `[K, kd]` per lane from the archive `rows [K]` picks among `points [K, W, kd]`
-    (unit cube), `values [K, W]`, so lanes at one node share one archive on the host; lane i draws from
-    `split(key, K)[i]`."""
+    (unit cube), `values [K, W]`, with that archive's ω (`omega [K]`), so lanes at one node share one
+    archive on the host; lane i draws from `split(key, K)[i]`."""
     voo = VOO(
         Box([0.0] * points.shape[2], [1.0] * points.shape[2]),
-        omega=omega,
         form=form,
         lam=lam,
         first_level=first_level,
@@ -77,14 +76,20 @@ def _voo_propose(
         quadratic=0.0,
     )
 
-    def one(key, p, v, n):
-        return voo.ask(key, voo.init()._replace(points=p, values=v, count=n), 1)[0][0]
+    def one(key, p, v, n, w):
+        return voo.ask(key, voo.init()._replace(points=p, values=v, count=n, omega=w), 1)[0][0]
 
-    return jax.vmap(one)(jax.random.split(key, rows.shape[0]), points[rows], values[rows], count[rows])
+    keys = jax.random.split(key, rows.shape[0])
+    return jax.vmap(one)(keys, points[rows], values[rows], count[rows], omega[rows])
 
 
 class VOOProposer:
-    """VOO at every node; beyond the tree it keeps only where each restarted node's archive begins."""
+    """VOO at every node; beyond the tree it keeps only where each restarted node's archive begins.
+
+    `omega_decay` > 0: a node's chance of a uniform κ falls linearly from 1 at its first κ to `omega`
+    at its `omega_decay`-th, so a node's first κ spread over its space (the alternatives a root switch
+    chooses among) before its VOO exploits the best cell; 0 keeps ω constant.
+    """
 
     def __init__(
         self,
@@ -94,9 +99,10 @@ class VOOProposer:
         lam: float = 0.5,
         first_level: int = 1,
         restart: int = 0,
+        omega_decay: int = 0,
     ):
         self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
-        self.first_level, self.restart = int(first_level), int(restart)
+        self.first_level, self.restart, self.omega_decay = int(first_level), int(restart), int(omega_decay)
         self.start: dict[int, int] = {}  # node -> index of its first κ the VOO still sees
 
     def _starts(self, tree: Tree, nodes: np.ndarray) -> np.ndarray:
@@ -138,6 +144,9 @@ class VOOProposer:
         values[:r, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
         count = np.zeros(size, np.int32)
         count[:r] = tree.node_num_edges[archives] - begin
+        omega = np.full(size, self.omega, np.float32)
+        if self.omega_decay:
+            omega += (1.0 - omega) * np.maximum(0.0, 1.0 - count / self.omega_decay).astype(np.float32)
         rows = np.zeros(size, np.int32)
         rows[:m] = lane
         u, spent = timed(
@@ -146,8 +155,8 @@ class VOOProposer:
             points,
             values,
             count,
+            omega,
             rows,
-            omega=self.omega,
             form=self.form,
             lam=self.lam,
             first_level=self.first_level,
@@ -321,10 +330,17 @@ def _padded(a: np.ndarray, cells: int, name: str) -> np.ndarray:
 
 
 def make(
-    name: str, geometry: Padded, omega: float, form: str, lam: float, first_level: int = 1, restart: int = 0
+    name: str,
+    geometry: Padded,
+    omega: float,
+    form: str,
+    lam: float,
+    first_level: int = 1,
+    restart: int = 0,
+    omega_decay: int = 0,
 ) -> Proposer:
     if name == "voo":
-        return VOOProposer(geometry, omega, form, lam, first_level, restart)
+        return VOOProposer(geometry, omega, form, lam, first_level, restart, omega_decay)
     if name == "uniform":
         return UniformProposer()
     if name in ("doo", "randdoo"):

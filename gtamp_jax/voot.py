@@ -67,7 +67,9 @@ class VOOTConfig:
     node may hold once one of them is feasible (0: no cap). `restart` (VOO, 0: off): a node with no
     feasible κ whose best reward has not risen over its last `restart` κ forgets them, and its VOO
     starts again from uniform draws — VOO climbing infeasible values can settle in a basin that holds
-    no feasible κ (Rastrigin), and its cell there only shrinks.
+    no feasible κ (Rastrigin), and its cell there only shrinks. `omega_decay` (VOO, 0: off): a
+    node's ω falls linearly from 1 at its first κ to `omega` at its `omega_decay`-th, so that the few κ
+    a node holds before a root switch spread over its space instead of copying its best κ.
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
@@ -111,6 +113,7 @@ class VOOTConfig:
     proposer: Literal["voo", "uniform", "doo", "randdoo"] = "voo"
     form: Literal["sampling", "optimistic"] = "sampling"
     omega: float = 0.3  # VOO's probability of a uniform κ
+    omega_decay: int = 0  # VOO's ω falls from 1 at a node's first κ to omega at this many (0: constant)
     first_level: int = 1
     lam: float = 0.5
     virtual_loss: float = 1.0  # the j-th lane of a batch through an edge sees its Q lowered by this·j/(N + j)
@@ -139,7 +142,17 @@ class VOOTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"VOOT: {name} must be an integer >= 1, got {value!r}")
-        for name in ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end", "first_level", "restart"):
+        for name in (
+            "max_width",
+            "max_depth",
+            "rollout",
+            "n_switch",
+            "n_back",
+            "dead_end",
+            "first_level",
+            "restart",
+            "omega_decay",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"VOOT: {name} must be an integer >= 0, got {value!r}")
@@ -194,7 +207,7 @@ class VOOTConfig:
         if not self.widen_last:
             unused["widen_at"] = "widen_last=True"
         if self.proposer != "voo":
-            unused |= {k: "proposer='voo'" for k in ("omega", "form", "first_level", "restart")}
+            unused |= {k: "proposer='voo'" for k in ("omega", "omega_decay", "form", "first_level", "restart")}
         if self.proposer == "uniform" or (self.proposer == "voo" and self.form == "sampling"):
             unused["lam"] = "proposer 'doo' or 'randdoo', or form='optimistic'"
         for name, where in unused.items():
@@ -292,7 +305,7 @@ class _Search:
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
         self.proposer = proposers.make(
-            cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart
+            cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart, cfg.omega_decay
         )
         self.evaluate = evaluator(problem, shard=cfg.shard)
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None

@@ -46,11 +46,12 @@ def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
 
 def test_voo_in_pw_ucts_tree_differs_from_pw_uct_only_in_its_proposer():
     pw = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][3])
-    for setting in bench_domains.GRIDS["voot-sw"]:
-        opts = bench_domains.options("packing", "voot-sw", setting)
+    settings = [(m, s) for m in ("voot-sw", "voot-decay") for s in bench_domains.GRIDS[m]]
+    for method, setting in settings:
+        opts = bench_domains.options("packing", method, setting)
         assert opts["restart"] == 0 and opts["n_switch"] == 10 and opts["attempts"] == 50
         assert opts["proposer"] == "voo" and pw["proposer"] == "uniform"
-        same = ("proposer", "omega", "c", "restart")
+        same = ("proposer", "omega", "omega_decay", "c", "restart")
         assert {k: v for k, v in opts.items() if k not in same} == {k: v for k, v in pw.items() if k not in same}
 
 

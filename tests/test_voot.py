@@ -217,6 +217,26 @@ def test_a_node_with_no_feasible_kappa_whose_best_stopped_rising_restarts_its_vo
         assert np.abs(near - 0.1).max() < 0.05
 
 
+def test_omega_decay_spreads_a_nodes_first_kappa_and_falls_to_omega_by_its_horizon():
+    """36 feasible κ crowd a corner, the best at (0.1, 0.1); with ω = 0 VOO samples its small cell. With
+    `omega_decay` = 360 the node's ω is 1 − 36/360 = 0.9: nine in ten proposals are uniform; with 36 it
+    has fallen to ω at this node's κ count, as with the decay off."""
+    grid = np.stack(np.meshgrid(np.linspace(0.05, 0.15, 6), np.linspace(0.05, 0.15, 6)), -1).reshape(-1, 2)
+    grid = np.concatenate([[[0.1, 0.1]], grid[np.linalg.norm(grid - 0.1, axis=1) > 1e-6]])
+    rewards = np.where(np.arange(len(grid)) == 0, -0.5, -1.0)
+    tree = _barren_root(grid, rewards, np.ones(len(grid), bool))
+    geometry = padded(Walls())
+    nodes, depth = np.zeros(2048, np.int64), np.zeros(2048, np.int64)
+
+    def far(decay):
+        voo = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0, decay)
+        u, _ = voo.propose(jax.random.key(1), tree, nodes, depth)
+        return np.mean(np.abs(u - 0.1).max(axis=1) > 0.1)
+
+    assert 0.9 * 0.96 - 0.04 < far(360) < 0.9 * 0.96 + 0.04
+    assert far(36) == far(0) == 0.0
+
+
 def test_a_fresh_node_continues_with_the_best_plans_kappa():
     """Grafted edges copy the best plan's κ at their depth (VOO never proposes the same float twice), and
     each is evaluated from its own node's state: TwoStep's depth-1 reward depends on the κ before it."""
@@ -407,6 +427,8 @@ def test_the_best_goal_plan_is_kept_beside_a_better_return_that_reaches_no_goal(
         ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"),
         ({"restart": -1}, "restart must be an integer >= 0"),
         ({"restart": 0, "proposer": "doo"}, "restart=0 has no effect"),
+        ({"omega_decay": -1}, "omega_decay must be an integer >= 0"),
+        ({"omega_decay": 10, "proposer": "uniform"}, "omega_decay=10 has no effect"),
         ({"widen_at": "first"}, "widen_at must be 'last' or 'spread'"),
         ({"widen_at": "last", "widen_last": False}, "widen_at='last' has no effect"),
         ({"attempts": 0}, "attempts must be"),
