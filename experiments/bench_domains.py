@@ -22,8 +22,9 @@ The paper's settings for every method: one simulation at a time, its discount, U
 has a pick node between 3-box nodes, so a packing node is two of its depths: discount and decay 0.99²),
 root switching after 10 feasible κ, up to 50 screened candidates per new κ. `voot-sw` is VOO's
 proposals in PW-UCT's tree (seed widening |A| ≤ 0.3·N, its c and VOO's ω tuned), so that the VOO and
-uniform proposers are compared with the tree rule held equal; `voot-decay` is `voot-sw` with VOO's ω
-falling from 1 over a node's first κ (`omega_decay`), so that a node's κ spread before it exploits.
+uniform proposers are compared with the tree rule held equal; `voot-decay` and `voot-paper-decay` are
+`voot-sw` and the paper's VOOT with VOO's ω falling from 1 over a node's first κ (`omega_decay`), so
+that a node's κ spread before it exploits.
 """
 
 from __future__ import annotations
@@ -77,6 +78,9 @@ GRIDS = {  # the paper's methods and the settings tuned for each
         {"proposer": "voo", "omega": w, "widening": "seed", "alpha": 1.0, "delta": 0.3, "c": c}
         for w in (0.3, 0.5)
         for c in (0.1, 1.0)
+    ],
+    "voot-paper-decay": [  # the paper's VOOT with ω falling from 1 over a node's first κ
+        {"proposer": "voo", "omega": w, "omega_decay": n} for w in (0.3, 0.5) for n in (10, 30)
     ],
     "voot-decay": [  # voot-sw with ω falling from 1 over a node's first κ: spread before exploitation
         {"proposer": "voo", "omega": w, "omega_decay": n, "widening": "seed", "alpha": 1.0, "delta": 0.3, "c": 1.0}
