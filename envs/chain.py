@@ -140,7 +140,7 @@ def solve(
     park: str | None = None,
     lookahead: bool = True,
     retries: int = 2,
-    backtrack: int = 1,
+    backtrack: int = 2,
     engine: str = "mujoco",
     fewest_operations: bool = True,
     bound: bool = False,
@@ -165,7 +165,9 @@ def solve(
     retries, or no placement left at all) sends the chain back to the object packed before it in that
     region, whose placement may have left room that the room test counts but no search finds, or none
     (without the room test): that object's subproblems are searched again with fresh seeds from the
-    world before them, their spent simulations still counted. 0: never.
+    world before them, their spent simulations still counted; a failure before the chain got past the
+    last one goes back one object more (`_back`), as the packed objects before may be what blocks.
+    0: never.
 
     `park`: the region cleared obstacles go to (default: the first region that is no task's key region, else
     the first region). `lookahead=False` places greedily, without the room test. `options`: `GTAMP`
@@ -191,7 +193,7 @@ def solve(
     for goal in spec.task:
         left = [s.obj for s in decompose(dataclasses.replace(spec, task=(goal,))) if s.kind == "pack"]
         before: list[tuple[tuple, list[str]]] = []  # the chain before each object of this region was taken up
-        went_back = 0
+        went_back = furthest = depth = 0
         while left and failure is None:
             before.append((run.save(), list(left)))
             name = left[0]
@@ -213,8 +215,9 @@ def solve(
                 if (failure := run.one(sub, i, keep_out)) is not None:
                     break
             if failure is not None and len(before) > 1 and went_back < backtrack:
-                saved, left = before[-2]
-                del before[-2:]
+                back, furthest, depth = _back(len(before), furthest, depth)
+                saved, left = before[back]
+                del before[back:]
                 run.restore(saved)
                 run.rows[-1]["backtracked"] = True
                 run.backtracks += 1
@@ -256,6 +259,15 @@ def solve(
         time.perf_counter() - started - total_s,
         run.backtracks,
     )
+
+
+def _back(taken: int, furthest: int, depth: int) -> tuple[int, int, int]:
+    """Where a region's `taken`-th object, failed, sends the chain: `(index, furthest, depth)`, the
+    index into the saves of the objects taken. One object back after progress (`taken` past the
+    `furthest` failure so far); each failure before that goes back one object more, down to the
+    region's first."""
+    depth = 1 if taken > furthest else depth + 1
+    return max(0, taken - 1 - depth), max(taken, furthest), depth
 
 
 @dataclasses.dataclass

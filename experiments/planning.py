@@ -34,7 +34,8 @@ class ProblemConfig:
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
     region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
     fresh searches of a subproblem that ends without its goal, up to `backtrack` returns per region to the
-    object packed before one whose subproblems still fail (searched again, new seeds), the chain's
+    object packed before one whose subproblems still fail (searched again, new seeds; a failure before
+    the chain got past the last one goes one object further back), the chain's
     choices made for the fewest operations unless `fewest_operations = false` (then the plain
     decomposition: shortest motions, the best-return goal plan). The G-TAMP domains take
     `engine`, `settle` and `estimate_motion` too. `discount`: γ of the return (synthetic, tracking, G-TAMP
@@ -59,7 +60,7 @@ class ProblemConfig:
     park: str = ""
     lookahead: bool = True
     retries: int = 2
-    backtrack: int = 1
+    backtrack: int = 2
     fewest_operations: bool = True
     instance: int = 0
 

@@ -191,6 +191,15 @@ def test_an_object_left_no_room_sends_the_chain_back_to_the_object_packed_before
         chain.solve(sp, _voot_to_goal, 10, backtrack=-1)
 
 
+def test_a_failure_before_the_chain_got_past_the_last_one_goes_one_object_further_back():
+    # a region's objects a, b, c, d taken in turn; saves 0-3 are the chain before each
+    assert chain._back(4, 0, 0) == (2, 4, 1)  # d fails: back to c
+    assert chain._back(4, 4, 1) == (1, 4, 2)  # d fails again: back to b
+    assert chain._back(3, 4, 2) == (0, 4, 3)  # c fails before d was reached again: back to a
+    assert chain._back(2, 4, 3) == (0, 4, 4)  # no further than the region's first object
+    assert chain._back(5, 4, 4) == (3, 5, 1)  # past d, e fails: one object back again
+
+
 def test_the_bound_counts_an_obstacle_only_where_every_motion_must_cross_it():
     sp = specs.load("configs/problems/doorway.toml")
     b = bound.lower_bound(sp)
