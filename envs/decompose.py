@@ -334,7 +334,7 @@ def subproblem(
                     path, local = placing_path(base, world, obj, sub.region, reach, rng, True, candidates, approach)
                     break
                 except Unsolvable:
-                    continue
+                    pass
             else:  # the widest sample's failure is the subproblem's
                 path, local = placing_path(base, world, obj, sub.region, reach, rng, True, *DETOUR_SAMPLES[-1])
         else:

@@ -71,9 +71,10 @@ def summarise(rows: list[dict], command: str) -> str:
         "evaluations); `spec_lookahead_greedy` is `spec_lookahead` with placements that do not look ahead. "
         "Chain `fewest`: the choices for the fewest operations (detours, parking out of later motions' way, "
         "blockers packed first); `plain`: shortest motions and the best-return goal plan, on the same seeds. "
-        "Up to 2 fresh searches of a subproblem that ends without its goal, then once per region a return to "
-        "the object packed before (`backtracks`: how many over the runs; a run solved without one is the same "
-        "at every commit since the option came, so earlier solved rows count 0). Operations and return over the "
+        "Up to 2 fresh searches of a subproblem that ends without its goal, then up to twice per region a return "
+        "to the object packed before, one object further back at a failure before the chain got past the last "
+        "(`backtracks`: how many over the runs; a run solved without one is the same at every commit since the "
+        "option came, so earlier solved rows count 0). Operations and return over the "
         'solved runs (mean ± 95% CI); "above plain": solved seeds where the fewest-operations chain used '
         "more operations than the plain chain on the same seed and method; search seconds exclude compiles, "
         "total seconds are end to end (the bound's own seconds excluded).",
