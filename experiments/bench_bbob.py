@@ -23,6 +23,7 @@ each method's own overhead per evaluation (batch 1, a host objective), reported 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import time
 from pathlib import Path
@@ -33,7 +34,14 @@ from experiments import bench, results
 from experiments.bench_blackbox import write_section
 
 METHODS = ("voo", "voo-faces", "pycma", "cmaes", "uniform")
-OPTIONAL = ("ngopt",)  # run on request: nevergrad needs numpy < 2.4, an environment of its own
+# Settings of VOO tried on the tuning instances (6–15) only, run on request: `faces` with a smaller ω
+# (fewer uniform draws, more refinement of the best cell) or more of the cell draws along the model's step.
+VARIANTS = {
+    "voo-faces-omega0.1": {"faces": True, "omega": 0.1},
+    "voo-faces-omega0.2": {"faces": True, "omega": 0.2},
+    "voo-faces-quadratic0.8": {"faces": True, "quadratic": 0.8},
+}
+OPTIONAL = ("ngopt", *VARIANTS)  # run on request: nevergrad needs numpy < 2.4, an environment of its own
 DIMS = (2, 5, 10, 20)
 BUDGETS = (10, 30, 100)  # evaluations per dimension at which targets are read
 EXPONENTS = np.linspace(2.0, -8.0, 51)  # the standard targets f_opt + 10^k
@@ -127,6 +135,7 @@ RUNNERS = {
     "cmaes": _cmaes,
     "uniform": _uniform,
     "ngopt": _ngopt,
+    **{name: functools.partial(_voo, **options) for name, options in VARIANTS.items()},
 }
 
 
@@ -211,7 +220,9 @@ def run_method(method: str, dims: list[int], instances: list[int], functions: li
     return rows
 
 
-def summarise(rows: list[dict], methods: list[str], dims: list[int], command: str) -> str:
+def summarise(
+    rows: list[dict], methods: list[str], dims: list[int], command: str, data: str = "benchmarks/bbob"
+) -> str:
     """The `bbob` section: target fractions per method and dimension at each budget, per function
     group at 100·d, the precision on f1 and f5, and milliseconds per evaluation."""
     commits = sorted({r["commit"] for r in rows})
@@ -223,7 +234,7 @@ def summarise(rows: list[dict], methods: list[str], dims: list[int], command: st
         f"Command: `{command}`. Machine: x86_64, 2 cores. Rows from {', '.join(commits)} on {', '.join(dates)}. "
         f"COCO's bbob suite, functions {named}, instances {', '.join(map(str, instances))}, one run each, "
         "100·d evaluations, batch 1 (host objectives). Each cell: the mean fraction of the 51 targets "
-        "f_opt + 10^k, k = 2 … −8, reached by then (higher is better). COCO's own data: `benchmarks/bbob/exdata/`.",
+        f"f_opt + 10^k, k = 2 … −8, reached by then (higher is better). COCO's own data: `{data}/exdata/`.",
         "",
         "| d | budget | " + " | ".join(methods) + " |",
         "|---|---|" + "---|" * len(methods),
@@ -276,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes, one method each")
     parser.add_argument("--out", default="benchmarks/bbob")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
+    parser.add_argument(
+        "--section", default="bbob", help="the RESULTS section to write (bbob-tuning for instances 6–15)"
+    )
     args = parser.parse_args(argv)
     for name, values, allowed in (
         ("--dims", args.dims, DIMS),
@@ -314,10 +328,11 @@ def main(argv: list[str] | None = None) -> int:
         [f"--dims {' '.join(map(str, args.dims))}", f"--instances {' '.join(map(str, args.instances))}"]
         + ([f"--functions {' '.join(map(str, args.functions))}"] if len(args.functions) < 24 else [])
         + ([f"--methods {' '.join(args.methods)}"] if tuple(args.methods) != METHODS else [])
+        + ([f"--out {args.out} --section {args.section}"] if args.section != "bbob" else [])
     )
     shown = [m for m in METHODS + OPTIONAL if any(r["method"] == m for r in writer.rows)]  # the kept methods' too
     dims = sorted({r["dim"] for r in writer.rows})
-    write_section(Path(args.results), "bbob", summarise(writer.rows, shown, dims, command))
+    write_section(Path(args.results), args.section, summarise(writer.rows, shown, dims, command, args.out))
     print(f"wrote {args.results} and {out}/")
     return 0
 
