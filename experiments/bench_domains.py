@@ -248,7 +248,7 @@ def summarise(rows: list[dict], command: str) -> str:
             mine = [r for r in ev if r["domain"] == domain and r["method"] == method]
             count = counted.get(domain, "obstacles_remaining")
             goals = [r["first_goal"] for r in mine if r["first_goal"] is not None]
-            first = f"{np.mean(goals):.0f} ({len(goals)} runs)" if goals else "–"
+            first = f"{results.cell(goals)} ({len(goals)} runs)" if goals else "–"
             success = f"{np.mean([r['status'] == 'goal' for r in mine]):.0%}"
             if count == "objects_placed":
                 success += f" ({np.mean([r[count] > 10 for r in mine]):.0%} < 10 left)"
@@ -259,6 +259,7 @@ def summarise(rows: list[dict], command: str) -> str:
                 f"| {first} | {np.mean([r['fresh_share'] for r in mine]):.0%} | "
                 f"{np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
+    out += paired_first_goal(ev)
     out += depth_table(ev)
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
@@ -319,6 +320,46 @@ def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, i
     at = run["curve_at"][i]
     goal = run["first_goal"] is not None and run["first_goal"] <= at
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
+
+
+BASELINES = ("pw-uct", "randdoot", "uniform")
+
+
+def _goal(row: dict) -> int:
+    """Simulations to the run's first goal, its budget where it reached none."""
+    return row["first_goal"] if row["first_goal"] is not None else row["budget"]
+
+
+def paired_first_goal(rows: list[dict]) -> list[str]:
+    """Each VOO method's simulations to its first goal against each baseline's on the same seeds: the
+    per-seed difference (a run that reached no goal counts at its budget), so that a gap is read against
+    the seeds' own spread rather than two means."""
+    out = [
+        "",
+        "First goal, paired by seed: the VOO method's simulations to its first goal minus the baseline's on "
+        "the same evaluation seed (a run without a goal counts at its budget); mean ± 95% CI, and the seeds "
+        "where it came earlier / later.",
+        "",
+        "| domain | method | against | seeds | difference (simulations) | earlier / later |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows_before = len(out)
+    for domain in DOMAINS:
+        by: dict[str, dict[int, dict]] = {}
+        for r in rows:
+            if r["domain"] == domain:
+                by.setdefault(r["method"], {})[r["seed"]] = r
+        for method in (m for m in _methods(rows, domain) if m not in BASELINES and m in GRIDS):
+            for base in (b for b in BASELINES if b in by):
+                seeds = sorted(set(by[method]) & set(by[base]))
+                if not seeds:
+                    continue
+                diff = np.array([_goal(by[method][s]) - _goal(by[base][s]) for s in seeds])
+                out.append(
+                    f"| {domain} | {method} | {base} | {len(seeds)} | {results.cell(diff)} "
+                    f"| {int(np.sum(diff < 0))} / {int(np.sum(diff > 0))} |"
+                )
+    return out if len(out) > rows_before else []
 
 
 def depth_table(rows: list[dict], depths: int = 6) -> list[str]:

@@ -55,6 +55,17 @@ def test_voo_in_pw_ucts_tree_differs_from_pw_uct_only_in_its_proposer():
         assert {k: v for k, v in opts.items() if k not in same} == {k: v for k, v in pw.items() if k not in same}
 
 
+def test_first_goals_are_paired_by_seed_and_a_run_without_one_counts_at_its_budget():
+    def run(method: str, seed: int, goal: int | None) -> dict:
+        return {**row("eval", {}, seed, 1.0, method=method), "first_goal": goal, "budget": 3000}
+
+    rows = [run("voot", 0, 40), run("voot", 1, None), run("pw-uct", 0, 50), run("pw-uct", 1, 100), run("pw-uct", 2, 9)]
+    table = [line for line in bench_domains.paired_first_goal(rows) if line.startswith("| packing | voot |")]
+    mean, half = results.mean_ci([40 - 50, 3000 - 100])  # seed 2 has no voot run: left out
+    assert table == [f"| packing | voot | pw-uct | 2 | {results.fmt(mean)} ± {results.fmt(half)} | 1 / 1 |"]
+    assert bench_domains.paired_first_goal([run("pw-uct", 0, 50)]) == []  # no VOO method: no table
+
+
 def test_a_batched_run_is_read_at_another_runs_seconds():
     run = {"seconds": [0.5, 1.0, 2.0], "history": [1.0, 3.0, 4.0]}
     assert bench.at_seconds(run, 1.5) == 3.0 and bench.at_seconds(run, 0.1) == float("-inf")
