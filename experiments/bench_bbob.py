@@ -10,8 +10,9 @@ of the 51 targets f_opt + 10^k (k = 2, 1.8, …, −8) that the best value reach
 evaluations, averaged per method and dimension and per function group, and the precision f − f_opt
 reached on the sphere (f1) and the linear slope (f5). Precision is computed in float64 from the values
 the problem returned, whatever an optimizer stores. Instances 1–5 evaluate; 6–15 are BBOB's tuning
-instances (`--instances 6 … 15`), and none of the settings here was tuned on BBOB: VOO's library
-defaults; `voo-faces`, the same with draws past the box moved onto its faces; pycma with σ0 = 2,
+instances (`--instances 6 … 15 --out benchmarks/bbob/tune --section bbob-tuning`), where VOO's black-box
+defaults (`faces`, ω) were chosen among the `VARIANTS`: `voo` is those defaults; `voo-rejection` the
+earlier ones (ω = 0.3, draws past the box rejected); pycma with σ0 = 2,
 restarted from COCO's next initial proposal whenever it stops; and `cmaes`, the library's wrapper of
 pycma through `maximize` (σ0 = 2, 0.2 of the box, no restarts), timed beside it. `ngopt` (nevergrad's NGOpt,
 seeded, budget told) runs only when named: nevergrad 1.0.12, its newest release, fails on every BBOB
@@ -33,13 +34,17 @@ import numpy as np
 from experiments import bench, results
 from experiments.bench_blackbox import write_section
 
-METHODS = ("voo", "voo-faces", "pycma", "cmaes", "uniform")
-# Settings of VOO tried on the tuning instances (6–15) only, run on request: `faces` with a smaller ω
-# (fewer uniform draws, more refinement of the best cell) or more of the cell draws along the model's step.
+METHODS = ("voo", "voo-rejection", "pycma", "cmaes", "uniform")
+# Settings of VOO run on request, chosen among on the tuning instances (6–15): `faces` at the earlier
+# default ω = 0.3, with a smaller ω (fewer uniform draws, more refinement of the best cell), or with
+# more of the cell draws along the model's step.
 VARIANTS = {
+    "voo-faces": {"faces": True, "omega": 0.3},
     "voo-faces-omega0.1": {"faces": True, "omega": 0.1},
     "voo-faces-omega0.2": {"faces": True, "omega": 0.2},
-    "voo-faces-quadratic0.8": {"faces": True, "quadratic": 0.8},
+    "voo-faces-quadratic0.8": {"faces": True, "omega": 0.3, "quadratic": 0.8},
+    "voo-faces-quadratic0.9": {"faces": True, "omega": 0.3, "quadratic": 0.9},
+    "voo-faces-omega0.1-quadratic0.8": {"faces": True, "omega": 0.1, "quadratic": 0.8},
 }
 OPTIONAL = ("ngopt", *VARIANTS)  # run on request: nevergrad needs numpy < 2.4, an environment of its own
 DIMS = (2, 5, 10, 20)
@@ -64,10 +69,6 @@ def _voo(problem, budget: int, seed: int, **options) -> None:
 
     space = g.Box(problem.lower_bounds, problem.upper_bounds)
     g.maximize(lambda x: -np.array([problem(xi) for xi in x]), space, budget, method="voo", seed=seed, **options)
-
-
-def _voo_faces(problem, budget: int, seed: int) -> None:
-    _voo(problem, budget, seed, faces=True)
 
 
 def _cmaes(problem, budget: int, seed: int) -> None:
@@ -130,7 +131,7 @@ def _ngopt(problem, budget: int, seed: int) -> None:
 
 RUNNERS = {
     "voo": _voo,
-    "voo-faces": _voo_faces,
+    "voo-rejection": functools.partial(_voo, faces=False, omega=0.3),
     "pycma": _pycma,
     "cmaes": _cmaes,
     "uniform": _uniform,

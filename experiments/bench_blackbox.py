@@ -31,8 +31,12 @@ DIMS = (3, 10, 20)
 METHODS = {
     "voo": ("voo", {}),
     "voo no model": ("voo", {"quadratic": 0.0}),
-    "voo ω=0.001": ("voo", {"omega": 0.001, "proposal": "centered_uniform", "quadratic": 0.0}),
-    "voo-optimistic": ("voo", {"form": "optimistic", "omega": 0.001, "lam": 0.5, "mc_samples": 512, "quadratic": 0.0}),
+    "voo-rejection": ("voo", {"omega": 0.3, "faces": False}),
+    "voo ω=0.001": ("voo", {"omega": 0.001, "proposal": "centered_uniform", "quadratic": 0.0, "faces": False}),
+    "voo-optimistic": (
+        "voo",
+        {"form": "optimistic", "omega": 0.001, "lam": 0.5, "mc_samples": 512, "quadratic": 0.0, "faces": False},
+    ),
     "uniform": ("uniform", {}),
     "doo": ("doo", {}),
     "soo": ("soo", {}),
@@ -95,17 +99,28 @@ def timing() -> dict:
 def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, command: str) -> str:
     methods = list(METHODS)
     cells = list(dict.fromkeys((r["objective"], r["dim"], r["budget"]) for r in rows))
+    made = {}
+    for r in rows:
+        made.setdefault((r.get("commit", "an earlier commit"), r.get("date", "an earlier date")), set()).add(
+            r["method"]
+        )
+    default = VOO(objectives.get("griewank", 3).space)
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, "
         f"jax {jax.__version__}, float32. {seeds} seeds per cell; mean ± 95% CI (Student t) of the final "
-        "best value (higher is better; every maximum is 0 except Shekel's).",
+        "best value (higher is better; every maximum is 0 except Shekel's). Rows: "
+        + "; ".join(f"{', '.join(sorted(m))} from {c} on {d}" for (c, d), m in sorted(made.items()))
+        + ".",
         "",
         "DOO and SOO evaluate the box centre first, which is the optimum of Griewank, Rastrigin and Ackley "
-        "with the reference bounds: their 0 there says nothing about search. `voo` is the default (ω = 0.3, "
-        "mixed chains, half the cell proposals along the local quadratic model's step); `voo no model` the "
-        "same without the model (`quadratic = 0`); `voo ω=0.001` is the reference's setting (centered-uniform "
-        "chain, no model); `voo-optimistic` is the optimistic form (λ = 0.5, ω = 0.001, 512 Monte-Carlo "
-        "samples for the radii, no model). Schwefel, "
+        "with the reference bounds: their 0 there says nothing about search. "
+        f"`voo` is the default (ω = {default.omega}, mixed chains, {default.quadratic:.0%} of the cell proposals "
+        "along the local quadratic model's step, "
+        "cell draws past the box moved onto its faces); `voo no model` the same without the model "
+        "(`quadratic = 0`); `voo-rejection` the default before `faces` (ω = 0.3, draws past the box rejected); "
+        "`voo ω=0.001` is the reference's setting (centered-uniform chain, no model, rejection); "
+        "`voo-optimistic` is the optimistic form (λ = 0.5, ω = 0.001, 512 Monte-Carlo "
+        "samples for the radii, no model, rejection). Schwefel, "
         "deceptive, is added to the reference's five. GP-UCB runs where d ≤ 10 and the budget ≤ 1000.",
         "",
         "| cell | budget | " + " | ".join(methods) + " |",
@@ -202,12 +217,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="benchmarks/blackbox")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     parser.add_argument("--resume", action="store_true", help="keep the runs already in OUT and run the rest")
+    parser.add_argument(
+        "--methods", nargs="+", choices=list(METHODS), help="with --resume, run these columns again and keep the rest"
+    )
     args = parser.parse_args(argv)
+    if args.methods and not args.resume:
+        parser.error("--methods runs some columns again beside the kept ones: it needs --resume")
     out = Path(args.out)
-    writer = results.Writer(out / "runs.jsonl")
     done = {}
     if args.resume and (out / "runs.jsonl").exists():
-        done = {(r["objective"], r["dim"], r["method"], r["seed"]): r for r in results.read(out / "runs.jsonl")}
+        done = {
+            (r["objective"], r["dim"], r["method"], r["seed"]): r
+            for r in results.read(out / "runs.jsonl")
+            if not args.methods or r["method"] not in args.methods
+        }
+    writer = results.Writer(out / "runs.jsonl")
     for name in OBJECTIVES:
         for dim in DIMS:
             obj = objectives.get(name, dim)
@@ -234,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
                             "curve_at": keep.tolist(),
                             "history": res.history[keep].tolist(),
                             "num_nonfinite": res.num_nonfinite,
+                            **results.provenance(),
                         }
                     )
                     print(f"{name}-{dim} {label} seed {seed}: {res.best_y:.4g} in {res.wall_s:.3f} s", flush=True)
@@ -261,7 +286,9 @@ def main(argv: list[str] | None = None) -> int:
             reference.append({"objective": name, "dim": dim, "seed": seed, "best_y": best, "wall_s": wall})
             print(f"reference {name}-{dim} seed {seed}: {best:.4g} in {wall:.2f} s", flush=True)
     speed = timing()
-    command = f"python -m experiments.bench_blackbox --seeds {args.seeds}"
+    command = f"python -m experiments.bench_blackbox --seeds {args.seeds}" + (
+        " --resume --methods " + " ".join(f"'{m}'" for m in args.methods) if args.methods else ""
+    )
     write_section(
         Path(args.results), "blackbox", summarise(writer.rows, reference.rows, speed, args.seeds, command.strip())
     )
