@@ -11,8 +11,8 @@ evaluations, averaged per method and dimension and per function group, and the p
 reached on the sphere (f1) and the linear slope (f5). Precision is computed in float64 from the values
 the problem returned, whatever an optimizer stores. Instances 1–5 evaluate; 6–15 are BBOB's tuning
 instances (`--instances 6 … 15 --out benchmarks/bbob/tune --section bbob-tuning`), where VOO's black-box
-defaults (`faces`, ω) were chosen among the `VARIANTS`: `voo` is those defaults; `voo-rejection` the
-earlier ones (ω = 0.3, draws past the box rejected); pycma with σ0 = 2,
+defaults (`faces`, ω, `quadratic`) were chosen among the `VARIANTS`: `voo` is those defaults;
+`voo-rejection` the earlier ones (ω = 0.3, quadratic 0.5, draws past the box rejected); pycma with σ0 = 2,
 restarted from COCO's next initial proposal whenever it stops; and `cmaes`, the library's wrapper of
 pycma through `maximize` (σ0 = 2, 0.2 of the box, no restarts), timed beside it. `ngopt` (nevergrad's NGOpt,
 seeded, budget told) runs only when named: nevergrad 1.0.12, its newest release, fails on every BBOB
@@ -36,12 +36,12 @@ from experiments.bench_blackbox import write_section
 
 METHODS = ("voo", "voo-rejection", "pycma", "cmaes", "uniform")
 # Settings of VOO run on request, chosen among on the tuning instances (6–15): `faces` at the earlier
-# default ω = 0.3, with a smaller ω (fewer uniform draws, more refinement of the best cell), or with
-# more of the cell draws along the model's step.
+# defaults (ω = 0.3, quadratic 0.5), with a smaller ω (fewer uniform draws, more refinement of the best
+# cell), with more of the cell draws along the model's step, or both (the new defaults).
 VARIANTS = {
-    "voo-faces": {"faces": True, "omega": 0.3},
-    "voo-faces-omega0.1": {"faces": True, "omega": 0.1},
-    "voo-faces-omega0.2": {"faces": True, "omega": 0.2},
+    "voo-faces": {"faces": True, "omega": 0.3, "quadratic": 0.5},
+    "voo-faces-omega0.1": {"faces": True, "omega": 0.1, "quadratic": 0.5},
+    "voo-faces-omega0.2": {"faces": True, "omega": 0.2, "quadratic": 0.5},
     "voo-faces-quadratic0.8": {"faces": True, "omega": 0.3, "quadratic": 0.8},
     "voo-faces-quadratic0.9": {"faces": True, "omega": 0.3, "quadratic": 0.9},
     "voo-faces-omega0.1-quadratic0.8": {"faces": True, "omega": 0.1, "quadratic": 0.8},
@@ -131,7 +131,7 @@ def _ngopt(problem, budget: int, seed: int) -> None:
 
 RUNNERS = {
     "voo": _voo,
-    "voo-rejection": functools.partial(_voo, faces=False, omega=0.3),
+    "voo-rejection": functools.partial(_voo, faces=False, omega=0.3, quadratic=0.5),
     "pycma": _pycma,
     "cmaes": _cmaes,
     "uniform": _uniform,

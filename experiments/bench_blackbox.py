@@ -31,7 +31,7 @@ DIMS = (3, 10, 20)
 METHODS = {
     "voo": ("voo", {}),
     "voo no model": ("voo", {"quadratic": 0.0}),
-    "voo-rejection": ("voo", {"omega": 0.3, "faces": False}),
+    "voo-rejection": ("voo", {"omega": 0.3, "quadratic": 0.5, "faces": False}),
     "voo ω=0.001": ("voo", {"omega": 0.001, "proposal": "centered_uniform", "quadratic": 0.0, "faces": False}),
     "voo-optimistic": (
         "voo",
@@ -117,7 +117,8 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         f"`voo` is the default (ω = {default.omega}, mixed chains, {default.quadratic:.0%} of the cell proposals "
         "along the local quadratic model's step, "
         "cell draws past the box moved onto its faces); `voo no model` the same without the model "
-        "(`quadratic = 0`); `voo-rejection` the default before `faces` (ω = 0.3, draws past the box rejected); "
+        "(`quadratic = 0`); `voo-rejection` the earlier default (ω = 0.3, quadratic 0.5, draws past the box "
+        "rejected); "
         "`voo ω=0.001` is the reference's setting (centered-uniform chain, no model, rejection); "
         "`voo-optimistic` is the optimistic form (λ = 0.5, ω = 0.001, 512 Monte-Carlo "
         "samples for the radii, no model, rejection). Schwefel, "

@@ -74,6 +74,7 @@ def _voo_propose(
         capacity=points.shape[1],
         mc_samples=256,
         quadratic=0.0,
+        faces=False,
     )
 
     def one(key, p, v, n, w):

@@ -132,7 +132,9 @@ def _cut(
 ) -> jax.Array:
     """Per lane a unit-cube κ: uniform when extending, else inside the cell of `points[generator]`."""
     dim = points.shape[2]
-    voo = VOO(Box([0.0] * dim, [1.0] * dim), capacity=points.shape[1], quadratic=0.0, first_level=first_level)
+    voo = VOO(
+        Box([0.0] * dim, [1.0] * dim), capacity=points.shape[1], quadratic=0.0, first_level=first_level, faces=False
+    )
 
     def one(key, p, v, g, ext):
         k_cell, k_uniform = jax.random.split(key)

@@ -77,17 +77,19 @@ class VOO:
     step of a quadratic model fitted to the generator's nearest evaluated points
     (`gtamp_jax.quadratic`), shrunk until it lies in the cell (0: off, as in the tree searches'
     proposers). `faces`: a cell draw past the box is moved onto its faces (clipped) instead of being
-    rejected, so that optima on the boundary, or in a corner, are reached (off by default: the
-    planners' proposals and the benchmarks' numbers were made with rejection).
+    rejected, so that optima on the boundary, or in a corner, are reached (the tree searches'
+    proposers and sequence search keep rejection, with which their benchmarks were made).
 
-    Defaults (ω = 0.3, mixed, quadratic 0.5) were chosen on the benchmark for robustness: the
+    The mixed chains and the model were chosen on the black-box benchmark for robustness: the
     reference's ω = 0.001 with the centered-uniform chain loses to uniform random search on deceptive
     functions (Schwefel), where the Gaussian chains' longer steps escape basins; the model's steps
-    follow valleys and bowls that isotropic cell samples climb slowly.
+    follow valleys and bowls that isotropic cell samples climb slowly. `faces`, ω = 0.1 and quadratic
+    0.8 (from rejection, 0.3 and 0.5) were chosen on BBOB's tuning instances 6–15
+    (`benchmarks/README.md`, BBOB).
     """
 
     space: Box
-    omega: float = 0.3
+    omega: float = 0.1
     form: Literal["sampling", "optimistic"] = "sampling"
     lam: float = 0.5
     optimism: Literal["quantile", "lipschitz"] = "quantile"
@@ -97,8 +99,8 @@ class VOO:
     first_level: int = 1
     max_levels: int = 16
     mc_samples: int = 2048
-    quadratic: float = 0.5
-    faces: bool = False
+    quadratic: float = 0.8
+    faces: bool = True
 
     jittable = True
 
@@ -145,7 +147,8 @@ class VOO:
         )
 
     def ask(self, key: jax.Array, state: VOOState, n: int) -> tuple[jax.Array, VOOState]:
-        """`n` distinct proposals `[n, d]`; `key` is consumed. The state is returned unchanged."""
+        """`n` proposals `[n, d]`, distinct but where `faces` moves several draws onto one point of the
+        box's boundary; `key` is consumed. The state is returned unchanged."""
         if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
             raise ValueError(f"VOO.ask: n must be an integer >= 1, got {n!r}")
         return self._ask(key, state, int(n)), state

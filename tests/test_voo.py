@@ -48,10 +48,10 @@ SHAPES = [
 @pytest.mark.slow
 @pytest.mark.parametrize("dim,n,proposal", SHAPES)
 @settings(max_examples=4, deadline=None)
-@given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000))
-def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, seed):
+@given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000), faces=st.booleans())
+def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, seed, faces):
     space = Box(-np.arange(1, dim + 1, dtype=float), np.arange(1, dim + 1, dtype=float) * 2)
-    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal)
+    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal, faces=faces)
     state, points, values = archive(opt, seed, CAPACITY)  # one shape for every count: no recompiles
     told = jnp.arange(CAPACITY) < count
     state = state._replace(
@@ -65,7 +65,8 @@ def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, s
     assert x.shape == (n, dim)
     assert np.all(x >= space.lo - 1e-6) and np.all(x <= space.hi + 1e-6)
     assert np.all(nearest_is_best(space, x, points, values))
-    assert len(np.unique(x, axis=0)) == n
+    if not faces:  # draws past the box moved onto it can meet at one point of a face or corner
+        assert len(np.unique(x, axis=0)) == n
 
 
 @pytest.mark.slow
@@ -300,8 +301,8 @@ def test_with_faces_draws_past_the_box_reach_a_corner_optimum():
     def f(x):
         return jnp.sum(x, -1)  # a slope: the optimum is the corner (1, 1, 1)
 
-    on = maximize(f, space, 200, seed=0, faces=True)
-    off = maximize(f, space, 200, seed=0)
+    on = maximize(f, space, 200, seed=0)  # the default
+    off = maximize(f, space, 200, seed=0, faces=False)
     assert on.best_y == pytest.approx(3.0, abs=1e-6) and np.allclose(on.best_x, 1.0)
     assert off.best_y < 3.0 - 1e-4  # rejected draws seldom land on a face
     with pytest.raises(ValueError, match="faces must be True or False"):
