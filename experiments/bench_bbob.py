@@ -222,7 +222,7 @@ def run_method(method: str, dims: list[int], instances: list[int], functions: li
 
 
 def summarise(
-    rows: list[dict], methods: list[str], dims: list[int], command: str, data: str = "benchmarks/bbob"
+    rows: list[dict], methods: list[str], dims: list[int], command: str, data: str | None = "benchmarks/bbob"
 ) -> str:
     """The `bbob` section: target fractions per method and dimension at each budget, per function
     group at 100·d, the precision on f1 and f5, and milliseconds per evaluation."""
@@ -235,7 +235,12 @@ def summarise(
         f"Command: `{command}`. Machine: x86_64, 2 cores. Rows from {', '.join(commits)} on {', '.join(dates)}. "
         f"COCO's bbob suite, functions {named}, instances {', '.join(map(str, instances))}, one run each, "
         "100·d evaluations, batch 1 (host objectives). Each cell: the mean fraction of the 51 targets "
-        f"f_opt + 10^k, k = 2 … −8, reached by then (higher is better). COCO's own data: `{data}/exdata/`.",
+        "f_opt + 10^k, k = 2 … −8, reached by then (higher is better). "
+        + (
+            f"COCO's own data: `{data}/exdata/`."
+            if data
+            else "COCO's own data are not kept (the command writes them again)."
+        ),
         "",
         "| d | budget | " + " | ".join(methods) + " |",
         "|---|---|" + "---|" * len(methods),
