@@ -123,8 +123,9 @@ def maximize_seeds(
     **options: Any,
 ) -> list[MaximizeResult]:
     """`maximize` for every seed of `seeds`. With a JAX objective and a jit-able optimizer the seeds run
-    as one vmapped call (the numbers of one call per seed); otherwise one after another. Each result's
-    `wall_s` is the shared call's seconds divided by the seed count."""
+    as one vmapped call (the numbers of one call per seed, up to float rounding: VOO's quadratic model
+    fits differently batched, and a path can drift from there); otherwise one after another. Each
+    result's `wall_s` is the shared call's seconds divided by the seed count."""
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds must hold at least one seed")

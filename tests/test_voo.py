@@ -30,26 +30,27 @@ def nearest_is_best(space: Box, proposals, points, values) -> np.ndarray:
     return sq[:, best] <= sq.min(axis=1) + 1e-5 * (1 + sq.min(axis=1))
 
 
-# Each ask shape (dimension, n, proposal) compiles once, so the shapes form an orthogonal array:
-# every pair of a dimension, an n and a proposal appears together once, in 9 of the 27 shapes.
+# Each ask shape (dimension, n, proposal, faces) compiles once, so the shapes form an orthogonal array:
+# every pair of a dimension, an n and a proposal appears together once, in 9 of the 27 shapes, and
+# each dimension, n and proposal both with draws past the box moved onto its faces and rejected.
 SHAPES = [
-    (1, 1, "centered_uniform"),
-    (1, 7, "gaussian"),
-    (1, 32, "mixed"),
-    (2, 1, "gaussian"),
-    (2, 7, "mixed"),
-    (2, 32, "centered_uniform"),
-    (5, 1, "mixed"),
-    (5, 7, "centered_uniform"),
-    (5, 32, "gaussian"),
+    (1, 1, "centered_uniform", True),
+    (1, 7, "gaussian", False),
+    (1, 32, "mixed", True),
+    (2, 1, "gaussian", True),
+    (2, 7, "mixed", True),
+    (2, 32, "centered_uniform", False),
+    (5, 1, "mixed", False),
+    (5, 7, "centered_uniform", True),
+    (5, 32, "gaussian", False),
 ]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dim,n,proposal", SHAPES)
+@pytest.mark.parametrize("dim,n,proposal,faces", SHAPES)
 @settings(max_examples=4, deadline=None)
-@given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000), faces=st.booleans())
-def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, count, seed, faces):
+@given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000))
+def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, faces, count, seed):
     space = Box(-np.arange(1, dim + 1, dtype=float), np.arange(1, dim + 1, dtype=float) * 2)
     opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal, faces=faces)
     state, points, values = archive(opt, seed, CAPACITY)  # one shape for every count: no recompiles
