@@ -30,32 +30,6 @@ options = {{ omega = 0.0 }}
 method = "cmaes"
 """
 
-# VOO without its quadratic model, whose fit rounds differently batched and alone, so that a path can
-# drift (tests/test_maximize.py measures by how much): seeds run in parallel give the per-seed numbers.
-TINY_NO_MODEL = """
-kind = "blackbox"
-name = "tiny"
-budget = 24
-seeds = 2
-output_dir = "{out}"
-
-[objective]
-name = "rastrigin"
-dim = 2
-
-[[methods]]
-method = "voo"
-options = {{ quadratic = 0.0 }}
-
-[[methods]]
-label = "voo-greedy"
-method = "voo"
-options = {{ omega = 0.0, quadratic = 0.0 }}
-
-[[methods]]
-method = "cmaes"
-"""
-
 
 def gtamp(*args, cwd):
     """`gtamp ARGS` as its own process: the entry point, exit code and streams a user sees."""
@@ -274,8 +248,11 @@ def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path,
 @pytest.mark.slow
 def test_seeds_in_parallel_match_one_run_per_seed(tmp_path, capsys):
     cfg = tmp_path / "tiny.toml"
-    cfg.write_text(TINY_NO_MODEL.format(out=tmp_path))
-    base = ("run", cfg, "--quiet", "budget=80", "seeds=3")
+    cfg.write_text(TINY.format(out=tmp_path))
+    # VOO without its quadratic model, whose fit rounds differently batched and alone, so that a path can
+    # drift (tests/test_maximize.py measures by how much): seeds run in parallel give the per-seed numbers
+    no_model = ("methods.0.options.quadratic=0.0", "methods.1.options.quadratic=0.0")
+    base = ("run", cfg, "--quiet", "budget=80", "seeds=3", *no_model)
     a = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'a'}")
     b = gtamp_here(capsys, *base, f"output_dir={tmp_path / 'b'}", "seeds_in_parallel=true")
     assert a[0] == 0 and b[0] == 0, a[2] + b[2]
