@@ -104,7 +104,6 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         made.setdefault((r.get("commit", "an earlier commit"), r.get("date", "an earlier date")), set()).add(
             r["method"]
         )
-    default = VOO(objectives.get("griewank", 3).space)
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, "
         f"jax {jax.__version__}, float32. {seeds} seeds per cell; mean ± 95% CI (Student t) of the final "
@@ -114,7 +113,7 @@ def summarise(rows: list[dict], reference: list[dict], speed: dict, seeds: int, 
         "",
         "DOO and SOO evaluate the box centre first, which is the optimum of Griewank, Rastrigin and Ackley "
         "with the reference bounds: their 0 there says nothing about search. "
-        f"`voo` is the default (ω = {default.omega}, mixed chains, {default.quadratic:.0%} of the cell proposals "
+        f"`voo` is the default (ω = {VOO.omega}, mixed chains, {VOO.quadratic:.0%} of the cell proposals "
         "along the local quadratic model's step, "
         "cell draws past the box moved onto its faces); `voo no model` the same without the model "
         "(`quadratic = 0`); `voo-rejection` the earlier default (ω = 0.3, quadratic 0.5, draws past the box "
