@@ -2,6 +2,7 @@
 
     python -m experiments.bench_planning [--seeds 10] [--budget 10000] [--jobs 2] [--resume]
         [--domains griewank-10 ...] [--methods voot doot ... "voot K=8" "voot K=32"]
+        [--first-seed 100 --section planning-tuning --methods "voot ω=0.3" "voot ω=0.1" ...]
 
 Every method × domain × seed is one run in its own worker process (`--jobs` of them); each finished
 run is appended to `OUT/runs.jsonl` at once with its commit, date and options, so `--resume` after an
@@ -38,6 +39,9 @@ METHODS = {
 METHODS |= {
     f"pw-uct δ={d} c={c}": {**voot.PRESETS["pw-uct"], "delta": d, "c": c} for d in (0.3, 0.8) for c in (0.1, 1.0)
 }
+# VOOT's ω, run on request only (`--methods`): the values its default was chosen among, on tuning seeds
+# (`--first-seed 100`), each named with its ω so that the rows keep their meaning when the default moves
+VARIANTS = {f"voot ω={w}": {"omega": w} for w in (0.3, 0.2, 0.1, 0.05)}
 BATCHED = (8, 32)  # `voot` with K lanes, run for three times the budget and read at the K = 1 run's seconds too
 CHECKPOINTS = (500, 1000, 2000, 5000, 10000)
 # The original code with its own settings on Griewank-10 (best return at each checkpoint), from
@@ -93,7 +97,7 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
     by: dict = {}
     for r in base:
         by.setdefault((r["objective"], r["dim"], r["method"]), []).append(r)
-    methods = [m for m in METHODS if any(r["method"] == m for r in base)]
+    methods = [m for m in (*METHODS, *VARIANTS) if any(r["method"] == m for r in base)]
     domains = [d for d in DOMAINS if any((r["objective"], r["dim"]) == d for r in base)]
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. Rows "
@@ -194,16 +198,23 @@ def main(argv: list[str] | None = None) -> int:
         "benchmarks/planning",
         DOMAINS,
         argv,
-        lambda p: p.add_argument("--methods", nargs="*", default=[*METHODS, *(f"voot K={k}" for k in BATCHED)]),
+        lambda p: (
+            p.add_argument("--methods", nargs="*", default=[*METHODS, *(f"voot K={k}" for k in BATCHED)]),
+            p.add_argument("--first-seed", type=int, default=0, help="tuning runs use seeds from 100"),
+            p.add_argument("--section", default="planning", help="the RESULTS.md section written"),
+        ),
     )
+    known = [*METHODS, *VARIANTS, *(f"voot K={k}" for k in BATCHED)]
+    if unknown := [m for m in args.methods if m not in known]:
+        raise SystemExit(f"--methods: unknown {', '.join(unknown)}; choose among {', '.join(known)}")
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     jobs = []
     for name, dim in args.wanted:
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             jobs += [
                 (name, dim, label, options, seed, args.budget)
-                for label, options in METHODS.items()
+                for label, options in (METHODS | VARIANTS).items()
                 if label in args.methods
             ]
             jobs += [
@@ -235,10 +246,16 @@ def main(argv: list[str] | None = None) -> int:
             f"seed {r['seed']}: {r['best_return']:.1f} in {r['wall_s']:.1f} s"
         ),
     )
-    rows = bench.sort_and_plot([r for r in writer.rows if r["batch"] == 1], DOMAINS, list(METHODS), out, "simulations")
+    rows = bench.sort_and_plot(
+        [r for r in writer.rows if r["batch"] == 1], DOMAINS, [*METHODS, *VARIANTS], out, "simulations"
+    )
     rows += [r for r in writer.rows if r["batch"] > 1]
     command = f"python -m experiments.bench_planning --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
-    write_section(Path(args.results), "planning", summarise(rows, args.seeds, args.budget, command))
+    if args.first_seed:
+        command += f" --first-seed {args.first_seed}"
+    if args.section != "planning":
+        command += f" --section {args.section} --out {args.out} --methods " + " ".join(f'"{m}"' for m in args.methods)
+    write_section(Path(args.results), args.section, summarise(rows, args.seeds, args.budget, command))
     print(f"wrote {args.results} and {out}/")
     return 0
 
