@@ -107,7 +107,8 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         f"value − 2, and the episode stops). {budget} simulations, batch 1; mean ± 95% CI of the best return over "
         "the seeds in brackets (higher is better; 20 feasible steps at the optimum give 2000, Shekel 20 + 20·max).",
         "",
-        "`voot` is the library's default (VOO proposer, ω = 0.3, one new κ per simulation, progressive widening "
+        f"`voot` is the library's default (VOO proposer, ω = {voot.VOOTConfig.omega}, one new κ per simulation, "
+        "progressive widening "
         "|A| ≤ N^0.5 with no cap, a fresh node continued with the best plan's κ (`graft`), a walk that would try "
         "nothing new widening its last node, a batch's further lanes there the nodes of their paths furthest behind "
         "their allowance (`widen_last`, `widen_at`), a "
@@ -121,6 +122,19 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
     out += bench.table(
         base, domains, methods, lambda runs: results.cell([r["best_return"] for r in runs]) + f" ({len(runs)})"
     )
+    tuned = [m for m in methods if m in VARIANTS]
+    if len(tuned) > 1:  # the rule the default ω was chosen by: the best mean rank over the domains
+        rank = {m: [] for m in tuned}
+        for d in domains:
+            means = {m: np.mean([r["best_return"] for r in by.get((*d, m), [])]) for m in tuned}
+            for i, m in enumerate(sorted(tuned, key=lambda m: -means[m])):
+                rank[m].append(i + 1)
+        out += [
+            "",
+            "Mean rank of the mean best return over the domains (1: best): "
+            + ", ".join(f"{m} {np.mean(rank[m]):.2f}" for m in tuned)
+            + ".",
+        ]
     out += [
         "",
         "Best return at 2000 simulations → at the budget, and the share of simulations that evaluated a new κ "
@@ -251,6 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows += [r for r in writer.rows if r["batch"] > 1]
     command = f"python -m experiments.bench_planning --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
+    if [f"{n}-{d}" for n, d in args.wanted] != [f"{n}-{d}" for n, d in DOMAINS]:
+        command += " --domains " + " ".join(f"{n}-{d}" for n, d in args.wanted)
     if args.first_seed:
         command += f" --first-seed {args.first_seed}"
     if args.section != "planning":
