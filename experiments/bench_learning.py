@@ -35,6 +35,7 @@ from experiments.bench_blackbox import write_section
 from experiments.planning import curve
 
 BATCH = 1  # tracking and the questions: the sequential algorithm
+OMEGA = 0.3  # VOO's ω in VOOT, the library default when these tables were made
 P_GRID, Q_GRID = (0.1, 0.3, 0.5), (0.1, 0.5, 0.9)
 DOMAINS = {  # problem config, simulations, batch, instances
     "tracking": (dict(domain="tracking", objective="griewank", dim=3, horizon=5), 300, BATCH, 10),
@@ -107,7 +108,9 @@ def heldout_run(domain: str, label: str, instance: int, ckpt_dir: str, p: float,
     problem = dataclasses.replace(ProblemConfig(**problem_cfg), instance=instance).make()
     guide = Sampler(problem, f"{ckpt_dir}/{domain}/sampler.npz") if p < 1.0 else None
     prior = QPrior(problem, f"{ckpt_dir}/{domain}/q.npz") if q < 1.0 else None
-    res = voot.search(problem, budget, seed=instance, batch=batch, guide=guide, prior=prior, p=p, q_blend=q)
+    res = voot.search(
+        problem, budget, seed=instance, batch=batch, omega=OMEGA, guide=guide, prior=prior, p=p, q_blend=q
+    )
     return _row("heldout", label, instance, res, problem, {"domain": domain, "p": p, "q": q})
 
 
@@ -118,11 +121,11 @@ def question_run(kind: str, delta: float, weight: float, seed: int, budget: int)
     problem = Tracking("griewank", 3, 5, instance=2000 + seed, **(TRAP if kind == "q" else {}))
     if kind == "policy":
         guide = NoisyOptimum(problem, delta) if weight < 1.0 else None
-        res = voot.search(problem, budget, seed=seed, batch=BATCH, guide=guide, p=weight)
+        res = voot.search(problem, budget, seed=seed, batch=BATCH, omega=OMEGA, guide=guide, p=weight)
         label = f"δ={delta:g}, p={weight:g}"
     else:
         prior = NoisyQ(problem, delta) if weight < 1.0 else None
-        res = voot.search(problem, budget, seed=seed, batch=BATCH, prior=prior, q_blend=weight)
+        res = voot.search(problem, budget, seed=seed, batch=BATCH, omega=OMEGA, prior=prior, q_blend=weight)
         label = f"δ={delta:g}, q={weight:g}"
     return _row(
         kind, label, seed, res, problem, {"delta": delta, "weight": weight, "optimal_return": problem.optimal_return}

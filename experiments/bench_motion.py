@@ -51,7 +51,7 @@ def measure(
     rm = problem.roadmap
     static_engine = rm.num_engine_checks
     t0 = time.perf_counter()
-    res = voot.search(problem, budget, seed=seed, batch=8)
+    res = voot.search(problem, budget, seed=seed, batch=8, omega=0.3)  # ω: the VOOT default these rows were made with
     wall = time.perf_counter() - t0
     return {
         "domain": domain,

@@ -112,7 +112,7 @@ class VOOTConfig:
     backup: Literal["max", "mean"] = "max"
     proposer: Literal["voo", "uniform", "doo", "randdoo"] = "voo"
     form: Literal["sampling", "optimistic"] = "sampling"
-    omega: float = 0.3  # VOO's probability of a uniform κ
+    omega: float = 0.1  # VOO's probability of a uniform κ; 0.1 of {0.3, 0.2, 0.1, 0.05} on the planning tuning seeds
     omega_decay: int = 0  # VOO's ω falls from 1 at a node's first κ to omega at this many (0: constant)
     first_level: int = 1
     lam: float = 0.5

@@ -163,15 +163,16 @@ def test_with_widen_last_every_simulation_evaluates_a_new_kappa_and_without_it_t
 
 
 @pytest.mark.slow
-@pytest.mark.slow
 def test_batched_walks_that_would_try_nothing_new_spread_over_their_paths_instead_of_one_last_node():
     """Once plans reach the horizon every walk would re-use known κ; with `widen_at = "last"` all K lanes
     widen the same last node, which takes nearly every new κ; with "spread" only the first does and the
-    others widen their paths' nodes furthest behind, so the depths share the κ and the plans are better."""
+    others widen their paths' nodes furthest behind, so the depths share the κ and the plans are better.
+    At ω = 0.3 both seeds reach the horizon early (at ω = 0.1 seed 0's plans get there late, and its
+    last node takes 38% of the κ instead of 90%)."""
     p = Synthetic("griewank", 3, horizon=4)
     for seed in range(2):
-        last = voot.search(p, 1200, seed=seed, batch=8, widen_at="last")
-        spread = voot.search(p, 1200, seed=seed, batch=8, widen_at="spread")
+        last = voot.search(p, 1200, seed=seed, batch=8, widen_at="last", omega=0.3)
+        spread = voot.search(p, 1200, seed=seed, batch=8, widen_at="spread", omega=0.3)
         shares = []
         for res in (last, spread):
             t = res.tree
