@@ -28,7 +28,7 @@ pytestmark = pytest.mark.timeout(600)
 
 
 def _search(problem, budget, seed):
-    return voot.search(problem, budget, seed=seed, batch=8)
+    return voot.search(problem, budget, seed=seed, batch=8, stop_at_goal=True)  # as the shipped spec configs
 
 
 def test_a_small_spec_decomposes_into_clearing_and_packing_per_object_in_task_order():
