@@ -217,9 +217,7 @@ class MJXChecker:
         self.scene, self.tol, self.layout, self.min_batch = scene, tol, _Layout(scene), min_batch
         if cache_dir and not jax.config.jax_compilation_cache_dir:
             jax.config.update("jax_compilation_cache_dir", os.path.expanduser(cache_dir))
-            # MJX's kernels (10–20 s to compile) persist; the planner's own executables compile in a few
-            # seconds, and serializing one (a batched VOO proposal, in a long test process) crashed XLA
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 8.0)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
         g = scene.carry_geom
         robot = np.asarray(scene.robot_geoms)
         obstacles = np.asarray(scene.obstacle_geoms)
