@@ -8,11 +8,12 @@
 method at the setting with the best mean return on those seeds, on the evaluation seeds 0 … seeds − 1
 (the two never overlap), and the project's own VOOT (`voot (ours)`: the library's defaults) beside
 them; `batched` runs each method named at its chosen setting (`voot (ours)` at the library's
-defaults) with K = 8 and 32 simulations per iteration for `--batched-scale` times the budget, so that
-each can be read at the same seed's K = 1 evaluation run's seconds (equal wall time) as well as at
-equal simulations. Every (stage, domain, method, setting, seed) is one run in its own worker process, its row
-appended to `OUT/runs.jsonl` at once with the commit, the date and the full resolved options; `--resume`
-re-runs only what is missing, keyed by everything that changes a run. Writes the `domains` section of
+defaults) with K = 1, 8 and 32 simulations per iteration for `--batched-scale` times the budget, so that
+each batch can be read at the same seed's K = 1 run's seconds (equal wall time) as well as at equal
+simulations, with the K = 1 run made beside it (the evaluation run where the stage has none). Every
+(stage, domain, method, setting, seed) is one run in its own worker process, its row appended to
+`OUT/runs.jsonl` at once with the commit, the date and the full resolved options; `--resume` re-runs
+only what is missing, keyed by everything that changes a run. Writes the `domains` section of
 `benchmarks/RESULTS.md` (the chosen settings and the tuning table; best return, boxes placed or
 obstacles left, success, simulations to the first goal, seconds per run) and curves with 95% bands of
 best return and of boxes placed / obstacles left against simulations, per domain.
@@ -266,8 +267,9 @@ def summarise(rows: list[dict], command: str) -> str:
         out += [
             "",
             "Batched: K simulations per iteration at the method's chosen setting, read at the seconds of the "
-            "same seed's K = 1 evaluation run (equal wall time; a run that spent its budget sooner, at its end) and "
-            "at its simulations; K = 1 is those evaluation runs.",
+            "same seed's K = 1 run (equal wall time; a run that spent its budget sooner, at its end) and at its "
+            "simulations; K = 1 is the stage's own run of that seed, made beside the batches (the evaluation "
+            "run where the stage has none).",
             "",
             "| domain | method | K | seeds | best return, equal wall time | best return, equal simulations "
             "| simulations in that time | goal by then | placed / remaining by then | evaluations/s |",
@@ -276,6 +278,15 @@ def summarise(rows: list[dict], command: str) -> str:
         ev = evaluated(rows, earlier=False)
         for domain, method in sorted({(r["domain"], r["method"]) for r in batched}):
             base = {r["seed"]: r for r in ev if r["domain"] == domain and r["method"] == method}
+            base |= {
+                r["seed"]: r
+                for r in batched
+                if r["domain"] == domain
+                and r["method"] == method
+                and r["batch"] == 1
+                and r["seed"] in base
+                and r["setting"] == base[r["seed"]]["setting"]
+            }
             count = counted.get(domain, "obstacles_remaining")
             seeds = sorted({r["seed"] for r in batched if r["domain"] == domain and r["method"] == method})
             mine = [base[s] for s in seeds if s in base]
@@ -288,7 +299,7 @@ def summarise(rows: list[dict], command: str) -> str:
                     f"| {results.cell([r[count] for r in mine])} "
                     f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
                 )
-            for k in sorted({r["batch"] for r in batched if r["domain"] == domain and r["method"] == method}):
+            for k in sorted({r["batch"] for r in batched if r["domain"] == domain and r["method"] == method} - {1}):
                 mine = [
                     r
                     for r in batched
@@ -448,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
                 setting = {} if method == OURS else chosen(writer.rows, domain, method)
                 jobs += [
                     ("batched", domain, method, setting, seed, args.batched_scale * budget[domain], k)
-                    for k in (8, 32)
+                    for k in (1, 8, 32)
                     for seed in range(args.seeds)
                 ]
     jobs = [

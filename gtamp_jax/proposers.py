@@ -51,21 +51,55 @@ def _repeated(proposer, key, tree, nodes, depth, n):
     return u.reshape(len(nodes), n, -1), spent
 
 
-@quick_jit(static_argnames=("form", "lam", "first_level"))
+BLOCK_COPY = 8  # the cost of a block's copy of its archive, in lanes' cell tests (`_blocks`)
+
+
+def _blocks(lane: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lanes grouped by archive into blocks of `B` (a power of two): `slots [nb, B]` (each slot's lane,
+    −1 where empty) and each block's archive `[nb]`. A block copies its archive once and tests its
+    lanes' draws in one matrix product, so `B` is the one that makes padded slots plus copies fewest:
+    1 where every lane has an archive of its own, up to 64 where many lanes share one."""
+    archives, per = np.unique(lane, return_counts=True)
+    best = None
+    for width in (1, 2, 4, 8, 16, 32, 64):
+        nb = int(np.sum(-(-per // width)))
+        cost = bucket(nb) * (width + BLOCK_COPY)
+        if best is None or cost < best[0]:
+            best = (cost, width)
+        if width >= per.max():
+            break
+    width = best[1]
+    order = np.argsort(lane, kind="stable")
+    grouped = lane[order]
+    rank = np.arange(len(lane)) - np.searchsorted(grouped, grouped)  # position among its archive's lanes
+    first_block = np.concatenate([[0], np.cumsum(-(-per // width))])
+    block_of = first_block[np.searchsorted(archives, grouped)] + rank // width
+    nb = int(block_of.max()) + 1
+    slots = np.full((bucket(nb), width), -1, np.int64)
+    slots[block_of, rank % width] = order
+    rows = np.zeros(bucket(nb), np.int64)
+    rows[block_of] = lane[order]
+    return slots, rows
+
+
+@quick_jit(static_argnames=("size", "form", "lam", "first_level"))
 def _voo_propose(
     key: jax.Array,
     points: jax.Array,
     values: jax.Array,
     count: jax.Array,
     omega: jax.Array,
+    slots: jax.Array,
     rows: jax.Array,
+    size: int,
     form: Literal["sampling", "optimistic"],
     lam: float,
     first_level: int,
 ) -> jax.Array:
-    """One VOO proposal `[K, kd]` per lane from the archive `rows [K]` picks among `points [K, W, kd]`
-    (unit cube), `values [K, W]`, with that archive's ω (`omega [K]`), so lanes at one node share one
-    archive on the host; lane i draws from `split(key, K)[i]`."""
+    """VOO proposals `[nb, B, kd]` for the lanes in `slots [nb, B]`, block b's from the archive `rows[b]`
+    of `points [R, W, kd]` (unit cube), `values [R, W]`, with that archive's ω (`omega [R]`): lane i
+    draws from `split(key, size)[i]`, and a block's lanes share the best κ its first lane picks
+    (`VOO.ask_shared`)."""
     voo = VOO(
         Box([0.0] * points.shape[2], [1.0] * points.shape[2]),
         form=form,
@@ -77,11 +111,11 @@ def _voo_propose(
         faces=False,
     )
 
-    def one(key, p, v, n, w):
-        return voo.ask(key, voo.init()._replace(points=p, values=v, count=n, omega=w), 1)[0][0]
+    def block(lanes, p, v, n, w):
+        return voo.ask_shared(keys[lanes], voo.init()._replace(points=p, values=v, count=n, omega=w))
 
-    keys = jax.random.split(key, rows.shape[0])
-    return jax.vmap(one)(keys, points[rows], values[rows], count[rows], omega[rows])
+    keys = jax.random.split(key, size)
+    return jax.vmap(block)(jnp.maximum(slots, 0), points[rows], values[rows], count[rows], omega[rows])
 
 
 class VOOProposer:
@@ -137,19 +171,19 @@ class VOOProposer:
         wide = bucket(int((tree.node_num_edges[archives] - begin).max()), 16, growth=4)
         table, mask = table[:, :wide], mask[:, :wide]
         pad = np.where(mask, table, 0)
-        points = np.full((size, wide, kd), np.nan, np.float32)
-        values = np.full((size, wide), -np.inf, np.float32)
+        held = bucket(r)  # archives padded apart from the lanes: many lanes may share one
+        points = np.full((held, wide, kd), np.nan, np.float32)
+        values = np.full((held, wide), -np.inf, np.float32)
         n = table.shape[1]
         unit = self.geometry.to_unit(depth[first][:, None], tree.edge_kappa[pad])
         points[:r, :n] = np.where(mask[..., None], unit, np.nan)
         values[:r, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
-        count = np.zeros(size, np.int32)
+        count = np.zeros(held, np.int32)
         count[:r] = tree.node_num_edges[archives] - begin
-        omega = np.full(size, self.omega, np.float32)
+        omega = np.full(held, self.omega, np.float32)
         if self.omega_decay:
             omega += (1.0 - omega) * np.maximum(0.0, 1.0 - count / self.omega_decay).astype(np.float32)
-        rows = np.zeros(size, np.int32)
-        rows[:m] = lane
+        slots, rows = _blocks(lane)
         u, spent = timed(
             _voo_propose,
             key,
@@ -157,12 +191,17 @@ class VOOProposer:
             values,
             count,
             omega,
-            rows,
+            slots.astype(np.int32),
+            rows.astype(np.int32),
+            size=size,
             form=self.form,
             lam=self.lam,
             first_level=self.first_level,
         )
-        return np.asarray(u)[:m], spent
+        out = np.empty((m, kd), np.float32)
+        filled = slots >= 0
+        out[slots[filled]] = np.asarray(u)[filled]
+        return out, spent
 
     def propose_many(
         self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int

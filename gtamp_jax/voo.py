@@ -185,9 +185,22 @@ class VOO:
             num_dropped=state.num_dropped + jnp.sum(idx >= self.capacity).astype(jnp.int32),
         )
 
+    def ask_shared(self, keys: jax.Array, state: VOOState) -> jax.Array:
+        """One proposal `[m, d]` per key of `keys [m]`, each what `ask(key, state, 1)` draws, except that
+        every lane draws in the cell of one best point, picked by `keys[0]` (ties broken once, not per
+        lane). The lanes then share the archive's differences to that point, and their cell tests are
+        one matrix product instead of `m` copies of the archive. Traceable; the caller jits it."""
+        parts = jax.vmap(lambda k: jax.random.split(k, 5))(keys)
+        generator = self._generator(parts[0, 0], parts[0, 1], state)
+        return jax.vmap(lambda p: self._around(p[2], p[3], p[4], state, generator, 1)[0])(parts)
+
     @functools.partial(jax.jit, static_argnames=("self", "n"))
     def _ask(self, key: jax.Array, state: VOOState, n: int) -> jax.Array:
         k_pick, k_radius, k_cell, k_uniform, k_mix = jax.random.split(key, 5)
+        return self._around(k_cell, k_uniform, k_mix, state, self._generator(k_pick, k_radius, state), n)
+
+    def _generator(self, k_pick: jax.Array, k_radius: jax.Array, state: VOOState) -> jax.Array:
+        """The index of the point whose cell the next proposals search: the best, or the optimistic form's."""
         valid = jnp.arange(self.capacity) < state.count
         if self.form == "optimistic":
             radii = cell_radii(k_radius, self.space, state.points, valid, self.mc_samples)
@@ -198,9 +211,14 @@ class VOO:
                 quantile = jnp.argsort(jnp.argsort(ranked)).astype(jnp.float32) - (self.capacity - state.count)
                 quantile = quantile / jnp.maximum(state.count - 1, 1).astype(jnp.float32)
                 score = quantile + state.lam * radii / self.space.diameter
-            generator = best_index(k_pick, score, valid)
-        else:
-            generator = best_index(k_pick, state.values, valid)
+            return best_index(k_pick, score, valid)
+        return best_index(k_pick, state.values, valid)
+
+    def _around(
+        self, k_cell: jax.Array, k_uniform: jax.Array, k_mix: jax.Array, state: VOOState, generator: jax.Array, n: int
+    ) -> jax.Array:
+        """`n` proposals: each uniform with probability ω, else in the cell of `generator`."""
+        valid = jnp.arange(self.capacity) < state.count
         b = state.points[generator]
         use_uniform = (jax.random.uniform(k_mix, (n,)) < state.omega) | (state.count == 0)
         step = model_rows = None

@@ -13,6 +13,7 @@ sequential algorithm, draw for draw.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -73,11 +74,12 @@ class VOOTConfig:
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
     value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
-    that many feasible κ (the reference's root switching); `n_back` > 0 undoes a switch that stalls: a
-    root that has gone `n_back` simulations without the best return rising hands the root back to its
-    parent and closes the edge into it (its Q −∞), so that the next switch commits to another child;
-    each further stall before the best return rises undoes one level more (two, three, …), so a
-    commitment made high in the tree is undone too.
+    that many feasible κ (the reference's root switching) and, in a batch, has sent as many simulations
+    below them as one lane at a time would have (`_Search._searched`); `n_back` > 0 undoes a switch
+    that stalls: a root that has gone `n_back` simulations without the best return rising hands the
+    root back to its parent and closes the edge into it (its Q −∞), so that the next switch commits
+    to another child; each further stall before the best return rises undoes one level more (two,
+    three, …), so a commitment made high in the tree is undone too.
     `attempts`: candidates a node tries for each
     new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
     configurations, no motion), part by part: the parts that pass are kept and the next part gets its
@@ -587,6 +589,21 @@ class _Search:
                         self.reopened[node] = int(t.node_num_edges[node])
         return list(zip(paths, values, strict=True))
 
+    def _searched(self, root: int) -> bool:
+        """Whether the root has sent at least as many simulations below its κ as one simulation at a
+        time must have by the time it holds `n_switch` feasible κ (the widening rule's least: seed
+        widening `((n_switch − 1)/δ)^(1/α) − n_switch`, re-evaluation `(n_switch − 1)·⌈w·decay^depth⌉`).
+        A batch widens a fresh root with all its lanes at once and, without this, would switch before
+        any of its children were searched; with one lane it always holds."""
+        t, cfg = self.tree, self.cfg
+        if cfg.batch == 1:
+            return True
+        if cfg.widening == "seed":
+            least = ((cfg.n_switch - 1) / cfg.delta) ** (1.0 / cfg.alpha) - cfg.n_switch
+        else:
+            least = (cfg.n_switch - 1) * math.ceil(cfg.w * cfg.decay ** int(t.node_depth[root]))
+        return int(t.node_visits[root]) - int(t.node_num_edges[root]) >= least
+
     # -- the loop -----------------------------------------------------------------------------------
     def plan_return(self, path: list[int]) -> float:
         g = 0.0
@@ -635,7 +652,7 @@ class _Search:
                 n = int(t.node_num_edges[root])
                 edges = t.node_edges[root, :n]
                 grown = edges[(t.edge_child[edges] != NO_CHILD) & np.isfinite(t.edge_q[edges])]
-                if len(grown) and int(t.edge_feasible[edges].sum()) >= cfg.n_switch:
+                if len(grown) and int(t.edge_feasible[edges].sum()) >= cfg.n_switch and self._searched(root):
                     best = int(grown[np.argmax(t.edge_q[grown])])
                     prefix, root, stalled = prefix + [best], int(t.edge_child[best]), 0
                     switches.append(done)

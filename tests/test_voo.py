@@ -167,6 +167,26 @@ def test_ties_for_the_best_are_broken_at_random():
     assert np.any(x < 0.3) and np.any(x > 0.7) and not np.any((x > 0.3) & (x < 0.7))
 
 
+@pytest.mark.parametrize("faces", [False, True])
+def test_lanes_sharing_an_archive_draw_what_each_would_alone_and_share_one_cell_on_ties(faces):
+    """`ask_shared` is `ask(key, state, 1)` per lane where the best point is unique; on a tie every
+    lane draws in the one cell that the first lane's key picks."""
+    space = Box([0.0] * 3, [1.0] * 3)
+    opt = VOO(space, omega=0.3, capacity=CAPACITY, quadratic=0.0, faces=faces)
+    x = jax.random.uniform(jax.random.key(1), (40, 3))
+    state = opt.tell(opt.init(), x, -jnp.sum((x - 0.3) ** 2, axis=1))
+    keys = jax.random.split(jax.random.key(2), 24)
+    shared = np.asarray(jax.jit(opt.ask_shared)(keys, state))
+    alone = np.stack([np.asarray(opt.ask(k, state, 1)[0][0]) for k in keys])
+    np.testing.assert_allclose(shared, alone, atol=1e-6)
+    tied = VOO(space, omega=0.0, capacity=CAPACITY, quadratic=0.0, faces=faces)
+    two = tied.tell(tied.init(), jnp.array([[0.1] * 3, [0.9] * 3]), jnp.array([1.0, 1.0]))
+    for seed in range(4):
+        drawn = np.asarray(jax.jit(tied.ask_shared)(jax.random.split(jax.random.key(seed), 16), two))
+        near_first = np.sum((drawn - 0.1) ** 2, 1) <= np.sum((drawn - 0.9) ** 2, 1)
+        assert near_first.all() or not near_first.any()
+
+
 def test_capacity_overflow_is_an_error():
     opt = VOO(Box([0.0], [1.0]), capacity=4)
     state = opt.tell(opt.init(), jnp.zeros((3, 1)), jnp.zeros(3))

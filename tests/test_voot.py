@@ -333,6 +333,34 @@ def test_root_switching_commits_to_the_best_child():
     np.testing.assert_array_equal(res.best_plan[0], t.edge_kappa[first])
 
 
+@pytest.mark.parametrize(
+    "lane",
+    [np.arange(5), np.zeros(1600, np.int64), np.array([3, 0, 3, 3, 1, 0, 3]), np.repeat([0, 1, 2], [1, 1, 90])],
+)
+def test_lanes_are_grouped_by_archive_into_blocks_that_hold_each_lane_once(lane):
+    slots, rows = proposers._blocks(lane)
+    held = slots[slots >= 0]
+    np.testing.assert_array_equal(np.sort(held), np.arange(len(lane)))
+    for block, archive in zip(slots, rows, strict=True):
+        assert np.all(lane[block[block >= 0]] == archive)
+    if len(np.unique(lane)) == len(lane):  # no archive shared: one lane a block, as before blocks
+        assert slots.shape[1] == 1
+    assert slots.shape[0] & (slots.shape[0] - 1) == 0  # a power of two: few compiled shapes
+
+
+def test_a_batched_root_switch_waits_for_the_simulations_one_lane_would_have_sent_below_the_root():
+    """32 lanes fill a fresh root with 32 κ at once; the switch waits until the root has sent the
+    ((10 − 1)/0.3) − 10 = 20 simulations below them that seed widening needs one lane at a time."""
+    p = Ones()
+    cfg = dict(n_switch=10, widening="seed", delta=0.3, alpha=1.0, graft=False, widen_last=False)
+    one = voot.search(p, 200, seed=0, **cfg)
+    many = voot.search(p, 256, seed=0, batch=32, **cfg)
+    assert one.root_switches[0] >= 31  # the 10th κ needs 30 visits before it under |A| ≤ 0.3·N
+    assert many.root_switches[0] == 64  # not 32: the first batch only widened the fresh root
+    t = many.tree
+    assert t.node_visits[0] - t.node_num_edges[0] >= 20
+
+
 @pytest.mark.slow
 def test_a_stalled_root_switch_is_undone_and_its_edge_closed():
     escaped = trapped = 0
