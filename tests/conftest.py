@@ -1,5 +1,3 @@
-import os
-
 import jax
 import pytest
 
@@ -14,7 +12,7 @@ def _mappings() -> tuple[int, int]:
     try:
         with open("/proc/sys/vm/max_map_count") as f:
             limit = int(f.read())
-        with open(f"/proc/{os.getpid()}/maps") as f:
+        with open("/proc/self/maps") as f:
             return sum(1 for _ in f), limit
     except OSError:
         return 0, 0
