@@ -6,17 +6,18 @@
 
 `tune` runs every setting of each method's grid on the tuning seeds (100, 101, …); `eval` runs each
 method at the setting with the best mean return on those seeds, on the evaluation seeds 0 … seeds − 1
-(the two never overlap), and the project's own VOOT (`voot (ours)`: the library's defaults) beside
-them; `batched` runs each method named at its chosen setting (`voot (ours)` at the library's
-defaults) with K = 1, 8 and 32 simulations per iteration for `--batched-scale` times the budget, so that
-each batch can be read at the same seed's K = 1 run's seconds (equal wall time) as well as at equal
-simulations, with the K = 1 run made beside it (the evaluation run where the stage has none). Every
-(stage, domain, method, setting, seed) is one run in its own worker process, its row appended to
-`OUT/runs.jsonl` at once with the commit, the date and the full resolved options; `--resume` re-runs
-only what is missing, keyed by everything that changes a run. Writes the `domains` section of
-`benchmarks/RESULTS.md` (the chosen settings and the tuning table; best return, boxes placed or
-obstacles left, success, simulations to the first goal, seconds per run) and curves with 95% bands of
-best return and of boxes placed / obstacles left against simulations, per domain.
+(the two never overlap), and the project's own VOOT beside them (`voot (ours)`: the library's defaults;
+`voot (ours) + n_back`: the same with a stalled root switch undone after 50 simulations, the `n_back`
+chosen on packing's tuning seeds in `benchmarks/packing-best/`); `batched` runs each method named at its
+chosen setting (`voot (ours)` at the library's defaults) with K = 1, 8 and 32 simulations per iteration
+for `--batched-scale` times the budget, so that each batch can be read at the same seed's K = 1 run's
+seconds (equal wall time) as well as at equal simulations, with the K = 1 run made beside it (the
+evaluation run where the stage has none). Every (stage, domain, method, setting, seed) is one run in its
+own worker process, its row appended to `OUT/runs.jsonl` at once with the commit, the date and the full
+resolved options; `--resume` re-runs only what is missing, keyed by everything that changes a run. Writes
+the `domains` section of `benchmarks/RESULTS.md` (the chosen settings and the tuning table; best return,
+boxes placed or obstacles left, success, simulations to the first goal, seconds per run) and curves with
+95% bands of best return and of boxes placed / obstacles left against simulations, per domain.
 
 The paper's settings for every method: one simulation at a time, its discount, UCB weight c = 0
 (PW-UCT's c is tuned), max backup, w = 5·0.99^depth re-evaluations before a new κ (the reference's tree
@@ -90,14 +91,18 @@ GRIDS = {  # the paper's methods and the settings tuned for each
     ],
 }
 OURS = "voot (ours)"
+OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
+    OURS: {},
+    "voot (ours) + n_back": {"n_back": 50},
+}
 TUNE_SEED = 100
 
 
 def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     """The resolved search options of a run: the paper's (or the library's defaults, for ours) and the setting."""
     decay = DOMAINS[domain][1]
-    if method == OURS:
-        return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **setting}
+    if method in OWN:
+        return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **OWN[method], **setting}
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
     if opts.get("proposer") == "voo":  # the reference's VOO never forgets a node's κ
         opts = {"restart": 0, **opts}
@@ -182,10 +187,10 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
     before the tuning grid grew are kept beside them as "METHOD, earlier choice {…}" (`earlier`), so
     that a lever's effect shows on the same evaluation seeds."""
     ev = [r for r in rows if r["stage"] == "eval"]
-    choice = {(d, m): chosen(rows, d, m) for d, m in {(r["domain"], r["method"]) for r in ev} if m != OURS}
+    choice = {(d, m): chosen(rows, d, m) for d, m in {(r["domain"], r["method"]) for r in ev} if m not in OWN}
     out = []
     for r in ev:
-        if r["method"] == OURS or r["setting"] == choice[r["domain"], r["method"]]:
+        if r["method"] in OWN or r["setting"] == choice[r["domain"], r["method"]]:
             out.append(r)
         elif earlier:
             out.append({**r, "method": f"{r['method']}, earlier choice {json.dumps(r['setting'])}"})
@@ -195,7 +200,7 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
 def _methods(rows: list[dict], domain: str) -> list[str]:
     """The method labels of `domain`'s rows, the paper's methods first, then ours, then earlier choices."""
     names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
-    order = [*GRIDS, OURS]
+    order = [*GRIDS, *OWN]
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
 
 
@@ -427,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
-    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, OURS], default=[*GRIDS, OURS])
+    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, *OWN], default=[*GRIDS, *OWN])
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--tune-seeds", type=int, default=3)
     parser.add_argument("--packing-budget", type=int, default=3000)
@@ -453,10 +458,10 @@ def main(argv: list[str] | None = None) -> int:
                     for i in range(args.tune_seeds)
                 ]
             elif args.stage == "eval":
-                setting = {} if method == OURS else chosen(writer.rows, domain, method)
+                setting = {} if method in OWN else chosen(writer.rows, domain, method)
                 jobs += [("eval", domain, method, setting, seed, budget[domain]) for seed in range(args.seeds)]
             elif args.stage == "batched":
-                setting = {} if method == OURS else chosen(writer.rows, domain, method)
+                setting = {} if method in OWN else chosen(writer.rows, domain, method)
                 jobs += [
                     ("batched", domain, method, setting, seed, args.batched_scale * budget[domain], k)
                     for k in (1, 8, 32)
@@ -497,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
             count_plots(mine, out, domain, prefix=f"{domain}_")
     command = (
         f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} "
-        + (f"--methods {' '.join(args.methods)} " if args.methods != [*GRIDS, OURS] else "")
+        + (f"--methods {' '.join(args.methods)} " if args.methods != [*GRIDS, *OWN] else "")
         + (f"--batched-scale {args.batched_scale} " if args.stage == "batched" else "")
         + f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}"
         + (" --resume" if args.resume else "")
