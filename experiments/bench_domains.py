@@ -36,6 +36,7 @@ import dataclasses
 import json
 import os
 import platform
+import shlex
 from pathlib import Path
 
 import jax
@@ -347,9 +348,9 @@ def _goal(row: dict) -> int:
 
 
 def paired_first_goal(rows: list[dict]) -> list[str]:
-    """Each VOO method's simulations to its first goal against each baseline's on the same seeds: the
-    per-seed difference (a run that reached no goal counts at its budget), so that a gap is read against
-    the seeds' own spread rather than two means."""
+    """Each VOO method's (ours included) simulations to its first goal against each baseline's on the same
+    seeds: the per-seed difference (a run that reached no goal counts at its budget), so that a gap is read
+    against the seeds' own spread rather than two means."""
     out = [
         "",
         "First goal, paired by seed: the VOO method's simulations to its first goal minus the baseline's on "
@@ -365,7 +366,7 @@ def paired_first_goal(rows: list[dict]) -> list[str]:
         for r in rows:
             if r["domain"] == domain:
                 by.setdefault(r["method"], {})[r["seed"]] = r
-        for method in (m for m in _methods(rows, domain) if m not in BASELINES and m in GRIDS):
+        for method in (m for m in _methods(rows, domain) if m not in BASELINES and (m in GRIDS or m in OWN)):
             for base in (b for b in BASELINES if b in by):
                 seeds = sorted(set(by[method]) & set(by[base]))
                 if not seeds:
@@ -502,7 +503,7 @@ def main(argv: list[str] | None = None) -> int:
             count_plots(mine, out, domain, prefix=f"{domain}_")
     command = (
         f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} "
-        + (f"--methods {' '.join(args.methods)} " if args.methods != [*GRIDS, *OWN] else "")
+        + (f"--methods {shlex.join(args.methods)} " if args.methods != [*GRIDS, *OWN] else "")
         + (f"--batched-scale {args.batched_scale} " if args.stage == "batched" else "")
         + f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}"
         + (" --resume" if args.resume else "")

@@ -31,10 +31,17 @@ def test_the_choice_compares_settings_on_the_seeds_all_of_them_ran():
 
 def test_evaluation_rows_of_an_earlier_choice_are_kept_under_their_own_name():
     rows = [row("tune", A, 100, 1.0), row("tune", B, 100, 2.0), row("eval", B, 0, 7.0), row("eval", A, 0, 6.0)]
-    rows.append(row("eval", {}, 0, 8.0, method=bench_domains.OURS))
+    rows += [row("eval", {}, 0, 8.0, method=name) for name in bench_domains.OWN]
     names = [r["method"] for r in bench_domains.evaluated(rows)]
-    assert names == ["voot", 'voot, earlier choice {"proposer": "voo", "omega": 0.1}', bench_domains.OURS]
-    assert [r["best_return"] for r in bench_domains.evaluated(rows, earlier=False)] == [7.0, 8.0]
+    assert names == ["voot", 'voot, earlier choice {"proposer": "voo", "omega": 0.1}', *bench_domains.OWN]
+    assert [r["best_return"] for r in bench_domains.evaluated(rows, earlier=False)] == [7.0, 8.0, 8.0]
+
+
+def test_our_voot_keeps_the_library_defaults_and_its_variant_adds_only_n_back():
+    ours = bench_domains.options("packing", bench_domains.OURS, {})
+    assert ours == {"batch": 1, "attempts": 50, "n_switch": 10}
+    back = bench_domains.options("packing", "voot (ours) + n_back", {})
+    assert back == {**ours, "n_back": 50}
 
 
 def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
@@ -64,6 +71,8 @@ def test_first_goals_are_paired_by_seed_and_a_run_without_one_counts_at_its_budg
     mean, half = results.mean_ci([40 - 50, 3000 - 100])  # seed 2 has no voot run: left out
     assert table == [f"| packing | voot | pw-uct | 2 | {results.fmt(mean)} ± {results.fmt(half)} | 1 / 1 |"]
     assert bench_domains.paired_first_goal([run("pw-uct", 0, 50)]) == []  # no VOO method: no table
+    ours = bench_domains.paired_first_goal([run(bench_domains.OURS, 0, 70), run("pw-uct", 0, 50)])
+    assert ours[-1] == f"| packing | {bench_domains.OURS} | pw-uct | 1 | 20 ± 0 | 0 / 1 |"
 
 
 def test_a_batched_run_is_read_at_another_runs_seconds():
