@@ -193,3 +193,18 @@ def test_bbob_runs_through_cocos_observer_and_reads_precision_from_the_values(tm
     assert "| d | budget | " + " | ".join(bench_bbob.METHODS) + " |" in (tmp_path / "RESULTS.md").read_text()
     with pytest.raises(SystemExit, match="--dims \\[3\\]"):
         bench_bbob.main(["--dims", "3", "--out", str(out)])
+
+
+def test_a_runs_cost_reports_evaluations_per_second_and_the_share_of_simulations_that_evaluated_a_new_kappa():
+    from toy_problems import Ones
+
+    from experiments.planning import cost
+    from gtamp_jax import voot
+
+    res = voot.search(Ones(horizon=3), 120, seed=0, graft=False, widen_last=False, widening="seed", alpha=0.5)
+    spent = cost(res)
+    assert res.num_empty > 0 and spent["num_empty"] == res.num_empty  # walks that evaluated nothing new
+    assert spent["fresh_share"] == pytest.approx(res.num_evaluations / 120)
+    assert spent["fresh_share_tenths"] == pytest.approx([p.mean() for p in np.array_split(res.fresh, 10)])
+    assert spent["evaluations_per_s"] == pytest.approx(res.num_evaluations / res.wall_s)
+    assert spent["evaluations_per_s"] < spent["simulations_per_s"]
