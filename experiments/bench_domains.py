@@ -16,7 +16,8 @@ evaluation run where the stage has none). Every (stage, domain, method, setting,
 own worker process, its row appended to `OUT/runs.jsonl` at once with the commit, the date and the full
 resolved options; `--resume` re-runs only what is missing, keyed by everything that changes a run. Writes
 the `domains` section of `benchmarks/RESULTS.md` (the chosen settings and the tuning table; best return,
-boxes placed or obstacles left, success, simulations to the first goal, seconds per run) and curves with
+boxes placed or obstacles left, success, simulations to the first goal, seconds per run; the count and
+the best return after 50, 100, 300 and 1000 simulations and at the budget) and curves with
 95% bands of best return and of boxes placed / obstacles left against simulations, per domain.
 
 The paper's settings for every method: one simulation at a time, its discount, UCB weight c = 0
@@ -91,6 +92,7 @@ GRIDS = {  # the paper's methods and the settings tuned for each
         for n in (10, 30)
     ],
 }
+COUNTED = {"packing": "objects_placed", "packing-tight": "objects_placed"}  # the rest count obstacles left
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
     OURS: {},
@@ -206,7 +208,6 @@ def _methods(rows: list[dict], domain: str) -> list[str]:
 
 
 def summarise(rows: list[dict], command: str) -> str:
-    counted = {"packing": "objects_placed", "packing-tight": "objects_placed"}
     out = [
         f"Commands: {command}. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
         "Rows from commits "
@@ -253,7 +254,7 @@ def summarise(rows: list[dict], command: str) -> str:
     for domain in DOMAINS:
         for method in _methods(ev, domain):
             mine = [r for r in ev if r["domain"] == domain and r["method"] == method]
-            count = counted.get(domain, "obstacles_remaining")
+            count = COUNTED.get(domain, "obstacles_remaining")
             goals = [r["first_goal"] for r in mine if r["first_goal"] is not None]
             first = f"{results.cell(goals)} ({len(goals)} runs)" if goals else "–"
             success = f"{np.mean([r['status'] == 'goal' for r in mine]):.0%}"
@@ -267,6 +268,7 @@ def summarise(rows: list[dict], command: str) -> str:
                 f"{np.mean([r['wall_s'] for r in mine]):.1f} |"
             )
     out += paired_first_goal(ev)
+    out += budget_table(ev)
     out += depth_table(ev)
     batched = [r for r in rows if r["stage"] == "batched"]
     if batched:
@@ -293,7 +295,7 @@ def summarise(rows: list[dict], command: str) -> str:
                 and r["seed"] in base
                 and r["setting"] == base[r["seed"]]["setting"]
             }
-            count = counted.get(domain, "obstacles_remaining")
+            count = COUNTED.get(domain, "obstacles_remaining")
             seeds = sorted({r["seed"] for r in batched if r["domain"] == domain and r["method"] == method})
             mine = [base[s] for s in seeds if s in base]
             if mine:  # the K = 1 runs of the same seeds, read at their own end
@@ -327,13 +329,18 @@ def summarise(rows: list[dict], command: str) -> str:
     return "\n".join(out)
 
 
+def _index(run: dict, simulations: int) -> int:
+    """The point of `run`'s curves (`history`, `curve_at`, the count curves) after `simulations`."""
+    return int(np.searchsorted(run["curve_at"], simulations).clip(0, len(run["history"]) - 1))
+
+
 def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, int]:
     """A batched run read against the same seed's K = 1 run: its best return at K = 1's seconds and at
     K = 1's simulations, the simulations it had done by those seconds, whether it had reached a goal
     by then, and `count` (boxes placed or obstacles left) of its best plan then."""
     t = np.asarray(run["seconds"])
     i = max(int(np.sum(t <= k1["wall_s"])) - 1, 0)
-    j = int(np.searchsorted(run["curve_at"], k1["num_simulations"]).clip(0, len(run["history"]) - 1))
+    j = _index(run, k1["num_simulations"])
     at = run["curve_at"][i]
     goal = run["first_goal"] is not None and run["first_goal"] <= at
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
@@ -406,6 +413,33 @@ def depth_table(rows: list[dict], depths: int = 6) -> list[str]:
                 feasible = np.mean([r["depth_feasible"][d] for r in at])
                 spread = np.mean([r["depth_spread"][d] for r in at])
                 cells.append(f"{n:.0f} κ, {feasible:.0%}, {spread:.2f}")
+            out.append(f"| {domain} | {method} | " + " | ".join(cells) + " |")
+    return out
+
+
+def budget_table(rows: list[dict], at: tuple[int, ...] = (50, 100, 300, 1000)) -> list[str]:
+    """What each method's best plan reached as its budget was spent (evaluation runs, mean over seeds):
+    boxes placed or obstacles left, and the best return, after `at` simulations and at the budget."""
+    out = [
+        "",
+        "Against the budget (evaluation runs, mean over seeds): boxes placed (packing) or obstacles left "
+        "(fetching) by the best plan after that many simulations, and the best return then.",
+        "",
+        "| domain | method | " + " | ".join(map(str, at)) + " | budget |",
+        "|---|---|" + "---|" * (len(at) + 1),
+    ]
+    for domain in DOMAINS:
+        count = COUNTED.get(domain, "obstacles_remaining")
+        for method in _methods(rows, domain):
+            mine = [r for r in rows if r["domain"] == domain and r["method"] == method and f"{count}_curve" in r]
+            if not mine:
+                continue
+            cells = []
+            for sims in (*at, mine[0]["budget"]):
+                points = [_index(r, sims) for r in mine]
+                reached = np.mean([r[f"{count}_curve"][i] for r, i in zip(mine, points, strict=True)])
+                best = np.mean([r["history"][i] for r, i in zip(mine, points, strict=True)])
+                cells.append(f"{reached:.4g}, {best:.4g}")
             out.append(f"| {domain} | {method} | " + " | ".join(cells) + " |")
     return out
 

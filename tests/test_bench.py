@@ -208,3 +208,13 @@ def test_a_runs_cost_reports_evaluations_per_second_and_the_share_of_simulations
     assert spent["fresh_share_tenths"] == pytest.approx([p.mean() for p in np.array_split(res.fresh, 10)])
     assert spent["evaluations_per_s"] == pytest.approx(res.num_evaluations / res.wall_s)
     assert spent["evaluations_per_s"] < spent["simulations_per_s"]
+
+
+def test_the_budget_table_reads_each_runs_count_and_return_after_so_many_simulations():
+    def run(seed: int, placed: list[int], best: list[float]) -> dict:
+        curve = {"curve_at": [1, 51, 101], "objects_placed_curve": placed, "history": best, "budget": 101}
+        return {**row("eval", {}, seed, best[-1]), **curve}
+
+    rows = [run(0, [3, 12, 20], [1.0, 4.0, 8.0]), run(1, [3, 9, 15], [1.0, 2.0, 6.0])]
+    table = bench_domains.budget_table(rows, at=(50, 100))
+    assert table[-1] == "| packing | voot | 10.5, 3 | 17.5, 7 | 17.5, 7 |"  # after 51 and 101 simulations
