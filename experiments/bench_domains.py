@@ -8,7 +8,9 @@
 method at the setting with the best mean return on those seeds, on the evaluation seeds 0 … seeds − 1
 (the two never overlap), and the project's own VOOT beside them (`voot (ours)`: the library's defaults;
 `voot (ours) + n_back`: the same with a stalled root switch undone after 50 simulations, the `n_back`
-chosen on packing's tuning seeds in `benchmarks/packing-best/`); `batched` runs each method named at its
+chosen on packing's tuning seeds in `benchmarks/packing-best/`), and, when named, a tuned method with the
+same lever at its chosen setting (`pw-uct + n_back`, `voot-sw + n_back`), so that a tree with `n_back` is
+compared with baselines that have it too; `batched` runs each method named at its
 chosen setting (`voot (ours)` at the library's defaults) with K = 1, 8 and 32 simulations per iteration
 for `--batched-scale` times the budget, so that each batch can be read at the same seed's K = 1 run's
 seconds (equal wall time) as well as at equal simulations, with the K = 1 run made beside it (the
@@ -93,10 +95,14 @@ GRIDS = {  # the paper's methods and the settings tuned for each
     ],
 }
 COUNTED = {"packing": "objects_placed", "packing-tight": "objects_placed"}  # the rest count obstacles left
+N_BACK = 50  # simulations a root switch may go without a better return before it is undone (packing-best's tuning)
+BACKED = {  # a tuned method at its chosen setting with stalled root switches undone: every tree given the lever
+    f"{m} + n_back": m for m in ("pw-uct", "voot-sw")
+}
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
     OURS: {},
-    "voot (ours) + n_back": {"n_back": 50},
+    "voot (ours) + n_back": {"n_back": N_BACK},
 }
 TUNE_SEED = 100
 
@@ -104,6 +110,8 @@ TUNE_SEED = 100
 def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     """The resolved search options of a run: the paper's (or the library's defaults, for ours) and the setting."""
     decay = DOMAINS[domain][1]
+    if method in BACKED:
+        return {**options(domain, BACKED[method], setting, batch), "n_back": N_BACK}
     if method in OWN:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **OWN[method], **setting}
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
@@ -185,12 +193,17 @@ def chosen(rows: list[dict], domain: str, method: str) -> dict:
     return json.loads(max(scores, key=scores.__getitem__))
 
 
+def tuned_as(method: str) -> str:
+    """The method whose tuning rows choose `method`'s setting: itself, or the one it adds `n_back` to."""
+    return BACKED.get(method, method)
+
+
 def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
     """The evaluation rows, a method's at its chosen setting under its own name; rows of a setting chosen
     before the tuning grid grew are kept beside them as "METHOD, earlier choice {…}" (`earlier`), so
     that a lever's effect shows on the same evaluation seeds."""
     ev = [r for r in rows if r["stage"] == "eval"]
-    choice = {(d, m): chosen(rows, d, m) for d, m in {(r["domain"], r["method"]) for r in ev} if m not in OWN}
+    choice = {(d, m): chosen(rows, d, tuned_as(m)) for d, m in {(r["domain"], r["method"]) for r in ev} if m not in OWN}
     out = []
     for r in ev:
         if r["method"] in OWN or r["setting"] == choice[r["domain"], r["method"]]:
@@ -203,7 +216,7 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
 def _methods(rows: list[dict], domain: str) -> list[str]:
     """The method labels of `domain`'s rows, the paper's methods first, then ours, then earlier choices."""
     names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
-    order = [*GRIDS, *OWN]
+    order = [*GRIDS, *BACKED, *OWN]
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
 
 
@@ -346,7 +359,7 @@ def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, i
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
 
 
-BASELINES = ("pw-uct", "randdoot", "uniform")
+BASELINES = ("pw-uct", "randdoot", "uniform", "pw-uct + n_back")
 
 
 def _goal(row: dict) -> int:
@@ -373,7 +386,9 @@ def paired_first_goal(rows: list[dict]) -> list[str]:
         for r in rows:
             if r["domain"] == domain:
                 by.setdefault(r["method"], {})[r["seed"]] = r
-        for method in (m for m in _methods(rows, domain) if m not in BASELINES and (m in GRIDS or m in OWN)):
+        for method in (
+            m for m in _methods(rows, domain) if m not in BASELINES and (m in GRIDS or m in BACKED or m in OWN)
+        ):
             for base in (b for b in BASELINES if b in by):
                 seeds = sorted(set(by[method]) & set(by[base]))
                 if not seeds:
@@ -467,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
-    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, *OWN], default=[*GRIDS, *OWN])
+    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, *BACKED, *OWN], default=[*GRIDS, *OWN])
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--tune-seeds", type=int, default=3)
     parser.add_argument("--packing-budget", type=int, default=3000)
@@ -493,10 +508,10 @@ def main(argv: list[str] | None = None) -> int:
                     for i in range(args.tune_seeds)
                 ]
             elif args.stage == "eval":
-                setting = {} if method in OWN else chosen(writer.rows, domain, method)
+                setting = {} if method in OWN else chosen(writer.rows, domain, tuned_as(method))
                 jobs += [("eval", domain, method, setting, seed, budget[domain]) for seed in range(args.seeds)]
             elif args.stage == "batched":
-                setting = {} if method in OWN else chosen(writer.rows, domain, method)
+                setting = {} if method in OWN else chosen(writer.rows, domain, tuned_as(method))
                 jobs += [
                     ("batched", domain, method, setting, seed, args.batched_scale * budget[domain], k)
                     for k in (1, 8, 32)

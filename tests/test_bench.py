@@ -44,6 +44,27 @@ def test_our_voot_keeps_the_library_defaults_and_its_variant_adds_only_n_back():
     assert back == {**ours, "n_back": 50}
 
 
+def test_a_backed_method_runs_at_its_base_methods_choice_with_only_n_back_added():
+    pw, backed = bench_domains.GRIDS["pw-uct"][:2], "pw-uct + n_back"
+    rows = [row("tune", pw[0], 100, 1.0, "pw-uct"), row("tune", pw[1], 100, 2.0, "pw-uct")]
+    assert bench_domains.chosen(rows, "packing", bench_domains.tuned_as(backed)) == pw[1]
+    rows += [row("eval", pw[1], 0, 7.0, backed), row("eval", pw[0], 0, 6.0, backed)]
+    names = [r["method"] for r in bench_domains.evaluated(rows)]
+    assert names == [backed, f"{backed}, earlier choice {json.dumps(pw[0])}"]
+    for method, base in bench_domains.BACKED.items():
+        setting = bench_domains.GRIDS[base][-1]
+        opts = bench_domains.options("packing", method, setting)
+        assert opts == {**bench_domains.options("packing", base, setting), "n_back": 50}
+    runs = [
+        {**row("eval", {}, 0, 1.0, m), "first_goal": g, "budget": 3000}
+        for m, g in ((backed, 40), ("voot-sw + n_back", 30))
+    ]
+    assert (
+        bench_domains.paired_first_goal(runs)[-1]
+        == "| packing | voot-sw + n_back | pw-uct + n_back | 1 | -10 ± 0 | 1 / 0 |"
+    )
+
+
 def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
     opts = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][0])
     assert "w" not in opts and "decay" not in opts and opts["widening"] == "seed" and opts["attempts"] == 50
