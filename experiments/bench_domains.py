@@ -9,8 +9,8 @@ method at the setting with the best mean return on those seeds, on the evaluatio
 (the two never overlap), and the project's own VOOT beside them (`voot (ours)`: the library's defaults;
 `voot (ours) + n_back`: the same with a stalled root switch undone after 50 simulations, the `n_back`
 chosen on packing's tuning seeds in `benchmarks/packing-best/`), and, when named, a tuned method with the
-same lever at its chosen setting (`pw-uct + n_back`, `voot-sw + n_back`), so that a tree with `n_back` is
-compared with baselines that have it too; `batched` runs each method named at its
+same lever at its chosen setting (`pw-uct + n_back`, `voot-sw + n_back`, `voot-decay + n_back`), so
+that a tree with `n_back` is compared with baselines that have it too; `batched` runs each method named at its
 chosen setting (`voot (ours)` at the library's defaults) with K = 1, 8 and 32 simulations per iteration
 for `--batched-scale` times the budget, so that each batch can be read at the same seed's K = 1 run's
 seconds (equal wall time) as well as at equal simulations, with the K = 1 run made beside it (the
@@ -97,7 +97,7 @@ GRIDS = {  # the paper's methods and the settings tuned for each
 COUNTED = {"packing": "objects_placed", "packing-tight": "objects_placed"}  # the rest count obstacles left
 N_BACK = 50  # simulations a root switch may go without a better return before it is undone (packing-best's tuning)
 BACKED = {  # a tuned method at its chosen setting with stalled root switches undone: every tree given the lever
-    f"{m} + n_back": m for m in ("pw-uct", "voot-sw")
+    f"{m} + n_back": m for m in ("pw-uct", "voot-sw", "voot-decay")
 }
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
