@@ -214,7 +214,7 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
 
 
 def _methods(rows: list[dict], domain: str) -> list[str]:
-    """The method labels of `domain`'s rows, the paper's methods first, then ours, then earlier choices."""
+    """The method labels of `domain`'s rows: the paper's methods, those given `n_back`, ours, then earlier choices."""
     names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
     order = [*GRIDS, *BACKED, *OWN]
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
