@@ -8,7 +8,8 @@ per evaluation. Both run the sphere at 100·d evaluations, alternated in one pro
 a half-full archive: one tell-and-ask call alone, a jitted call that only passes the same state
 through (what any call with that state costs), and one host callback from inside a compiled loop
 (`jax.pure_callback`, the way a compiled loop could reach a host objective). Medians over `repeats`
-runs (calls: over 1000). Rows go to `benchmarks/host/runs.jsonl`, the table to the `host` section.
+runs and over 1000 calls; the callback's is the mean of a loop of 1000. Rows go to
+`benchmarks/host/runs.jsonl`, the table to the `host` section.
 """
 
 from __future__ import annotations
@@ -99,7 +100,8 @@ def summarise(rows: list[dict], command: str) -> str:
         "(the host loop, one jitted tell-and-ask per evaluation) and the same objective in JAX (one compiled "
         "loop), alternated in one process, compile excluded; then, at a half-full archive, one tell-and-ask "
         "call alone, a jitted call that only passes the same state through, and one `jax.pure_callback` "
-        "round trip inside a compiled loop. Medians over the runs (calls: over 1000).",
+        "round trip inside a compiled loop. Medians over the runs and over 1000 calls; the callback's is "
+        "the mean of a loop of 1000.",
         "",
         "| d | commit (date) | " + " | ".join(COLUMNS.values()) + " |",
         "|---|---|" + "---|" * len(COLUMNS),
