@@ -55,9 +55,16 @@ def measure(dim: int, repeats: int) -> dict:
     space = Box(np.full(dim, -5.0), np.full(dim, 5.0))
     budget = 100 * dim
     host, jit = [], []
+
+    def on_host(x):  # one function each, so that the compiled loop is cached across seeds
+        return -np.sum(x**2, axis=1)
+
+    def in_jax(x):
+        return -jnp.sum(x**2, axis=1)
+
     for seed in range(repeats + 1):  # the first pair compiles
-        h = maximize(lambda x: -np.sum(x**2, axis=1), space, budget, seed=seed, jax_objective=False)
-        j = maximize(lambda x: -jnp.sum(x**2, axis=1), space, budget, seed=seed, jax_objective=True)
+        h = maximize(on_host, space, budget, seed=seed, jax_objective=False)
+        j = maximize(in_jax, space, budget, seed=seed, jax_objective=True)
         if seed:
             host.append(1e3 * h.wall_s / budget)
             jit.append(1e3 * j.wall_s / budget)
