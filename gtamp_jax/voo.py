@@ -30,6 +30,8 @@ from gtamp_jax.spaces import Box
 
 __all__ = ["VOO", "VOOState", "cell_radii"]
 
+BLOCK_ROWS = 512  # archive rows per cell test of a one-step chain
+
 
 class VOOState(NamedTuple):
     """The archive of evaluated points, preallocated to a fixed capacity."""
@@ -248,24 +250,49 @@ class VOO:
         Each proposal follows the reference's rejection chain: one draw at shrink level
         `first_level`, then the next, … and
         the first draw inside the cell is kept. All proposals advance together, `chunk` levels per
-        step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`. With a
+        step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`. Where one
+        step holds every level (an ask of one or two with the defaults), an archive past `BLOCK_ROWS`
+        rows is tested in blocks up to its last valid point, so that a host loop's young archive costs
+        what it holds, not its capacity. With a
         model `step` (non-zero), the `model_rows [n]` draw `step·e^(1−k)` plus noise a tenth its
         length at level `k` instead.
         """
         space = self.space
         d = space.dim
-        chunk = int(np.clip(self.block // n, 1, self.max_levels))
         lo, hi = jnp.asarray(space.lo, jnp.float32), jnp.asarray(space.hi, jnp.float32)
         weights = jnp.asarray(space.weights, jnp.float32)
-        rel = jnp.where(valid[:, None], space.difference(points, b), 0.0)  # [C, d] p_i − b
-        half = jnp.where(valid, jnp.sum(weights * rel**2, -1), jnp.inf)  # [C] ‖p_i − b‖²
+        capacity = points.shape[0]
+        chunk = int(np.clip(self.block // n, 1, self.max_levels))
+        one_step = self.first_level + chunk > self.max_levels  # every level of the chain in one draw
 
-        def inside(offsets: jax.Array) -> jax.Array:  # [m, d] -> [m]
+        def half_spaces(p: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:  # rows -> p_i − b, ‖p_i − b‖²
+            rel = jnp.where(v[:, None], space.difference(p, b), 0.0)
+            return rel, jnp.where(v, jnp.sum(weights * rel**2, -1), jnp.inf)
+
+        def test(offsets: jax.Array, rel: jax.Array, half: jax.Array, v: jax.Array) -> jax.Array:  # [m, d] -> [m]
             if space.is_linear:
                 return jnp.all(2.0 * (offsets * weights) @ rel.T <= half[None, :], axis=1)
             to_b = jnp.sum(weights * offsets**2, -1)
             to_p = space.sq_distance(offsets[:, None, :], rel[None, :, :])
-            return jnp.all((to_b[:, None] <= to_p) | ~valid[None, :], axis=1)
+            return jnp.all((to_b[:, None] <= to_p) | ~v[None, :], axis=1)
+
+        if one_step and capacity > BLOCK_ROWS:
+            # the last block is clamped inside the archive; the rows it repeats are tested twice, harmlessly
+            blocks = (jnp.max(jnp.where(valid, jnp.arange(capacity), -1)) + BLOCK_ROWS) // BLOCK_ROWS
+
+            def inside(offsets: jax.Array) -> jax.Array:
+                def block(j, ok):
+                    start = jnp.minimum(j * BLOCK_ROWS, capacity - BLOCK_ROWS)
+                    v = jax.lax.dynamic_slice_in_dim(valid, start, BLOCK_ROWS)
+                    rel, half = half_spaces(jax.lax.dynamic_slice_in_dim(points, start, BLOCK_ROWS), v)
+                    return ok & test(offsets, rel, half, v)
+
+                return jax.lax.fori_loop(0, blocks, block, jnp.ones(offsets.shape[0], bool))
+        else:
+            rel, half = half_spaces(points, valid)
+
+            def inside(offsets: jax.Array) -> jax.Array:
+                return test(offsets, rel, half, valid)
 
         k_kind, key = jax.random.split(key)
         gaussian_rows = {

@@ -8,6 +8,7 @@ from scipy import stats
 
 from experiments import reference_voo
 from gtamp_jax import VOO, Box, maximize, objectives
+from gtamp_jax import voo as voo_module
 from gtamp_jax.voo import cell_radii
 
 CAPACITY = 64
@@ -185,6 +186,28 @@ def test_lanes_sharing_an_archive_draw_what_each_would_alone_and_share_one_cell_
         drawn = np.asarray(jax.jit(tied.ask_shared)(jax.random.split(jax.random.key(seed), 16), two))
         near_first = np.sum((drawn - 0.1) ** 2, 1) <= np.sum((drawn - 0.9) ** 2, 1)
         assert near_first.all() or not near_first.any()
+
+
+@pytest.mark.parametrize("count", [300, 1100, 1999])
+def test_a_large_archive_tested_in_blocks_draws_what_one_test_of_every_row_draws(count, monkeypatch):
+    """Past `BLOCK_ROWS` a one-step chain tests the archive in blocks up to its last told point, so that a
+    young archive costs what it holds; its draws are those of one test over all rows, in the best cell."""
+    space = Box([-5.0] * 4, [5.0] * 4)
+    opt = VOO(space, omega=0.0, capacity=2000, quadratic=0.0)
+    x = jax.random.uniform(jax.random.key(count), (count, 4), minval=-5.0, maxval=5.0)
+    y = -jnp.sum((x - 1.0) ** 2, axis=1)
+    state = opt.tell(opt.init(), x, y)
+    valid = jnp.arange(opt.capacity) < state.count
+    b = state.points[jnp.argmax(state.values)]
+    keys = jax.random.split(jax.random.key(7), 64)
+
+    def draw():  # a new function each time, so that BLOCK_ROWS is read again when it is traced
+        return np.asarray(jax.jit(jax.vmap(lambda k: opt.sample_in_cell(k, state.points, valid, b, 1)[0]))(keys))
+
+    blocked = draw()
+    monkeypatch.setattr(voo_module, "BLOCK_ROWS", 10**9)
+    np.testing.assert_array_equal(blocked, draw())
+    assert np.all(nearest_is_best(space, blocked, np.asarray(x), np.asarray(y)))
 
 
 def test_capacity_overflow_is_an_error():
