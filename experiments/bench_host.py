@@ -5,7 +5,8 @@
 `maximize` drives a host (NumPy) objective from Python with one jitted tell-and-ask per evaluation;
 the same run with the objective written in JAX is one compiled loop, the same VOO work without a call
 per evaluation. Both run the sphere at 100·d evaluations, alternated in one process. Beside them, at
-a half-full archive: one tell-and-ask call alone, a jitted call that only passes the same state
+a half-full archive: one tell-and-ask call alone (the call donates its state, so the archive is
+refilled every 50 calls, outside the timing), a jitted call that only passes the same state
 through (what any call with that state costs), and one host callback from inside a compiled loop
 (`jax.pure_callback`, the way a compiled loop could reach a host objective). Medians over `repeats`
 runs and over 1000 calls; the callback's is the mean of a loop of 1000. Rows go to
@@ -51,6 +52,20 @@ def _median_call(fn, calls: int = CALLS) -> float:
     return 1e3 * statistics.median(times)
 
 
+def _median_step(step, fresh, calls: int = CALLS, every: int = 50) -> float:
+    """Median milliseconds of `state = step(state)` for a step that consumes (donates) its state, which
+    `fresh()` refills every `every` calls outside the timing, so the archive stays near its size."""
+    times = []
+    state = jax.block_until_ready(step(fresh()))
+    for c in range(calls):
+        if c % every == 0:
+            state = jax.block_until_ready(fresh())
+        t0 = time.perf_counter()
+        state = jax.block_until_ready(step(state))
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
 def measure(dim: int, repeats: int) -> dict:
     space = Box(np.full(dim, -5.0), np.full(dim, 5.0))
     budget = 100 * dim
@@ -71,10 +86,14 @@ def measure(dim: int, repeats: int) -> dict:
 
     opt = optimizers.make("voo", space, budget)
     points = np.random.default_rng(0).uniform(-5.0, 5.0, (budget // 2, dim)).astype(np.float32)
-    state = opt.tell(opt.init(), points, -np.sum(points**2, axis=1))
+
+    def half_full():
+        return opt.tell(opt.init(), points, -np.sum(points**2, axis=1))
+
+    state = half_full()
     x, y, key = points[:1], np.zeros(1, np.float32), jax.random.key(0)
     zero, one = np.float32(0.0), np.int32(1)
-    call = _median_call(lambda: _tell_then_ask(opt, state, x, y, zero, key, one, 1)[0])
+    call = _median_step(lambda s: _tell_then_ask(opt, s, x, y, zero, key, one, 1)[1], half_full)
     passing = jax.jit(lambda s, x, y, shift, k, i: (x + shift, s._replace(count=s.count + i)))
     pass_ = _median_call(lambda: passing(state, x, y, zero, key, one)[0])
 
@@ -106,9 +125,9 @@ def summarise(rows: list[dict], command: str) -> str:
         "VOO's defaults through `maximize`, batch 1, the sphere at 100·d evaluations: a NumPy objective "
         "(the host loop, one jitted tell-and-ask per evaluation) and the same objective in JAX (one compiled "
         "loop), alternated in one process, compile excluded; then, at a half-full archive, one tell-and-ask "
-        "call alone, a jitted call that only passes the same state through, and one `jax.pure_callback` "
-        "round trip inside a compiled loop. Medians over the runs and over 1000 calls; the callback's is "
-        "the mean of a loop of 1000.",
+        "call alone (it consumes its state: the archive is refilled every 50 calls), a jitted call that "
+        "only passes the same state through, and one `jax.pure_callback` round trip inside a compiled loop. "
+        "Medians over the runs and over 1000 calls; the callback's is the mean of a loop of 1000.",
         "",
         "| d | commit (date) | " + " | ".join(COLUMNS.values()) + " |",
         "|---|---|" + "---|" * len(COLUMNS),

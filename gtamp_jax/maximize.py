@@ -204,10 +204,11 @@ def _loop(f, opt, space: Box, budget: int, batch: int) -> Callable:
     return run
 
 
-@functools.partial(jax.jit, static_argnames=("opt", "n"))
+@functools.partial(jax.jit, static_argnames=("opt", "n"), donate_argnames=("state",))
 def _tell_then_ask(opt, state, x, y, shift, key, i, n: int):
     """A jit-able optimizer's work of one host iteration in one call: move the values' origin by
-    `shift`, tell `x, y`, ask the next `n` points with `fold_in(key, i)`."""
+    `shift`, tell `x, y`, ask the next `n` points with `fold_in(key, i)`. The state is donated, so the
+    tell writes into the archive instead of copying it."""
     if hasattr(opt, "shift"):
         state = opt.shift(state, shift)
     state = opt.tell(state, x, y)
