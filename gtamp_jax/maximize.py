@@ -19,6 +19,7 @@ import numpy as np
 
 from gtamp_jax import optimizers
 from gtamp_jax.spaces import Box
+from gtamp_jax.threefry import unrolled
 
 __all__ = ["MaximizeResult", "maximize", "maximize_seeds"]
 
@@ -220,6 +221,7 @@ def _maximize_host(f, opt, space: Box, budget: int, batch: int, key: jax.Array) 
     (the host's cost per evaluation is then mostly dispatch); its float32 values are told relative to the
     best value so far, moved with `shift` when that rises, so that values closer than |f_opt|·1e-7 rank."""
     k_init, k_loop = jax.random.split(key)
+    k_loop = unrolled(k_loop)  # the same draws, without the CPU's hash loops: a call makes a dozen small hashes
     xs = np.zeros((budget, space.dim))
     ys = np.zeros(budget)
     t0 = time.perf_counter()
