@@ -30,6 +30,7 @@ from experiments import bench, results
 from experiments.bench_blackbox import write_section
 from gtamp_jax import Box, maximize, optimizers
 from gtamp_jax.maximize import _tell_then_ask
+from gtamp_jax.threefry import unrolled
 
 CALLS = 1000
 COLUMNS = {
@@ -91,7 +92,7 @@ def measure(dim: int, repeats: int) -> dict:
         return opt.tell(opt.init(), points, -np.sum(points**2, axis=1))
 
     state = half_full()
-    x, y, key = points[:1], np.zeros(1, np.float32), jax.random.key(0)
+    x, y, key = points[:1], np.zeros(1, np.float32), unrolled(jax.random.key(0))  # the host loop's kind of key
     zero, one = np.float32(0.0), np.int32(1)
     call = _median_step(lambda s: _tell_then_ask(opt, s, x, y, zero, key, one, 1)[1], half_full)
     passing = jax.jit(lambda s, x, y, shift, k, i: (x + shift, s._replace(count=s.count + i)))
