@@ -5,9 +5,11 @@ batch-1 VOO ask makes a dozen small random draws (splits, a uniform, the chain's
 loop step is a separate dispatch of XLA's CPU runtime, so the loops cost more than the draws. This
 key type computes the same hash as plain array operations (Salmon et al. 2011, Threefry-2x32 with 20
 rounds), which XLA fuses, and follows JAX's default conventions for seeds, splits, `fold_in` and
-random bits (`jax_threefry_partitionable`, on by default), so every draw is bit for bit what the
-default key draws (`tests/test_threefry.py`). `unrolled(key)` re-types a default key; any other key
-passes unchanged.
+random bits (with `jax_threefry_partitionable` on, the default; these keys do not follow it off), so
+every draw is bit for bit what the default key draws (`tests/test_threefry.py`;
+`tests/test_maximize.py` replays the host loop with default keys). `unrolled(key)` re-types a
+default key; any other key passes unchanged. The written-out hash compiles slower, so the library
+uses it only in `maximize`'s host loop.
 """
 
 from __future__ import annotations

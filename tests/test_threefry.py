@@ -3,7 +3,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gtamp_jax import Box, maximize
 from gtamp_jax.threefry import IMPL, hash_2x32, unrolled
 
 DRAWS = {
@@ -23,15 +22,16 @@ DRAWS = {
 }
 
 
-@pytest.mark.parametrize("seed", [0, 12345, -5, 2**31 - 1])
 @pytest.mark.parametrize("draw", list(DRAWS), ids=list(DRAWS))
-def test_every_draw_is_the_default_keys_bit_for_bit(draw, seed):
+def test_every_draw_is_the_default_keys_bit_for_bit(draw):
     f = DRAWS[draw]
-    key = jax.random.key(seed)
-    expected = np.asarray(f(key))
-    np.testing.assert_array_equal(np.asarray(f(unrolled(key))), expected)
-    np.testing.assert_array_equal(np.asarray(jax.jit(f)(unrolled(key))), expected)
-    np.testing.assert_array_equal(jax.random.key_data(jax.random.key(seed, impl=IMPL)), jax.random.key_data(key))
+    jitted = jax.jit(f)
+    for seed in (0, 12345, -5, 2**31 - 1):
+        key = jax.random.key(seed)
+        expected = np.asarray(f(key))
+        np.testing.assert_array_equal(np.asarray(f(unrolled(key))), expected)
+        np.testing.assert_array_equal(np.asarray(jitted(unrolled(key))), expected)
+        np.testing.assert_array_equal(jax.random.key_data(jax.random.key(seed, impl=IMPL)), jax.random.key_data(key))
 
 
 def test_keys_vmapped_and_chained_draw_the_same():
@@ -61,12 +61,3 @@ def test_other_keys_pass_unchanged():
     assert unrolled(raw) is raw
     twice = unrolled(unrolled(jax.random.key(0)))
     assert jax.random.key_impl(twice) == IMPL
-
-
-def test_a_host_loop_run_is_the_run_with_default_keys():
-    """The host loop draws with these keys; a VOO run there ends where the compiled loop, which keeps
-    JAX's default keys, ends on the same objective (up to the float32 rounding of the told values)."""
-    space = Box([-2.0] * 3, [2.0] * 3)
-    host = maximize(lambda x: -np.sum((x - 0.5) ** 2, axis=1), space, 120, seed=4, jax_objective=False)
-    jit = maximize(lambda x: -jnp.sum((x - 0.5) ** 2, axis=1), space, 120, seed=4, jax_objective=True)
-    np.testing.assert_allclose(host.points[:20], jit.points[:20], atol=1e-5)
