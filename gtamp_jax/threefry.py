@@ -60,7 +60,7 @@ def _split(key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
     return jnp.stack([b0, b1], axis=-1)
 
 
-def _fold_in(key: jax.Array, data: jax.Array) -> jax.Array:
+def _fold_in(key: jax.Array, data: int | jax.Array) -> jax.Array:
     data = jnp.asarray(data, jnp.uint32)
     b0, b1 = hash_2x32(key[0], key[1], jnp.zeros((1,), jnp.uint32), data.reshape(1))
     return jnp.concatenate([b0, b1])
@@ -92,6 +92,6 @@ def unrolled(key: jax.Array) -> jax.Array:
     """`key` (one or an array of them) as an unrolled Threefry key if it is a default one: the same
     draws, without the CPU's hash loops. Traceable; a no-op on keys of any other kind, raw `uint32`
     keys included."""
-    if not jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key) or jax.random.key_impl(key) != "threefry2x32":
+    if not jnp.issubdtype(key.dtype, jax.dtypes.prng_key) or jax.random.key_impl(key) != "threefry2x32":
         return key
     return jax.random.wrap_key_data(jax.random.key_data(key), impl=IMPL)
