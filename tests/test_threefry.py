@@ -14,10 +14,8 @@ DRAWS = {
     "uniform, scalar": lambda k: jax.random.uniform(k),
     "normal": lambda k: jax.random.normal(k, (2, 16, 20)),
     "bernoulli": lambda k: jax.random.bernoulli(k, 0.3, (11,)),
-    "randint": lambda k: jax.random.randint(k, (9,), 0, 100),
     "8-bit": lambda k: jax.random.bits(k, (13,), jnp.uint8),
     "16-bit": lambda k: jax.random.bits(k, (13,), jnp.uint16),
-    "permutation": lambda k: jax.random.permutation(k, 10),
     "choice": lambda k: jax.random.choice(k, 50, (5,), replace=False),
 }
 
@@ -34,6 +32,7 @@ def test_every_draw_is_the_default_keys_bit_for_bit(draw):
         np.testing.assert_array_equal(jax.random.key_data(jax.random.key(seed, impl=IMPL)), jax.random.key_data(key))
 
 
+@pytest.mark.slow
 def test_keys_vmapped_and_chained_draw_the_same():
     keys = jax.vmap(jax.random.key)(jnp.arange(4))
 

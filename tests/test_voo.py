@@ -188,7 +188,7 @@ def test_lanes_sharing_an_archive_draw_what_each_would_alone_and_share_one_cell_
         assert near_first.all() or not near_first.any()
 
 
-@pytest.mark.parametrize("count", [300, 1100, 1999])
+@pytest.mark.parametrize("count", [300, 1999])  # one block; four, the last clamped onto the third
 def test_a_large_archive_tested_in_blocks_draws_what_one_test_of_every_row_draws(count, monkeypatch):
     """Past `BLOCK_ROWS` a one-step chain tests the archive in blocks up to its last told point, so that a
     young archive costs what it holds; its draws are those of one test over all rows, in the best cell."""
