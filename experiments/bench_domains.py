@@ -29,7 +29,11 @@ root switching after 10 feasible κ, up to 50 screened candidates per new κ. `v
 proposals in PW-UCT's tree (seed widening |A| ≤ 0.3·N, its c and VOO's ω tuned), so that the VOO and
 uniform proposers are compared with the tree rule held equal; `voot-decay` and `voot-paper-decay` are
 `voot-sw` and the paper's VOOT with VOO's ω falling from 1 over a node's first κ (`omega_decay`), so
-that a node's κ spread before it exploits.
+that a node's κ spread before it exploits. `voot-paper-decay + π` and `uniform + π` (named with
+`--methods`, fetching only) add the learned sampler of seed §4 to the paper's tree: each screened candidate
+is the learned sampler's with probability 1 − p (p tuned), trained by `gtamp train
+configs/learning/fetching_house.toml` on the house with its obstacles moved (instances 1–56, never the
+benchmark's instance 0).
 """
 
 from __future__ import annotations
@@ -94,6 +98,15 @@ GRIDS = {  # the paper's methods and the settings tuned for each
         for n in (10, 30)
     ],
 }
+GUIDED = {  # the learned sampler (seed §4) proposing a share 1 − p of the candidates, at a method's chosen setting
+    "voot-paper-decay + π": {"proposer": "voo", "omega": 0.5, "omega_decay": 30},  # voot-paper-decay's on fetching
+    "uniform + π": {"proposer": "uniform"},  # the same guide in the same tree with uniform proposals: the baseline
+}
+GRIDS |= {m: [{**base, "p": p} for p in (0.3, 0.5, 0.7)] for m, base in GUIDED.items()}
+SAMPLERS = {  # the domains with a learned sampler: `gtamp train configs/learning/fetching_house.toml`, instances 1-56
+    "fetching": "benchmarks/domains/learned/fetching_house_sampler.npz",
+}
+DEFAULT_METHODS = [m for m in GRIDS if m not in GUIDED]
 COUNTED = {"packing": "objects_placed", "packing-tight": "objects_placed"}  # the rest count obstacles left
 N_BACK = 50  # simulations a root switch may go without a better return before it is undone (packing-best's tuning)
 BACKED = {  # a tuned method at its chosen setting with stalled root switches undone: every tree given the lever
@@ -115,6 +128,8 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     if method in OWN:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **OWN[method], **setting}
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
+    if method in GUIDED:
+        opts["sampler"] = SAMPLERS[domain]
     if opts.get("proposer") == "voo":  # the reference's VOO never forgets a node's κ
         opts = {"restart": 0, **opts}
     if opts["widening"] == "seed":  # PW-UCT widens by its own rule
@@ -359,7 +374,7 @@ def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, i
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
 
 
-BASELINES = ("pw-uct", "randdoot", "uniform", "pw-uct + n_back")
+BASELINES = ("pw-uct", "randdoot", "uniform", "pw-uct + n_back", "uniform + π")
 
 
 def _goal(row: dict) -> int:
@@ -482,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
-    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, *BACKED, *OWN], default=[*GRIDS, *OWN])
+    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, *BACKED, *OWN], default=[*DEFAULT_METHODS, *OWN])
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--tune-seeds", type=int, default=3)
     parser.add_argument("--packing-budget", type=int, default=3000)
@@ -495,6 +510,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.tune_seeds < 1 or args.batched_scale < 1:
         parser.error("--seeds, --tune-seeds and --batched-scale must be >= 1")
+    if unguided := [f"{m} on {d}" for m in args.methods if m in GUIDED for d in args.domains if d not in SAMPLERS]:
+        parser.error(
+            f"{', '.join(unguided)}: no learned sampler for that domain; guided methods run on {', '.join(SAMPLERS)}"
+        )
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     budget = {d: args.packing_budget if d.startswith("packing") else args.fetching_budget for d in DOMAINS}
@@ -552,7 +571,7 @@ def main(argv: list[str] | None = None) -> int:
             count_plots(mine, out, domain, prefix=f"{domain}_")
     command = (
         f"`python -m experiments.bench_domains --stage {args.stage} --domains {' '.join(args.domains)} "
-        + (f"--methods {shlex.join(args.methods)} " if args.methods != [*GRIDS, *OWN] else "")
+        + (f"--methods {shlex.join(args.methods)} " if args.methods != [*DEFAULT_METHODS, *OWN] else "")
         + (f"--batched-scale {args.batched_scale} " if args.stage == "batched" else "")
         + f"--seeds {args.seeds} --tune-seeds {args.tune_seeds} --jobs {args.jobs}"
         + (" --resume" if args.resume else "")

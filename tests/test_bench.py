@@ -65,6 +65,19 @@ def test_a_backed_method_runs_at_its_base_methods_choice_with_only_n_back_added(
     )
 
 
+def test_a_guided_method_adds_only_the_domains_sampler_and_its_share_to_its_base_setting(capsys):
+    paper = bench_domains.options("fetching", "voot-paper-decay", bench_domains.GRIDS["voot-paper-decay"][-1])
+    uniform = bench_domains.options("fetching", "uniform", bench_domains.GRIDS["uniform"][0])
+    for method, base in (("voot-paper-decay + π", paper), ("uniform + π", uniform)):
+        for setting in bench_domains.GRIDS[method]:
+            opts = bench_domains.options("fetching", method, setting)
+            assert opts == {**base, "p": setting["p"], "sampler": bench_domains.SAMPLERS["fetching"]}
+    assert Path(bench_domains.SAMPLERS["fetching"]).is_file()
+    with pytest.raises(SystemExit):
+        bench_domains.main(["--stage", "eval", "--domains", "packing", "--methods", "uniform + π"])
+    assert "uniform + π on packing: no learned sampler" in capsys.readouterr().err
+
+
 def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
     opts = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][0])
     assert "w" not in opts and "decay" not in opts and opts["widening"] == "seed" and opts["attempts"] == 50
