@@ -78,6 +78,21 @@ def test_a_guided_method_adds_only_the_domains_sampler_and_its_share_to_its_base
     assert "uniform + π on packing: no learned sampler" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_the_committed_fetching_sampler_fits_the_benchmarks_house_and_proposes_inside_each_operators_box():
+    import jax
+
+    from gtamp_jax.learning.guides import Sampler
+    from gtamp_jax.problem import padded
+
+    problem = bench_domains.problem_for("fetching", 0)
+    sampler = Sampler(problem, bench_domains.SAMPLERS["fetching"])
+    states = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], 4, 0), problem.init_state())
+    u = sampler.propose(jax.random.key(0), states, np.array([0, 0, 1, 1]))
+    used = padded(problem).used[[0, 0, 1, 1]]
+    assert np.all((u >= 0) & (u <= 1)) and np.all(u[~used] == 0) and np.ptp(u[:2][used[:2]]) > 0
+
+
 def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
     opts = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][0])
     assert "w" not in opts and "decay" not in opts and opts["widening"] == "seed" and opts["attempts"] == 50
