@@ -33,7 +33,9 @@ that a node's κ spread before it exploits. `voot-paper-decay + π` and `uniform
 `--methods`, fetching only) add the learned sampler of seed §4 to the paper's tree: each screened candidate
 is the learned sampler's with probability 1 − p (p tuned), trained by `gtamp train
 configs/learning/fetching_house.toml` on the house with its obstacles moved (instances 1–56, never the
-benchmark's instance 0).
+benchmark's instance 0). `uniform, n_switch 5` and `voot-paper-decay, n_switch 5` (named with
+`--methods`) are the paper's tree at the chosen settings with the root switch after 5 feasible κ instead of
+10, to read how much the switch paces the first goal.
 """
 
 from __future__ import annotations
@@ -112,6 +114,10 @@ N_BACK = 50  # simulations a root switch may go without a better return before i
 BACKED = {  # a tuned method at its chosen setting with stalled root switches undone: every tree given the lever
     f"{m} + n_back": m for m in ("pw-uct", "voot-sw", "voot-decay")
 }
+SWITCH = 5  # a root switch after this many feasible κ instead of the paper's 10: how much the switch paces a run
+SWITCHED = {  # the paper's tree at its chosen setting, proposers compared with a quicker root switch
+    f"{m}, n_switch {SWITCH}": m for m in ("uniform", "voot-paper-decay")
+}
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
     OURS: {},
@@ -125,6 +131,8 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     decay = DOMAINS[domain][1]
     if method in BACKED:
         return {**options(domain, BACKED[method], setting, batch), "n_back": N_BACK}
+    if method in SWITCHED:
+        return {**options(domain, SWITCHED[method], setting, batch), "n_switch": SWITCH}
     if method in OWN:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **OWN[method], **setting}
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
@@ -209,8 +217,9 @@ def chosen(rows: list[dict], domain: str, method: str) -> dict:
 
 
 def tuned_as(method: str) -> str:
-    """The method whose tuning rows choose `method`'s setting: itself, or the one it adds `n_back` to."""
-    return BACKED.get(method, method)
+    """The method whose tuning rows choose `method`'s setting: itself, or the one it adds `n_back` or a
+    quicker root switch to."""
+    return BACKED.get(method) or SWITCHED.get(method, method)
 
 
 def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
@@ -231,7 +240,7 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
 def _methods(rows: list[dict], domain: str) -> list[str]:
     """The method labels of `domain`'s rows: the paper's methods, those given `n_back`, ours, then earlier choices."""
     names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
-    order = [*GRIDS, *BACKED, *OWN]
+    order = [*GRIDS, *BACKED, *SWITCHED, *OWN]
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
 
 
@@ -374,7 +383,7 @@ def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, i
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
 
 
-BASELINES = ("pw-uct", "randdoot", "uniform", "pw-uct + n_back", "uniform + π")
+BASELINES = ("pw-uct", "randdoot", "uniform", "pw-uct + n_back", "uniform + π", f"uniform, n_switch {SWITCH}")
 
 
 def _goal(row: dict) -> int:
@@ -402,7 +411,9 @@ def paired_first_goal(rows: list[dict]) -> list[str]:
             if r["domain"] == domain:
                 by.setdefault(r["method"], {})[r["seed"]] = r
         for method in (
-            m for m in _methods(rows, domain) if m not in BASELINES and (m in GRIDS or m in BACKED or m in OWN)
+            m
+            for m in _methods(rows, domain)
+            if m not in BASELINES and (m in GRIDS or m in BACKED or m in SWITCHED or m in OWN)
         ):
             for base in (b for b in BASELINES if b in by):
                 seeds = sorted(set(by[method]) & set(by[base]))
@@ -497,7 +508,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
-    parser.add_argument("--methods", nargs="+", choices=[*GRIDS, *BACKED, *OWN], default=[*DEFAULT_METHODS, *OWN])
+    parser.add_argument(
+        "--methods", nargs="+", choices=[*GRIDS, *BACKED, *SWITCHED, *OWN], default=[*DEFAULT_METHODS, *OWN]
+    )
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--tune-seeds", type=int, default=3)
     parser.add_argument("--packing-budget", type=int, default=3000)

@@ -93,6 +93,14 @@ def test_the_committed_fetching_sampler_fits_the_benchmarks_house_and_proposes_i
     assert np.all((u >= 0) & (u <= 1)) and np.all(u[~used] == 0) and np.ptp(u[:2][used[:2]]) > 0
 
 
+def test_a_quicker_switch_changes_only_n_switch_at_the_base_methods_choice():
+    for method, base in bench_domains.SWITCHED.items():
+        assert bench_domains.tuned_as(method) == base
+        setting = bench_domains.GRIDS[base][-1]
+        opts = bench_domains.options("fetching", method, setting)
+        assert opts == {**bench_domains.options("fetching", base, setting), "n_switch": 5}
+
+
 def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
     opts = bench_domains.options("packing", "pw-uct", bench_domains.GRIDS["pw-uct"][0])
     assert "w" not in opts and "decay" not in opts and opts["widening"] == "seed" and opts["attempts"] == 50
