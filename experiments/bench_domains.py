@@ -33,9 +33,9 @@ that a node's κ spread before it exploits. `voot-paper-decay + π` and `uniform
 `--methods`, fetching only) add the learned sampler of seed §4 to the paper's tree: each screened candidate
 is the learned sampler's with probability 1 − p (p tuned), trained by `gtamp train
 configs/learning/fetching_house.toml` on the house with its obstacles moved (instances 1–56, never the
-benchmark's instance 0). `uniform, n_switch 5` and `voot-paper-decay, n_switch 5` (named with
-`--methods`) are the paper's tree at the chosen settings with the root switch after 5 feasible κ instead of
-10, to read how much the switch paces the first goal.
+benchmark's instance 0). `METHOD, n_switch 5` (named with `--methods`; PW-UCT,
+RandDOOT, uniform and voot-paper-decay) is a method at its chosen setting with the root switch after 5
+feasible κ instead of 10, to read how much the switch paces the first goal.
 """
 
 from __future__ import annotations
@@ -115,8 +115,8 @@ BACKED = {  # a tuned method at its chosen setting with stalled root switches un
     f"{m} + n_back": m for m in ("pw-uct", "voot-sw", "voot-decay")
 }
 SWITCH = 5  # a root switch after this many feasible κ instead of the paper's 10: how much the switch paces a run
-SWITCHED = {  # the paper's tree at its chosen setting, proposers compared with a quicker root switch
-    f"{m}, n_switch {SWITCH}": m for m in ("uniform", "voot-paper-decay")
+SWITCHED = {  # a tuned method at its chosen setting with a quicker root switch: every tree given the same one
+    f"{m}, n_switch {SWITCH}": m for m in ("pw-uct", "randdoot", "uniform", "voot-paper-decay")
 }
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
@@ -383,7 +383,14 @@ def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, i
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
 
 
-BASELINES = ("pw-uct", "randdoot", "uniform", "pw-uct + n_back", "uniform + π", f"uniform, n_switch {SWITCH}")
+BASELINES = (
+    "pw-uct",
+    "randdoot",
+    "uniform",
+    "pw-uct + n_back",
+    "uniform + π",
+    *(f"{m}, n_switch {SWITCH}" for m in ("pw-uct", "randdoot", "uniform")),
+)
 
 
 def _goal(row: dict) -> int:
