@@ -400,8 +400,9 @@ def _goal(row: dict) -> int:
 
 def paired_first_goal(rows: list[dict]) -> list[str]:
     """Each VOO method's (ours included) simulations to its first goal against each baseline's on the same
-    seeds: the per-seed difference (a run that reached no goal counts at its budget), so that a gap is read
-    against the seeds' own spread rather than two means."""
+    seeds — a method with the quicker root switch against the baselines with it, the rest against those
+    without: the per-seed difference (a run that reached no goal counts at its budget), so that a gap is
+    read against the seeds' own spread rather than two means."""
     out = [
         "",
         "First goal, paired by seed: the VOO method's simulations to its first goal minus the baseline's on "
@@ -422,7 +423,7 @@ def paired_first_goal(rows: list[dict]) -> list[str]:
             for m in _methods(rows, domain)
             if m not in BASELINES and (m in GRIDS or m in BACKED or m in SWITCHED or m in OWN)
         ):
-            for base in (b for b in BASELINES if b in by):
+            for base in (b for b in BASELINES if b in by and (b in SWITCHED) == (method in SWITCHED)):
                 seeds = sorted(set(by[method]) & set(by[base]))
                 if not seeds:
                     continue

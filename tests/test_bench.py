@@ -99,6 +99,12 @@ def test_a_quicker_switch_changes_only_n_switch_at_the_base_methods_choice():
         setting = bench_domains.GRIDS[base][-1]
         opts = bench_domains.options("fetching", method, setting)
         assert opts == {**bench_domains.options("fetching", base, setting), "n_switch": 5}
+    runs = [
+        {**row("eval", {}, 0, 1.0, m), "first_goal": g, "budget": 2000}
+        for m, g in (("uniform", 130), ("uniform, n_switch 5", 100), ("voot-paper-decay, n_switch 5", 90))
+    ]
+    table = [line for line in bench_domains.paired_first_goal(runs) if line.startswith("| packing |")]
+    assert table == ["| packing | voot-paper-decay, n_switch 5 | uniform, n_switch 5 | 1 | -10 ± 0 | 1 / 0 |"]
 
 
 def test_pw_uct_keeps_its_own_widening_and_the_paper_settings_the_rest():
