@@ -93,6 +93,21 @@ def test_the_committed_fetching_sampler_fits_the_benchmarks_house_and_proposes_i
     assert np.all((u >= 0) & (u <= 1)) and np.all(u[~used] == 0) and np.ptp(u[:2][used[:2]]) > 0
 
 
+@pytest.mark.slow
+def test_the_sampler_compiles_a_few_shapes_whatever_the_count_of_rows_it_guides():
+    import jax
+
+    from gtamp_jax.learning.guides import Sampler
+
+    problem = bench_domains.problem_for("fetching", 0)
+    sampler = Sampler(problem, bench_domains.SAMPLERS["fetching"])
+    init = problem.init_state()
+    for n in range(1, 41):  # the guided share of 50 screened candidates varies from one new κ to the next
+        states = jax.tree.map(lambda a, n=n: np.repeat(np.asarray(a)[None], n, 0), init)
+        assert sampler.propose(jax.random.key(n), states, np.arange(n) % 2).shape == (n, 6)
+    assert sampler._sample._cache_size() <= 2
+
+
 def test_a_quicker_switch_changes_only_n_switch_at_the_base_methods_choice():
     for method, base in bench_domains.SWITCHED.items():
         assert bench_domains.tuned_as(method) == base

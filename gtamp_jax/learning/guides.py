@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gtamp_jax.evaluate import bucket, pad
 from gtamp_jax.learning import models
 from gtamp_jax.learning.train import Checkpoint, load_checkpoint
 from gtamp_jax.problem import Problem, kappa_dim, padded
@@ -56,8 +57,12 @@ class Sampler:
         self._sample = jax.jit(functools.partial(models.sampler_sample, self.ckpt.spec))
 
     def propose(self, key: jax.Array, states: Any, depth: np.ndarray) -> np.ndarray:
-        feats = jnp.asarray(self.problem.features(states), jnp.float32)
-        u = np.asarray(self._sample(self.ckpt.params, key, feats, jnp.asarray(depth, jnp.int32)))
+        """Rows padded to a few sizes, so that a varying count (the guided share of a screen's candidates)
+        does not compile the sampler anew; with partitionable keys the first rows draw as unpadded."""
+        depth = np.asarray(depth)
+        size = bucket(len(depth), 16, growth=4)
+        feats = pad(np.asarray(self.problem.features(states), np.float32), size)
+        u = np.asarray(self._sample(self.ckpt.params, key, feats, pad(depth.astype(np.int32), size)))[: len(depth)]
         return np.where(self.used[depth], u, 0.0)
 
 
