@@ -33,9 +33,11 @@ that a node's κ spread before it exploits. `voot-paper-decay + π` and `uniform
 `--methods`, fetching only) add the learned sampler of seed §4 to the paper's tree: each screened candidate
 is the learned sampler's with probability 1 − p (p tuned), trained by `gtamp train
 configs/learning/fetching_house.toml` on the house with its obstacles moved (instances 1–56, never the
-benchmark's instance 0). `METHOD, n_switch 5` (named with `--methods`; PW-UCT,
-RandDOOT, uniform and voot-paper-decay) is a method at its chosen setting with the root switch after 5
-feasible κ instead of 10, to read how much the switch paces the first goal.
+benchmark's instance 0); `voot-paper-decay + Q` and `uniform + Q` instead start each new κ's value at the
+learned Q of the same training run (seed §5), blended with the Monte-Carlo value at weight q (tuned).
+`METHOD, n_switch 5` (named with `--methods`; PW-UCT, RandDOOT, uniform and voot-paper-decay) is a method
+at its chosen setting with the root switch after 5 feasible κ instead of 10, to read how much the switch
+paces the first goal.
 """
 
 from __future__ import annotations
@@ -108,7 +110,15 @@ GRIDS |= {m: [{**base, "p": p} for p in (0.3, 0.5, 0.7)] for m, base in GUIDED.i
 SAMPLERS = {  # the domains with a learned sampler: `gtamp train configs/learning/fetching_house.toml`, instances 1-56
     "fetching": "benchmarks/domains/learned/fetching_house_sampler.npz",
 }
-DEFAULT_METHODS = [m for m in GRIDS if m not in GUIDED]
+PRIORED = {  # the learned Q (seed §5) starting each new κ's value, blended with the Monte-Carlo value at weight q
+    "voot-paper-decay + Q": GUIDED["voot-paper-decay + π"],
+    "uniform + Q": GUIDED["uniform + π"],
+}
+GRIDS |= {m: [{**base, "q_blend": q} for q in (0.1, 0.5, 0.9)] for m, base in PRIORED.items()}
+Q_MODELS = {  # the domains with a learned Q, from the same training run as their sampler
+    "fetching": "benchmarks/domains/learned/fetching_house_q.npz",
+}
+DEFAULT_METHODS = [m for m in GRIDS if m not in GUIDED and m not in PRIORED]
 COUNTED = {"packing": "objects_placed", "packing-tight": "objects_placed"}  # the rest count obstacles left
 N_BACK = 50  # simulations a root switch may go without a better return before it is undone (packing-best's tuning)
 BACKED = {  # a tuned method at its chosen setting with stalled root switches undone: every tree given the lever
@@ -138,6 +148,8 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
     if method in GUIDED:
         opts["sampler"] = SAMPLERS[domain]
+    if method in PRIORED:
+        opts["q_model"] = Q_MODELS[domain]
     if opts.get("proposer") == "voo":  # the reference's VOO never forgets a node's κ
         opts = {"restart": 0, **opts}
     if opts["widening"] == "seed":  # PW-UCT widens by its own rule
@@ -531,10 +543,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.tune_seeds < 1 or args.batched_scale < 1:
         parser.error("--seeds, --tune-seeds and --batched-scale must be >= 1")
-    if unguided := [f"{m} on {d}" for m in args.methods if m in GUIDED for d in args.domains if d not in SAMPLERS]:
-        parser.error(
-            f"{', '.join(unguided)}: no learned sampler for that domain; guided methods run on {', '.join(SAMPLERS)}"
-        )
+    for learned, models, what in ((GUIDED, SAMPLERS, "sampler"), (PRIORED, Q_MODELS, "Q")):
+        if missing := [f"{m} on {d}" for m in args.methods if m in learned for d in args.domains if d not in models]:
+            runs_on = ", ".join(models)
+            parser.error(f"{', '.join(missing)}: no learned {what} for that domain; these methods run on {runs_on}")
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     budget = {d: args.packing_budget if d.startswith("packing") else args.fetching_budget for d in DOMAINS}

@@ -78,6 +78,20 @@ def test_a_guided_method_adds_only_the_domains_sampler_and_its_share_to_its_base
     assert "uniform + π on packing: no learned sampler" in capsys.readouterr().err
 
 
+def test_a_method_with_the_learned_q_adds_only_the_domains_q_and_its_weight_to_its_base_setting(capsys):
+    paper = bench_domains.options("fetching", "voot-paper-decay", bench_domains.GRIDS["voot-paper-decay"][-1])
+    uniform = bench_domains.options("fetching", "uniform", bench_domains.GRIDS["uniform"][0])
+    for method, base in (("voot-paper-decay + Q", paper), ("uniform + Q", uniform)):
+        assert method not in bench_domains.DEFAULT_METHODS
+        for setting in bench_domains.GRIDS[method]:
+            opts = bench_domains.options("fetching", method, setting)
+            assert opts == {**base, "q_blend": setting["q_blend"], "q_model": bench_domains.Q_MODELS["fetching"]}
+    assert Path(bench_domains.Q_MODELS["fetching"]).is_file()
+    with pytest.raises(SystemExit):
+        bench_domains.main(["--stage", "eval", "--domains", "packing", "--methods", "voot-paper-decay + Q"])
+    assert "voot-paper-decay + Q on packing: no learned Q" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_the_committed_fetching_sampler_fits_the_benchmarks_house_and_proposes_inside_each_operators_box():
     import jax
