@@ -401,6 +401,7 @@ BASELINES = (
     "uniform",
     "pw-uct + n_back",
     "uniform + π",
+    "uniform + Q",
     *(f"{m}, n_switch {SWITCH}" for m in ("pw-uct", "randdoot", "uniform")),
 )
 
