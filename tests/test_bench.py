@@ -122,6 +122,32 @@ def test_the_sampler_compiles_a_few_shapes_whatever_the_count_of_rows_it_guides(
     assert sampler._sample._cache_size() <= 2
 
 
+@pytest.mark.slow
+def test_the_learned_q_compiles_a_few_shapes_and_pads_without_changing_a_value():
+    import jax
+    import jax.numpy as jnp
+
+    from gtamp_jax.evaluate import compiled
+    from gtamp_jax.learning.guides import QPrior
+
+    problem = bench_domains.problem_for("fetching", 0)
+    prior = QPrior(problem, bench_domains.Q_MODELS["fetching"])
+    init = problem.init_state()
+    rng = np.random.default_rng(0)
+    calls = []
+    for n in range(1, 41):  # a search's count of new κ varies from one call to the next
+        states = jax.tree.map(lambda a, n=n: np.repeat(np.asarray(a)[None], n, 0), init)
+        depth, kappa = np.arange(n) % 2, rng.uniform(size=(n, 6)).astype(np.float32)
+        calls.append((states, depth, kappa, prior.value(states, depth, kappa)))
+    assert compiled(prior._q) <= 2
+    for states, depth, kappa, q in calls:  # each count unpadded, compiled for itself
+        feats = jnp.asarray(problem.features(states), jnp.float32)
+        alone = np.asarray(prior._q(prior.ckpt.params, feats, jnp.asarray(depth, jnp.int32), jnp.asarray(kappa)))
+        assert q.shape == depth.shape and np.allclose(q, alone, rtol=1e-5, atol=1e-5)
+    none = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], 0, 0), init)
+    assert prior.value(none, np.zeros(0, np.int64), np.zeros((0, 6))).shape == (0,)
+
+
 def test_a_quicker_switch_changes_only_n_switch_at_the_base_methods_choice():
     for method, base in bench_domains.SWITCHED.items():
         assert bench_domains.tuned_as(method) == base

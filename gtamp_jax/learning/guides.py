@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from gtamp_jax.evaluate import bucket, pad
@@ -75,10 +74,16 @@ class QPrior:
         self._q = jax.jit(lambda params, f, d, k: c.shift + c.scale * models.q_value(c.spec, params, f, d, k))
 
     def value(self, states: Any, depth: np.ndarray, kappa: np.ndarray) -> np.ndarray:
-        feats = jnp.asarray(self.problem.features(states), jnp.float32)
-        return np.asarray(
-            self._q(self.ckpt.params, feats, jnp.asarray(depth, jnp.int32), jnp.asarray(kappa, jnp.float32)), np.float64
-        )
+        """Rows padded to a few sizes, as `Sampler.propose`'s: a search's count of new κ (a batch's, a
+        heuristic's samples) varies from one call to the next, and each count would compile Q_α anew."""
+        depth = np.asarray(depth).reshape(-1)
+        if not len(depth):
+            return np.zeros(0)
+        size = bucket(len(depth), 16, growth=4)
+        feats = pad(np.asarray(self.problem.features(states), np.float32), size)
+        kappa = pad(np.asarray(kappa, np.float32).reshape(len(depth), -1), size)
+        q = self._q(self.ckpt.params, feats, pad(depth.astype(np.int32), size), kappa)
+        return np.asarray(q, np.float64)[: len(depth)]
 
 
 def heuristic(
