@@ -14,7 +14,10 @@ motion)).
 
 A tree node places `per_node` boxes (k-place: a 3k-D κ of (x, y, yaw) per box); a placement that leaves
 no room or no way in for a later box shows up as an infeasible κ later. Success: every box placed.
-With `slide`, a placement is a push: the box is set down square to the walls at κ and slid straight
+With `lookahead` (seed §8), a k-place is feasible only if the next box could still be placed after it: set
+down at one of `probes` placements spread over the loading area, with its motion from the belt — a
+node that walls the door or the gap off with small boxes is then a dead end at once, not a prefix every
+later κ fails below. With `slide`, a placement is a push: the box is set down square to the walls at κ and slid straight
 ahead, away from the robot, until it meets a wall, a box or the region's edge — the walls-and-boxes
 rule of packing, so that κ chooses a lane and an orientation and the boxes pack tight behind each other.
 Boxes not yet arrived wait outside the workspace, out of every check.
@@ -55,6 +58,8 @@ GAP = ((-4.0, -7.5), (-4.0, -5.5))  # the inner wall's gap into the second room
 PASSAGES = (Region("door_passage", (-2.2, 0.1), (-0.7, 1.6)), Region("gap_passage", (-5.0, -7.5), (-3.0, -5.5)))
 PR2 = Robot(start=BELT, footprint=(0.67, 0.67), height=1.0, reach=0.45)
 REFERENCE_ROADMAP = {"step": 0.25, "resolution": 0.1, "halo": 3, "per_object": 4096}
+PROBE_STEP = 1.0  # metres between the look-ahead's probe placements
+PROBE_CHUNK = 16  # probes tried at once; a state stops at the first chunk with a feasible one
 
 
 def packing_spec(
@@ -139,7 +144,7 @@ def reference_spec(instance: int = 0, num_big: int = 2, num_small: int = 18) -> 
 
 class Packing(GTAMP):
     """`Packing(layout="reference", num_big=2, num_small=18, per_node=3, decay=0.1, engine="mujoco",
-    instance=0)`: boxes in arrival order, big ones first, `per_node` to a node.
+    instance=0, slide=False, lookahead=False)`: boxes in arrival order, big ones first, `per_node` to a node.
 
     `instance` seeds the reference layout's box sizes (every instance is a draw); in the tight layout
     `instance` > 0 draws every box's length and width within ±15% of its fixed sizes, so that instances to
@@ -155,6 +160,7 @@ class Packing(GTAMP):
         engine: str = "mujoco",
         instance: int = 0,
         slide: bool = False,
+        lookahead: bool = False,
         **options,
     ):
         if layout not in ("reference", "tight"):
@@ -165,7 +171,8 @@ class Packing(GTAMP):
             raise ValueError(f"decay must be >= 0, got {decay}")
         if num_big < 0 or num_small < 0 or num_big + num_small < 1:
             raise ValueError(f"num_big and num_small must be >= 0 with at least one box, got {num_big} and {num_small}")
-        self.layout, self.slide = layout, bool(slide)
+        self.layout, self.slide, self.lookahead = layout, bool(slide), bool(lookahead)
+        self.num_no_room = 0  # k-places feasible on their own after which the next box had no probe placement
         if layout == "reference":
             spec = reference_spec(instance, num_big, num_small)
         else:
@@ -212,6 +219,44 @@ class Packing(GTAMP):
             if layout == "reference"
             else np.broadcast_to(np.asarray(ARRIVAL), (n, 3))
         )
+        self.probes = self._probe_grid()
+
+    def _probe_grid(self) -> np.ndarray:
+        """The look-ahead's placements `[P, 3]`: every `PROBE_STEP` metres of the loading area's floor at four
+        headings, in a fixed shuffled order so that each chunk spreads over the floor."""
+        r = self.spec.regions[next(iter(self.spec.regions))]
+        (x0, y0), (x1, y1) = r.lo, (r.hi[0], min(r.hi[1], self.spec.workspace.hi[1]))
+        xs = np.arange(x0 + PROBE_STEP / 2, x1, PROBE_STEP)
+        ys = np.arange(y0 + PROBE_STEP / 2, y1, PROBE_STEP)
+        gx, gy, gk = np.meshgrid(xs, ys, np.arange(4) * np.pi / 2 - np.pi / 2, indexing="ij")
+        grid = np.stack([gx.ravel(), gy.ravel(), gk.ravel()], -1)
+        return grid[np.random.default_rng(0).permutation(len(grid))]
+
+    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
+        after, ok, reward = super().operate(op, s, k)
+        following = op.objects[-1] + 1
+        if self.lookahead and op.kind == "kplace" and following < len(self.spec.objects) and ok.any():
+            rows = np.flatnonzero(ok)
+            ok = ok.copy()
+            ok[rows] = self.next_fits(World(*(a[rows] for a in after)), following)
+            self.num_no_room += int((~ok[rows]).sum())
+        return after, ok, reward
+
+    def next_fits(self, s: World, obj: int) -> np.ndarray:
+        """`[B]` whether box `obj` could still be placed after `s`: picked at the belt and set down at one of
+        `probes`, its motion included (the look-ahead's test: a probe feasible is a placement that exists;
+        none feasible rejects a state that only placements between the probes would save)."""
+        fits = np.zeros(len(s.held), bool)
+        op = Operator("kplace", (obj,), next(iter(self.spec.regions)))
+        for start in range(0, len(self.probes), PROBE_CHUNK):
+            rows = np.flatnonzero(~fits)
+            if not len(rows):
+                break
+            chunk = self.probes[start : start + PROBE_CHUNK]
+            tiled = World(*(np.repeat(np.asarray(a)[rows], len(chunk), 0) for a in s))
+            _, ok, _ = super().operate(op, tiled, np.tile(chunk, (len(rows), 1)))
+            fits[rows] = ok.reshape(len(rows), len(chunk)).any(-1)
+        return fits
 
     def arrive(self, s: World, obj: np.ndarray) -> World:
         """Box `obj[b]` comes off the conveyor (boxes already placed or held stay where they are); in the

@@ -37,7 +37,9 @@ benchmark's instance 0); `voot-paper-decay + Q` and `uniform + Q` instead start 
 learned Q of the same training run (seed §5), blended with the Monte-Carlo value at weight q (tuned).
 `METHOD, n_switch 5` (named with `--methods`; PW-UCT, RandDOOT, uniform and voot-paper-decay) is a method
 at its chosen setting with the root switch after 5 feasible κ instead of 10, to read how much the switch
-paces the first goal.
+paces the first goal. `voot + look-ahead` and `pw-uct + look-ahead` (named with `--methods`, packing only)
+are the paper's VOOT and PW-UCT at their chosen settings on the instance whose nodes look ahead (seed §8:
+a node's placements feasible only if the next box can still be placed, `envs.packing`).
 """
 
 from __future__ import annotations
@@ -128,6 +130,9 @@ SWITCH = 5  # a root switch after this many feasible κ instead of the paper's 1
 SWITCHED = {  # a tuned method at its chosen setting with a quicker root switch: every tree given the same one
     f"{m}, n_switch {SWITCH}": m for m in ("pw-uct", "randdoot", "uniform", "voot-paper-decay")
 }
+LOOKED = {  # a tuned method at its chosen setting on the packing instance whose nodes look ahead (seed §8)
+    f"{m} + look-ahead": m for m in ("voot", "pw-uct")
+}
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
     OURS: {},
@@ -143,6 +148,8 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
         return {**options(domain, BACKED[method], setting, batch), "n_back": N_BACK}
     if method in SWITCHED:
         return {**options(domain, SWITCHED[method], setting, batch), "n_switch": SWITCH}
+    if method in LOOKED:
+        return options(domain, LOOKED[method], setting, batch)
     if method in OWN:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **OWN[method], **setting}
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
@@ -157,20 +164,19 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
     return opts
 
 
-def problem_for(domain: str, seed: int):
+def problem_for(domain: str, seed: int, lookahead: bool = False):
     """A packing instance is drawn per seed (the reference sets the seed before building the problem); the
-    fetching house is fixed."""
+    fetching house is fixed. `lookahead`: a packing node's placements look ahead (`envs.packing`)."""
     cfg = DOMAINS[domain][0]
-    return dataclasses.replace(
-        cfg, instance=seed if cfg.domain == "packing" and cfg.layout == "reference" else 0
-    ).make()
+    instance = seed if cfg.domain == "packing" and cfg.layout == "reference" else 0
+    return dataclasses.replace(cfg, instance=instance, lookahead=lookahead or None).make()
 
 
 def one_run(stage: str, domain: str, method: str, setting: dict, seed: int, budget: int, batch: int = 1) -> dict:
     from gtamp_jax import voot
 
     opts = options(domain, method, setting, batch)
-    problem = problem_for(domain, seed)
+    problem = problem_for(domain, seed, lookahead=method in LOOKED)
     res = voot.search(problem, budget, seed=seed, **opts)
     at, hist = curve(res.history)
     seconds = res.seconds if res.seconds is not None else np.zeros(len(res.history))
@@ -229,9 +235,9 @@ def chosen(rows: list[dict], domain: str, method: str) -> dict:
 
 
 def tuned_as(method: str) -> str:
-    """The method whose tuning rows choose `method`'s setting: itself, or the one it adds `n_back` or a
-    quicker root switch to."""
-    return BACKED.get(method) or SWITCHED.get(method, method)
+    """The method whose tuning rows choose `method`'s setting: itself, or the one it adds `n_back`, the
+    look-ahead or a quicker root switch to."""
+    return BACKED.get(method) or LOOKED.get(method) or SWITCHED.get(method, method)
 
 
 def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
@@ -252,7 +258,7 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
 def _methods(rows: list[dict], domain: str) -> list[str]:
     """The method labels of `domain`'s rows: the paper's methods, those given `n_back`, ours, then earlier choices."""
     names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
-    order = [*GRIDS, *BACKED, *SWITCHED, *OWN]
+    order = [*GRIDS, *BACKED, *LOOKED, *SWITCHED, *OWN]
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
 
 
@@ -400,6 +406,7 @@ BASELINES = (
     "randdoot",
     "uniform",
     "pw-uct + n_back",
+    "pw-uct + look-ahead",
     "uniform + π",
     "uniform + Q",
     *(f"{m}, n_switch {SWITCH}" for m in ("pw-uct", "randdoot", "uniform")),
@@ -434,9 +441,13 @@ def paired_first_goal(rows: list[dict]) -> list[str]:
         for method in (
             m
             for m in _methods(rows, domain)
-            if m not in BASELINES and (m in GRIDS or m in BACKED or m in SWITCHED or m in OWN)
+            if m not in BASELINES and (m in GRIDS or m in BACKED or m in LOOKED or m in SWITCHED or m in OWN)
         ):
-            for base in (b for b in BASELINES if b in by and (b in SWITCHED) == (method in SWITCHED)):
+            for base in (
+                b
+                for b in BASELINES
+                if b in by and (b in SWITCHED) == (method in SWITCHED) and (b in LOOKED) == (method in LOOKED)
+            ):
                 seeds = sorted(set(by[method]) & set(by[base]))
                 if not seeds:
                     continue
@@ -530,7 +541,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
     parser.add_argument(
-        "--methods", nargs="+", choices=[*GRIDS, *BACKED, *SWITCHED, *OWN], default=[*DEFAULT_METHODS, *OWN]
+        "--methods", nargs="+", choices=[*GRIDS, *BACKED, *LOOKED, *SWITCHED, *OWN], default=[*DEFAULT_METHODS, *OWN]
     )
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--tune-seeds", type=int, default=3)
@@ -548,6 +559,8 @@ def main(argv: list[str] | None = None) -> int:
         if missing := [f"{m} on {d}" for m in args.methods if m in learned for d in args.domains if d not in models]:
             runs_on = ", ".join(models)
             parser.error(f"{', '.join(missing)}: no learned {what} for that domain; these methods run on {runs_on}")
+    if looked := [f"{m} on {d}" for m in args.methods if m in LOOKED for d in args.domains if d != "packing"]:
+        parser.error(f"{', '.join(looked)}: the look-ahead is the reference packing instance's; run it on packing")
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     budget = {d: args.packing_budget if d.startswith("packing") else args.fetching_budget for d in DOMAINS}

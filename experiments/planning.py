@@ -28,7 +28,8 @@ class ProblemConfig:
     each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
     "packing"`: `layout` ("reference", the paper's instance, its box sizes drawn per `instance`; or
     "tight", the 2.4 × 2.8 m room), `num_big`, `num_small` boxes, `per_node` to a node, `slide` (each
-    placement pushed straight ahead until it meets a wall or a box). `domain =
+    placement pushed straight ahead until it meets a wall or a box), `lookahead = true` (a node's placements
+    feasible only if the next box still has a placement, seed §8). `domain =
     "fetching"`: `spec`, the `target` object and the `forbidden` regions where no obstacle may be set down.
     `domain = "spec"`: any problem file solved subproblem by subproblem
     (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
@@ -58,7 +59,7 @@ class ProblemConfig:
     target: str = "target"
     forbidden: list[str] = dataclasses.field(default_factory=list)
     park: str = ""
-    lookahead: bool = True
+    lookahead: bool | None = None  # spec: on unless false; packing: off unless true
     retries: int = 2
     backtrack: int = 2
     fewest_operations: bool = True
@@ -67,6 +68,8 @@ class ProblemConfig:
     def validate(self, prefix: str) -> None:
         if self.layout != "reference" and self.domain != "packing":
             raise ConfigError(f"{prefix}.layout: only the packing domain has layouts")
+        if self.lookahead is not None and self.domain not in ("packing", "spec"):
+            raise ConfigError(f"{prefix}.lookahead: only the packing and spec domains look ahead")
         if self.slide and self.domain != "packing":
             raise ConfigError(f"{prefix}.slide: only the packing domain slides its placements")
         if not self.fewest_operations and self.domain != "spec":
@@ -137,7 +140,7 @@ class ProblemConfig:
             return chain.Solver(
                 spec.load(self.spec),
                 park=self.park or None,
-                lookahead=self.lookahead,
+                lookahead=self.looks_ahead,
                 retries=self.retries,
                 backtrack=self.backtrack,
                 fewest_operations=self.fewest_operations,
@@ -153,6 +156,7 @@ class ProblemConfig:
                 self.per_node,
                 instance=self.instance,
                 slide=self.slide,
+                lookahead=self.looks_ahead,
                 **world,
             )
         if self.domain == "fetching":
@@ -180,18 +184,27 @@ class ProblemConfig:
             "fetching": ("spec", "target", "forbidden", "instance", "discount", *world),
             "spec": ("spec", "park", "lookahead", "retries", "backtrack", "fewest_operations", *world),
         }[self.domain]
-        return {"domain": self.domain} | {k: getattr(self, k) for k in keys}
+        out = {"domain": self.domain} | {k: getattr(self, k) for k in keys}
+        if self.domain == "spec" or self.lookahead:
+            out["lookahead"] = self.looks_ahead
+        return out
+
+    @property
+    def looks_ahead(self) -> bool:
+        """`lookahead` resolved: a spec's placements look ahead unless told not to, packing's only when told."""
+        return self.domain == "spec" if self.lookahead is None else bool(self.lookahead)
 
     @property
     def title(self) -> str:
         if self.domain == "gtamp":
             return f"{Path(self.spec).stem} ({self.engine})"
         if self.domain == "spec":
-            greedy = "" if self.lookahead else ", greedy placement"
+            greedy = "" if self.looks_ahead else ", greedy placement"
             return f"{Path(self.spec).stem}, by subproblems{greedy} ({self.engine})"
         if self.domain == "packing":
             pushed = ", sliding placements" if self.slide else ""
-            return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes{pushed} ({self.engine})"
+            ahead = ", looking ahead" if self.looks_ahead else ""
+            return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes{pushed}{ahead} ({self.engine})"
         if self.domain == "fetching":
             return f"fetching, {Path(self.spec).stem} ({self.engine})"
         if self.domain == "tracking":
