@@ -148,6 +148,18 @@ def test_the_learned_q_compiles_a_few_shapes_and_pads_without_changing_a_value()
     assert prior.value(none, np.zeros(0, np.int64), np.zeros((0, 6))).shape == (0,)
 
 
+def test_a_looking_ahead_method_is_its_base_on_the_instance_that_looks_ahead(capsys):
+    for method, base in bench_domains.LOOKED.items():
+        assert bench_domains.tuned_as(method) == base and method not in bench_domains.DEFAULT_METHODS
+        setting = bench_domains.GRIDS[base][-1]
+        assert bench_domains.options("packing", method, setting) == bench_domains.options("packing", base, setting)
+    assert bench_domains.problem_for("packing", 0, lookahead=True).lookahead
+    assert not bench_domains.problem_for("packing", 0).lookahead
+    with pytest.raises(SystemExit):
+        bench_domains.main(["--stage", "eval", "--domains", "fetching", "--methods", "voot + look-ahead"])
+    assert "voot + look-ahead on fetching: the look-ahead is the reference packing" in capsys.readouterr().err
+
+
 def test_a_quicker_switch_changes_only_n_switch_at_the_base_methods_choice():
     for method, base in bench_domains.SWITCHED.items():
         assert bench_domains.tuned_as(method) == base

@@ -243,6 +243,9 @@ def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path,
     bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nfewest_operations = false'))
     code, _, err = gtamp_here(capsys, "run", bad)
     assert code == 2 and "problem.fewest_operations: only the spec domain chains subproblems" in err
+    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nlookahead = true'))
+    code, _, err = gtamp_here(capsys, "run", bad)
+    assert code == 2 and "problem.lookahead: only the packing and spec domains look ahead" in err
 
 
 @pytest.mark.slow

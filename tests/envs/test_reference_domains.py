@@ -128,3 +128,39 @@ def test_a_hand_made_plan_fetches_the_target(house):
     steps = house.replay(plan)
     assert len(steps) == 15 and all(s.feasible[0] for s in steps) and steps[-1].goal[0]
     assert house.obstacles_remaining(steps[-1].state)[0] == 0
+
+
+WALLED_OFF = [  # instance 3: a VOOT run's best plan, its fourth node setting two small boxes in the doorway
+    [-5.4553, -5.8838, -1.9948, -2.4879, -1.3822, -0.3838, -4.7179, -1.2368, 0.8851],
+    [-5.3517, -4.5016, -2.2733, -6.2874, -0.8683, -3.092, -4.854, -2.189, 0.7886],
+    [-3.2002, -4.0144, 3.0778, -6.9733, -2.2377, 1.9236, -2.6365, -2.6985, -3.0996],
+    [-3.3534, -1.4096, 1.3657, -1.4733, 0.9096, -1.4361, -0.9954, 0.516, -2.3838],
+]
+PACKED = [  # instance 3: a PW-UCT run's full packing, with boxes by the door placed late enough
+    [-2.4496, -4.5657, -1.5302, -1.2935, -4.4398, 1.0106, -4.9645, -2.2625, -1.3671],
+    [-2.4907, 1.4852, -0.0847, -5.1993, -4.0858, 0.1586, -3.2271, -2.4572, -2.5518],
+    [-6.4311, -1.9738, -3.1401, -2.4486, -0.4227, -0.8037, -3.3846, -0.8671, 1.9842],
+    [-6.3319, -7.0554, -2.2147, -5.5267, -2.5952, 1.2037, -3.7425, -5.8985, 1.7592],
+    [-1.9266, 0.8792, 0.5513, -4.5929, -5.0978, 0.07, -2.4758, -1.1256, 0.9952],
+    [-6.1639, -5.0232, -1.7826, -1.7518, -6.1182, 0.0241, -1.0909, 1.4659, 1.7623],
+    [-2.6932, -3.9185, -2.7866, -1.2123, -0.743, -1.625, 0.0, 0.0, 0.0],
+]
+
+
+@pytest.mark.slow
+def test_the_look_ahead_rejects_a_walled_off_node_and_no_placement_of_plans_known_to_succeed():
+    """Seed §8: a node whose boxes leave the next one no placement is infeasible at once; every node of the
+    hand-made plan and of a search's full packing still passes."""
+    ahead = Packing(instance=3, lookahead=True)
+    plain = [s.feasible[0] for s in Packing(instance=3).replay([np.float32(k) for k in WALLED_OFF])]
+    looked = [s.feasible[0] for s in ahead.replay([np.float32(k) for k in WALLED_OFF])]
+    assert plain == [True] * 4 and looked == [True, True, True, False] and ahead.num_no_room == 1
+    steps = ahead.replay([np.float32(k) for k in PACKED])
+    assert all(s.feasible[0] for s in steps) and ahead.num_placed(steps[-1].state)[0] == 20
+    hand = Packing(instance=0, lookahead=True)
+    poses = [(-7.0, y, PI) for y in np.arange(2.0, -7.2, -0.75)] + [
+        (-6.1, y, PI) for y in (2.0, 1.25, 0.5, -0.25, -1.0, -1.75, -2.5)
+    ]
+    flat = np.asarray(poses, np.float32).ravel()
+    steps = hand.replay([flat[i : i + 9] for i in range(0, flat.size, 9)])
+    assert all(s.feasible[0] for s in steps) and steps[-1].goal[0] and hand.num_no_room == 0
