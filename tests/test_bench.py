@@ -65,31 +65,24 @@ def test_a_backed_method_runs_at_its_base_methods_choice_with_only_n_back_added(
     )
 
 
-def test_a_guided_method_adds_only_the_domains_sampler_and_its_share_to_its_base_setting(capsys):
+@pytest.mark.parametrize(
+    ("suffix", "weight", "option", "models", "what"),
+    [("π", "p", "sampler", "SAMPLERS", "sampler"), ("Q", "q_blend", "q_model", "Q_MODELS", "Q")],
+)
+def test_a_learned_method_adds_only_the_domains_checkpoint_and_its_weight_to_its_base_setting(
+    capsys, suffix, weight, option, models, what
+):
+    path = getattr(bench_domains, models)["fetching"]
     paper = bench_domains.options("fetching", "voot-paper-decay", bench_domains.GRIDS["voot-paper-decay"][-1])
     uniform = bench_domains.options("fetching", "uniform", bench_domains.GRIDS["uniform"][0])
-    for method, base in (("voot-paper-decay + π", paper), ("uniform + π", uniform)):
-        for setting in bench_domains.GRIDS[method]:
-            opts = bench_domains.options("fetching", method, setting)
-            assert opts == {**base, "p": setting["p"], "sampler": bench_domains.SAMPLERS["fetching"]}
-    assert Path(bench_domains.SAMPLERS["fetching"]).is_file()
-    with pytest.raises(SystemExit):
-        bench_domains.main(["--stage", "eval", "--domains", "packing", "--methods", "uniform + π"])
-    assert "uniform + π on packing: no learned sampler" in capsys.readouterr().err
-
-
-def test_a_method_with_the_learned_q_adds_only_the_domains_q_and_its_weight_to_its_base_setting(capsys):
-    paper = bench_domains.options("fetching", "voot-paper-decay", bench_domains.GRIDS["voot-paper-decay"][-1])
-    uniform = bench_domains.options("fetching", "uniform", bench_domains.GRIDS["uniform"][0])
-    for method, base in (("voot-paper-decay + Q", paper), ("uniform + Q", uniform)):
+    for method, base in ((f"voot-paper-decay + {suffix}", paper), (f"uniform + {suffix}", uniform)):
         assert method not in bench_domains.DEFAULT_METHODS
         for setting in bench_domains.GRIDS[method]:
-            opts = bench_domains.options("fetching", method, setting)
-            assert opts == {**base, "q_blend": setting["q_blend"], "q_model": bench_domains.Q_MODELS["fetching"]}
-    assert Path(bench_domains.Q_MODELS["fetching"]).is_file()
+            assert bench_domains.options("fetching", method, setting) == {**base, weight: setting[weight], option: path}
+    assert Path(path).is_file()
     with pytest.raises(SystemExit):
-        bench_domains.main(["--stage", "eval", "--domains", "packing", "--methods", "voot-paper-decay + Q"])
-    assert "voot-paper-decay + Q on packing: no learned Q" in capsys.readouterr().err
+        bench_domains.main(["--stage", "eval", "--domains", "packing", "--methods", f"uniform + {suffix}"])
+    assert f"uniform + {suffix} on packing: no learned {what}" in capsys.readouterr().err
 
 
 @pytest.mark.slow
