@@ -47,6 +47,13 @@ def _checked(problem, ckpt: Checkpoint | str | Path, kind: str) -> Checkpoint:
     return ckpt
 
 
+def _padded(problem: Any, states: Any, depth: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """The padded size of `len(depth)` rows and the states' features and depths padded to it: a model
+    compiles for a few sizes whatever the count of rows a search hands it."""
+    size = bucket(len(depth), 16, growth=4)
+    return size, pad(np.asarray(problem.features(states), np.float32), size), pad(depth.astype(np.int32), size)
+
+
 class Sampler:
     """π_θ from a sampler checkpoint (or its path) for `problem`."""
 
@@ -59,9 +66,8 @@ class Sampler:
         """Rows padded to a few sizes, so that a varying count (the guided share of a screen's candidates)
         does not compile the sampler anew; with partitionable keys the first rows draw as unpadded."""
         depth = np.asarray(depth)
-        size = bucket(len(depth), 16, growth=4)
-        feats = pad(np.asarray(self.problem.features(states), np.float32), size)
-        u = np.asarray(self._sample(self.ckpt.params, key, feats, pad(depth.astype(np.int32), size)))[: len(depth)]
+        _, feats, rows = _padded(self.problem, states, depth)
+        u = np.asarray(self._sample(self.ckpt.params, key, feats, rows))[: len(depth)]
         return np.where(self.used[depth], u, 0.0)
 
 
@@ -79,10 +85,9 @@ class QPrior:
         depth = np.asarray(depth).reshape(-1)
         if not len(depth):
             return np.zeros(0)
-        size = bucket(len(depth), 16, growth=4)
-        feats = pad(np.asarray(self.problem.features(states), np.float32), size)
+        size, feats, rows = _padded(self.problem, states, depth)
         kappa = pad(np.asarray(kappa, np.float32).reshape(len(depth), -1), size)
-        q = self._q(self.ckpt.params, feats, pad(depth.astype(np.int32), size), kappa)
+        q = self._q(self.ckpt.params, feats, rows, kappa)
         return np.asarray(q, np.float64)[: len(depth)]
 
 
