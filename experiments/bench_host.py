@@ -128,14 +128,15 @@ def summarise(rows: list[dict], command: str) -> str:
         "loop), alternated in one process, compile excluded; then, at a half-full archive, one tell-and-ask "
         "call alone (it consumes its state: the archive is refilled every 50 calls), a jitted call that "
         "only passes the same state through, and one `jax.pure_callback` round trip inside a compiled loop. "
-        "Medians over the runs and over 1000 calls; the callback's is the mean of a loop of 1000.",
+        "Medians over the runs and over 1000 calls; the callback's is the mean of a loop of 1000. "
+        "Processors of this machine kind differ by more than 2× in these times: compare rows of one processor.",
         "",
-        "| d | commit (date) | " + " | ".join(COLUMNS.values()) + " |",
-        "|---|---|" + "---|" * len(COLUMNS),
+        "| d | commit (date) | processor | " + " | ".join(COLUMNS.values()) + " |",
+        "|---|---|---|" + "---|" * len(COLUMNS),
     ]
     for r in rows:
         cells = " | ".join(f"{r[k]:.3f}" for k in COLUMNS)
-        out.append(f"| {r['dim']} | {r['commit']} ({r['date']}) | {cells} |")
+        out.append(f"| {r['dim']} | {r['commit']} ({r['date']}) | {r.get('cpu', 'not recorded')} | {cells} |")
     return "\n".join(out)
 
 

@@ -99,8 +99,31 @@ def _code_commit() -> str:
 _LOADED = _code_commit()  # taken at import: a long benchmark's rows name the code they ran, not a later HEAD
 
 
+def cpu_model() -> str:
+    """The processor, as `/proc/cpuinfo` names it, with its family and model numbers where the name is
+    as vague as a virtual machine's ("AMD EPYC"): machines of one kind differ by 2× and more in speed,
+    so a row's seconds are read against the processor that made them."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor() or platform.machine()
+    fields: dict[str, str] = {}
+    for line in info.splitlines():
+        name, _, value = line.partition(":")
+        fields.setdefault(name.strip(), value.strip())
+    model = fields.get("model name") or platform.processor() or platform.machine()
+    if "cpu family" in fields and "model" in fields:
+        model += f" (family {fields['cpu family']}, model {fields['model']})"
+    return model
+
+
 def provenance() -> dict[str, str]:
-    """The commit of the code that made a row (as loaded by this process) and the UTC date it was made."""
+    """The commit of the code that made a row (as loaded by this process), the UTC date it was made and
+    the processor it ran on."""
     import datetime
 
-    return {"commit": _LOADED, "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d")}
+    return {
+        "commit": _LOADED,
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d"),
+        "cpu": cpu_model(),
+    }

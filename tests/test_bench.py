@@ -341,3 +341,15 @@ def test_the_budget_table_reads_each_runs_count_and_return_after_so_many_simulat
     rows = [run(0, [3, 12, 20], [1.0, 4.0, 8.0]), run(1, [3, 9, 15], [1.0, 2.0, 6.0])]
     table = bench_domains.budget_table(rows, at=(50, 100))
     assert table[-1] == "| packing | voot | 10.5, 3 | 17.5, 7 | 17.5, 7 |"  # after 51 and 101 simulations
+
+
+def test_rows_name_their_processor_and_the_host_table_shows_it_where_a_row_has_one():
+    from experiments import bench_host
+
+    assert results.provenance()["cpu"] == results.cpu_model() != ""
+    timing = dict(dim=20, host_ms=0.2, jit_ms=0.1, call_ms=0.2, pass_ms=0.05, callback_ms=0.1)
+    old = dict(timing, commit="abc1234", date="2026-12-24")
+    table = bench_host.summarise([old, dict(old, commit="def5678", cpu="AMD EPYC (family 26, model 2)")], "cmd")
+    lines = [line for line in table.splitlines() if line.startswith("| 20 |")]
+    assert lines[0].startswith("| 20 | abc1234 (2026-12-24) | not recorded | 0.200 |")
+    assert lines[1].startswith("| 20 | def5678 (2026-12-24) | AMD EPYC (family 26, model 2) | 0.200 |")
