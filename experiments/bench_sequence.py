@@ -28,7 +28,8 @@ DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim i
 METHODS = {
     "sequence": ("sequence", {}),
     "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True}),
-    "best-first": ("sequence", {"use_radius": False}),
+    "best-first": ("sequence", {"use_radius": False, "refine": "own", "first_level": 0}),
+    "sequence, own cell": ("sequence", {"refine": "own", "first_level": 0}),
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
         "voot",
@@ -110,10 +111,13 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
         )
         + ". "
         f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
-        "distance, ω = 0.1, in-cell draws uniform over the cell (first_level 0), dead ends after 8 infeasible "
-        "continuations and 16× the mean tries to a node's first feasible κ; `sequence`: the domain's "
-        "admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ ignored and "
-        "one learned from the search (as for a problem with none); `best-first`: no radius term. VOOT (the "
+        "distance, ω = 0.1, dead ends after 8 infeasible continuations and 16× the mean tries to a node's first "
+        "feasible κ, and a cut that refines a node draws in the cell of the node's κ with the best return "
+        "through it, from VOO's first shrink level (`refine`, `first_level` 1: the defaults); `sequence`: the "
+        "domain's admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ "
+        "ignored and one learned from the search (as for a problem with none); `best-first`: no radius term, "
+        "each cut in the chosen prefix's own cell, drawn uniformly over it (`refine` own, `first_level` 0, "
+        "as before those defaults); `sequence, own cell`: the same cuts with the radius term. VOOT (the "
         f"library's defaults) / PW-UCT: {budget} simulations, evaluations spent in brackets. Mean ± 95% CI of "
         "the best return.",
         "",
@@ -151,11 +155,11 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     options = {m: json.dumps(o, sort_keys=True) for m, (_, o) in METHODS.items()}
-    jobs = [
+    jobs = [  # seed by seed, so that a run cut short leaves every domain and method with the same seeds
         (n, d, m, s)
+        for s in range(args.seeds)
         for n, d in args.wanted
         for m in METHODS
-        for s in range(args.seeds)
         if (n, d, m, options[m], s, args.budget) not in done
     ]
     with bench.pool(args.jobs) as workers:

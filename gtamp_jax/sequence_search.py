@@ -11,8 +11,8 @@ goal and, with the problem's ĥ, after an infeasible κ, whose cell's optimism i
 learned ĥ, below, is tight enough to lend the cell the step it missed instead). The open prefixes are
 the tree's frontier: a prefix whose last node has been extended is represented by its extensions, whose
 cells cover every continuation. Each iteration takes the `batch` open prefixes of largest bound and cuts
-each where its optimism is largest: refining κ_t (a VOO sample inside V_t, which splits the cell and
-adds a sibling prefix) when `λ·γ^{t-1}·radius_t` is largest, or extending by κ_{d+1} (a uniform sample;
+each where its optimism is largest: refining at κ_t's node (a VOO sample, which splits a cell and adds
+a sibling prefix) when `λ·γ^{t-1}·radius_t` is largest, or extending by κ_{d+1} (a uniform sample;
 the new cell is the whole box, whose radius is its optimism when ĥ says less) when `γ^d·max(ĥ(s_d),
 λ·radius(box))` is. With probability ω a refinement draws anywhere in its operator's box instead, so a
 step whose feasible κ are a fraction f of the box finds one in about 1/(ω·f) draws however the bounds
@@ -27,6 +27,14 @@ d is the best return-to-go seen from depth d on any path searched so far (0 wher
 prefix is ranked as if it could be continued as well as the best continuation found; `graft` makes
 that literal for an extension, whose first κ is the incumbent's κ at that depth. Such an ĥ is not
 admissible, so it neither certifies nor licenses pruning.
+
+The bound picks the node to refine; the cell it splits there is VOO's choice (`refine`): the cell of
+the sibling with the best return through it, unless κ_t ties with that one (equal values say nothing,
+so the radii spread the draws). Splitting only the chosen prefix's own cell makes best-first
+space-filling: in 10 and 20 dimensions the radius term outweighs every difference of value between
+siblings, and a step with a small feasible set (Shekel) is then searched as uniform draws would. A
+search whose bound can certify (below) splits its own cells, since a certificate needs the largest
+bound's cell split.
 
 Several skeletons share one queue; a skeleton whose best bound falls below the best complete return
 found is pruned. The search stops at the budget, or when the best complete return is within
@@ -80,7 +88,9 @@ class SequenceConfig:
     (without it, the problem's own, admissible by contract, is used where there is one). `graft`: an
     extension's first κ is the one the best prefix took at that depth, where it went that deep.
     `stop_at_goal`: end the search after the iteration that reaches its first goal (a chain's subproblem
-    wants a goal, not the best return)."""
+    wants a goal, not the best return). `refine`: which cell a refinement at κ_t's node splits — "best":
+    the sibling's with the best return through it (κ_t's own where they tie), as VOO samples; "own":
+    κ_t's, as the bound alone would; "auto": "own" where the search can certify, else "best"."""
 
     batch: int = 8
     lam: float = 0.2
@@ -90,12 +100,13 @@ class SequenceConfig:
     exact_max_dim: int = 3
     mc_samples: int = 1024
     omega: float = 0.1
-    first_level: int = 0
+    first_level: int = 1
     dead_end: int = 8
     dead_end_scale: float = 16.0
     learn_heuristic: bool = False
     graft: bool = True
     stop_at_goal: bool = False
+    refine: Literal["auto", "own", "best"] = "auto"
 
     def validate(self) -> None:
         if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
@@ -122,6 +133,8 @@ class SequenceConfig:
             raise ValueError(f"sequence search: graft must be true or false, got {self.graft!r}")
         if not isinstance(self.learn_heuristic, bool):
             raise ValueError(f"sequence search: learn_heuristic must be true or false, got {self.learn_heuristic!r}")
+        if self.refine not in ("auto", "own", "best"):
+            raise ValueError(f"sequence search: refine must be 'auto', 'own' or 'best', got {self.refine!r}")
         if not isinstance(self.stop_at_goal, bool):
             raise ValueError(f"sequence search: stop_at_goal must be true or false, got {self.stop_at_goal!r}")
 
@@ -192,7 +205,9 @@ class _Skeleton:
         self.h_depth = np.full(cap, -1, np.int64)  # [E] the depth whose ĥ the edge carries (−1: none)
         self.gap = np.full(cap, np.inf)  # [E] distance to the nearest sibling
         self.paths = np.full((cap, self.horizon), -1, np.int64)  # [E, H] the prefix's edges, root first
+        self.best_below = np.full(cap, -np.inf)  # [E] the best prefix return through the edge
         self.pruned: dict | None = None
+        self.refine_best = cfg.refine == "best"  # `search` settles "auto"
         self.evaluations = 0
         self.first_feasible: list[int] = []  # per node that has one: the κ it tried up to its first feasible
 
@@ -201,7 +216,15 @@ class _Skeleton:
         if n <= cap:
             return
         size = max(2 * cap, n)
-        for name, fill in (("ret", 0.0), ("radius", 0.0), ("h", 0.0), ("h_depth", -1), ("gap", np.inf), ("paths", -1)):
+        for name, fill in (
+            ("ret", 0.0),
+            ("radius", 0.0),
+            ("h", 0.0),
+            ("h_depth", -1),
+            ("gap", np.inf),
+            ("paths", -1),
+            ("best_below", -np.inf),
+        ):
             old = getattr(self, name)
             new = np.full((size, *old.shape[1:]), fill, old.dtype)
             new[:cap] = old
@@ -298,7 +321,12 @@ class _Skeleton:
             return child, -1, True
         position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
         generator = int(path[position])
-        return int(t.edge_node[generator]), generator, False
+        node = int(t.edge_node[generator])
+        if self.refine_best:  # the own cell where it ties with the best: equal values say nothing
+            siblings = t.node_edges[node, : t.node_num_edges[node]]
+            best = siblings[np.argmax(self.best_below[siblings])]
+            generator = generator if self.best_below[generator] >= self.best_below[best] else int(best)
+        return node, generator, False
 
     def add(self, nodes: np.ndarray, u: np.ndarray) -> None:
         """Evaluate unit-cube κ `u [m, kd]` at `nodes [m]` in one call and file the new prefixes."""
@@ -322,6 +350,8 @@ class _Skeleton:
         self.ret[edges] = np.where(has_parent, self.ret[np.maximum(parent, 0)], 0.0) + self.gamma**depth * reward
         self.paths[edges] = np.where(has_parent[:, None], self.paths[np.maximum(parent, 0)], -1)
         self.paths[edges, depth] = edges
+        through = self.paths[edges]
+        np.maximum.at(self.best_below, through[through >= 0], np.repeat(self.ret[edges], (through >= 0).sum(axis=1)))
         grow = feasible & ~goal
         after = nodes.copy()
         if grow.any():
@@ -432,6 +462,8 @@ def search(
     admissible = all(r.learned is None for r in runs)
     exact = all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
     proven = cfg.lam_units == "absolute" and exact and admissible
+    for r in runs:
+        r.refine_best = cfg.refine == "best" or (cfg.refine == "auto" and not proven)
     t0 = time.perf_counter()
     while done < budget and not (reached and cfg.stop_at_goal):
         live = [r for r in runs if r.pruned is None]
