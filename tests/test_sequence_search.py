@@ -161,3 +161,19 @@ def test_the_searched_tree_carries_max_backed_up_values():
 def test_bad_input(args, kwargs, match):
     with pytest.raises(ValueError, match=match):
         sequence_search.search(*args, **kwargs)
+
+
+@pytest.mark.slow
+def test_a_refinement_in_the_best_siblings_cell_climbs_where_the_prefixs_own_cell_fills_space():
+    """Griewank-10: the radius term outweighs what siblings' values say, so splitting the chosen prefix's
+    own cell spreads the draws over the box; VOO's choice (the sibling with the best return through it)
+    climbs."""
+    problem = Synthetic("griewank", 10, horizon=3)
+    best = [sequence_search.search(problem, 300, seed=s).best_return for s in range(4)]
+    own = [sequence_search.search(problem, 300, seed=s, refine="own").best_return for s in range(4)]
+    assert np.mean(best) > np.mean(own) and sum(b > o for b, o in zip(best, own, strict=True)) >= 3, (best, own)
+
+
+def test_refine_names_its_choices():
+    with pytest.raises(ValueError, match="refine must be 'auto', 'own' or 'best'"):
+        sequence_search.search(Vee(), 10, refine="bestest")
