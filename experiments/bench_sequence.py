@@ -29,7 +29,6 @@ METHODS = {
     "sequence": ("sequence", {}),
     "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True}),
     "best-first": ("sequence", {"use_radius": False, "refine": "own", "first_level": 0}),
-    "sequence, own cell": ("sequence", {"refine": "own", "first_level": 0}),
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
         "voot",
@@ -117,7 +116,7 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
         "domain's admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ "
         "ignored and one learned from the search (as for a problem with none); `best-first`: no radius term, "
         "each cut in the chosen prefix's own cell, drawn uniformly over it (`refine` own, `first_level` 0, "
-        "as before those defaults); `sequence, own cell`: the same cuts with the radius term. VOOT (the "
+        "as before those defaults). VOOT (the "
         f"library's defaults) / PW-UCT: {budget} simulations, evaluations spent in brackets. Mean ± 95% CI of "
         "the best return.",
         "",
