@@ -26,8 +26,8 @@ from gtamp_jax import voot
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (10, 20)]
 METHODS = {
-    "sequence": ("sequence", {}),
-    "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True}),
+    "sequence": ("sequence", {"refine": "best", "first_level": 1}),
+    "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True, "refine": "best", "first_level": 1}),
     "best-first": ("sequence", {"use_radius": False, "refine": "own", "first_level": 0}),
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
@@ -112,11 +112,11 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
         f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
         "distance, ω = 0.1, dead ends after 8 infeasible continuations and 16× the mean tries to a node's first "
         "feasible κ, and a cut that refines a node draws in the cell of the node's κ with the best return "
-        "through it, from VOO's first shrink level (`refine`, `first_level` 1: the defaults); `sequence`: the "
+        "through it, from VOO's first shrink level (`refine` best, `first_level` 1); `sequence`: the "
         "domain's admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ "
         "ignored and one learned from the search (as for a problem with none); `best-first`: no radius term, "
         "each cut in the chosen prefix's own cell, drawn uniformly over it (`refine` own, `first_level` 0, "
-        "as before those defaults). VOOT (the "
+        "the defaults). VOOT (the "
         f"library's defaults) / PW-UCT: {budget} simulations, evaluations spent in brackets. Mean ± 95% CI of "
         "the best return.",
         "",

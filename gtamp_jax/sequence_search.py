@@ -28,13 +28,15 @@ prefix is ranked as if it could be continued as well as the best continuation fo
 that literal for an extension, whose first κ is the incumbent's κ at that depth. Such an ĥ is not
 admissible, so it neither certifies nor licenses pruning.
 
-The bound picks the node to refine; the cell it splits there is VOO's choice (`refine`): the cell of
-the sibling with the best return through it, unless κ_t ties with that one (equal values say nothing,
-so the radii spread the draws). Splitting only the chosen prefix's own cell makes best-first
-space-filling: in 10 and 20 dimensions the radius term outweighs every difference of value between
-siblings, and a step with a small feasible set (Shekel) is then searched as uniform draws would. A
-search whose bound can certify (below) splits its own cells, since a certificate needs the largest
-bound's cell split.
+With `refine = "best"` the bound picks the node to refine and VOO the cell it splits there: the cell
+of the sibling with the best return through it, unless κ_t ties with that one (equal values say
+nothing, so the radii spread the draws). Splitting the chosen prefix's own cell (the default) makes
+the search space-filling: in 10 and 20 dimensions the radius term outweighs every difference of
+value between siblings, and a step with a small feasible set (Shekel) is searched as uniform draws
+would. VOO's choice, from its first shrink level (`first_level = 1`), maximises return far better
+there (`benchmarks/README.md`), but a goal-seeking subproblem of a chain, whose feasible κ cost a
+motion plan each, reaches its goal later with it, so it is not the default. Either keeps the bound
+valid; a certificate then needs the largest bound's own cell split, which "best" defers.
 
 Several skeletons share one queue; a skeleton whose best bound falls below the best complete return
 found is pruned. The search stops at the budget, or when the best complete return is within
@@ -88,9 +90,9 @@ class SequenceConfig:
     (without it, the problem's own, admissible by contract, is used where there is one). `graft`: an
     extension's first κ is the one the best prefix took at that depth, where it went that deep.
     `stop_at_goal`: end the search after the iteration that reaches its first goal (a chain's subproblem
-    wants a goal, not the best return). `refine`: which cell a refinement at κ_t's node splits — "best":
-    the sibling's with the best return through it (κ_t's own where they tie), as VOO samples; "own":
-    κ_t's, as the bound alone would; "auto": "own" where the search can certify, else "best"."""
+    wants a goal, not the best return). `refine`: which cell a refinement at κ_t's node splits — "own":
+    κ_t's, as the bound alone would; "best": the sibling's with the best return through it (κ_t's own
+    where they tie), as VOO samples."""
 
     batch: int = 8
     lam: float = 0.2
@@ -100,13 +102,13 @@ class SequenceConfig:
     exact_max_dim: int = 3
     mc_samples: int = 1024
     omega: float = 0.1
-    first_level: int = 1
+    first_level: int = 0
     dead_end: int = 8
     dead_end_scale: float = 16.0
     learn_heuristic: bool = False
     graft: bool = True
     stop_at_goal: bool = False
-    refine: Literal["auto", "own", "best"] = "auto"
+    refine: Literal["own", "best"] = "own"
 
     def validate(self) -> None:
         if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
@@ -133,8 +135,8 @@ class SequenceConfig:
             raise ValueError(f"sequence search: graft must be true or false, got {self.graft!r}")
         if not isinstance(self.learn_heuristic, bool):
             raise ValueError(f"sequence search: learn_heuristic must be true or false, got {self.learn_heuristic!r}")
-        if self.refine not in ("auto", "own", "best"):
-            raise ValueError(f"sequence search: refine must be 'auto', 'own' or 'best', got {self.refine!r}")
+        if self.refine not in ("own", "best"):
+            raise ValueError(f"sequence search: refine must be 'own' or 'best', got {self.refine!r}")
         if not isinstance(self.stop_at_goal, bool):
             raise ValueError(f"sequence search: stop_at_goal must be true or false, got {self.stop_at_goal!r}")
 
@@ -207,7 +209,6 @@ class _Skeleton:
         self.paths = np.full((cap, self.horizon), -1, np.int64)  # [E, H] the prefix's edges, root first
         self.best_below = np.full(cap, -np.inf)  # [E] the best prefix return through the edge
         self.pruned: dict | None = None
-        self.refine_best = cfg.refine == "best"  # `search` settles "auto"
         self.evaluations = 0
         self.first_feasible: list[int] = []  # per node that has one: the κ it tried up to its first feasible
 
@@ -322,7 +323,7 @@ class _Skeleton:
         position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
         generator = int(path[position])
         node = int(t.edge_node[generator])
-        if self.refine_best:  # the own cell where it ties with the best: equal values say nothing
+        if self.cfg.refine == "best":  # the own cell where it ties with the best: equal values say nothing
             siblings = t.node_edges[node, : t.node_num_edges[node]]
             best = siblings[np.argmax(self.best_below[siblings])]
             generator = generator if self.best_below[generator] >= self.best_below[best] else int(best)
@@ -462,8 +463,6 @@ def search(
     admissible = all(r.learned is None for r in runs)
     exact = all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
     proven = cfg.lam_units == "absolute" and exact and admissible
-    for r in runs:
-        r.refine_best = cfg.refine == "best" or (cfg.refine == "auto" and not proven)
     t0 = time.perf_counter()
     while done < budget and not (reached and cfg.stop_at_goal):
         live = [r for r in runs if r.pruned is None]

@@ -169,11 +169,11 @@ def test_a_refinement_in_the_best_siblings_cell_climbs_where_the_prefixs_own_cel
     own cell spreads the draws over the box; VOO's choice (the sibling with the best return through it)
     climbs."""
     problem = Synthetic("griewank", 10, horizon=3)
-    best = [sequence_search.search(problem, 300, seed=s).best_return for s in range(4)]
-    own = [sequence_search.search(problem, 300, seed=s, refine="own").best_return for s in range(4)]
+    best = [sequence_search.search(problem, 300, seed=s, refine="best", first_level=1).best_return for s in range(4)]
+    own = [sequence_search.search(problem, 300, seed=s, first_level=1).best_return for s in range(4)]
     assert np.mean(best) > np.mean(own) and sum(b > o for b, o in zip(best, own, strict=True)) >= 3, (best, own)
 
 
 def test_refine_names_its_choices():
-    with pytest.raises(ValueError, match="refine must be 'auto', 'own' or 'best'"):
+    with pytest.raises(ValueError, match="refine must be 'own' or 'best'"):
         sequence_search.search(Vee(), 10, refine="bestest")
