@@ -6,7 +6,8 @@ against VOOT and PW-UCT on the synthetic domains, best return vs evaluations, pl
 Sequence search spends `budget` evaluations; VOOT and PW-UCT run `budget` simulations (fewer
 evaluations: a simulation that selects a dead end evaluates nothing) and are plotted against the
 evaluations they spent. Each finished run is appended to `OUT/runs.jsonl` at once (`--resume` re-runs
-only what is missing). Writes one PNG per domain and the `sequence` section of benchmarks/RESULTS.md.
+only what is missing; rows of a method's earlier options stay on file, out of the tables). Writes one
+PNG per domain and the `sequence` section of benchmarks/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ from gtamp_jax import voot
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (10, 20)]
 METHODS = {
-    "sequence": ("sequence", {"refine": "best", "first_level": 1}),
-    "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True, "refine": "best", "first_level": 1}),
+    "sequence": ("sequence", {"refine": "best", "first_level": 1, "restart": 200}),
+    "sequence (learned ĥ)": ("sequence", {"learn_heuristic": True, "refine": "best", "first_level": 1, "restart": 200}),
     "best-first": ("sequence", {"use_radius": False, "refine": "own", "first_level": 0}),
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
@@ -112,7 +113,8 @@ def summarise(rows: list[dict], demo: dict, seeds: int, budget: int, command: st
         f"Sequence search: {budget} evaluations, batch 8, λ = 0.2 of the observed reward range per unit-cube "
         "distance, ω = 0.1, dead ends after 8 infeasible continuations and 16× the mean tries to a node's first "
         "feasible κ, and a cut that refines a node draws in the cell of the node's κ with the best return "
-        "through it, from VOO's first shrink level (`refine` best, `first_level` 1); `sequence`: the "
+        "through it, from VOO's first shrink level, and a node whose climb of infeasible values has not risen in "
+        "200 κ draws anew from uniform (`refine` best, `first_level` 1, `restart` 200); `sequence`: the "
         "domain's admissible ĥ = (bonus + maximum) per depth left; `sequence (learned ĥ)`: the domain's ĥ "
         "ignored and one learned from the search (as for a problem with none); `best-first`: no radius term, "
         "each cut in the chosen prefix's own cell, drawn uniformly over it (`refine` own, `first_level` 0, "
@@ -172,7 +174,8 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
         demo = demo_future.result()
-    rows = bench.sort_and_plot(writer.rows, DOMAINS, list(METHODS), out, "evaluations")
+    current = [r for r in writer.rows if json.dumps(r.get("options", {}), sort_keys=True) == options.get(r["method"])]
+    rows = bench.sort_and_plot(current, DOMAINS, list(METHODS), out, "evaluations")  # earlier options stay on file
     command = f"python -m experiments.bench_sequence --seeds {args.seeds} --budget {args.budget} --jobs {args.jobs}"
     write_section(Path(args.results), "sequence", summarise(rows, demo, args.seeds, args.budget, command))
     print(f"wrote {args.results} and {out}/")

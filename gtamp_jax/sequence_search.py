@@ -38,6 +38,9 @@ there (`benchmarks/README.md`), but a goal-seeking subproblem of a chain, whose 
 motion plan each, reaches its goal later with it, so it is not the default. Either keeps the bound
 valid; a certificate then needs the largest bound's own cell split, which "best" defers.
 
+A climb of infeasible values can stop on a plateau that no feasible κ is near; `restart` then makes
+the node's in-cell draws forget its κ so far (VOOT's restart), while its cells keep them.
+
 Several skeletons share one queue; a skeleton whose best bound falls below the best complete return
 found is pruned. The search stops at the budget, or when the best complete return is within
 `tolerance` of every open bound: a certificate of optimality when ĥ is admissible and the radii hold
@@ -92,7 +95,9 @@ class SequenceConfig:
     `stop_at_goal`: end the search after the iteration that reaches its first goal (a chain's subproblem
     wants a goal, not the best return). `refine`: which cell a refinement at κ_t's node splits — "own":
     κ_t's, as the bound alone would; "best": the sibling's with the best return through it (κ_t's own
-    where they tie), as VOO samples."""
+    where they tie), as VOO samples. `restart` (0: off): a node with no feasible κ whose best return has
+    not risen over its last `restart` κ forgets them for its in-cell draws (its cells and bounds keep
+    them), so a climb stuck on an infeasible plateau starts over from uniform draws, as VOOT's do."""
 
     batch: int = 8
     lam: float = 0.2
@@ -109,6 +114,7 @@ class SequenceConfig:
     graft: bool = True
     stop_at_goal: bool = False
     refine: Literal["own", "best"] = "own"
+    restart: int = 0
 
     def validate(self) -> None:
         if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
@@ -137,6 +143,8 @@ class SequenceConfig:
             raise ValueError(f"sequence search: learn_heuristic must be true or false, got {self.learn_heuristic!r}")
         if self.refine not in ("own", "best"):
             raise ValueError(f"sequence search: refine must be 'own' or 'best', got {self.refine!r}")
+        if isinstance(self.restart, bool) or not isinstance(self.restart, int) or self.restart < 0:
+            raise ValueError(f"sequence search: restart must be an integer >= 0 (0: off), got {self.restart!r}")
         if not isinstance(self.stop_at_goal, bool):
             raise ValueError(f"sequence search: stop_at_goal must be true or false, got {self.stop_at_goal!r}")
 
@@ -211,6 +219,7 @@ class _Skeleton:
         self.pruned: dict | None = None
         self.evaluations = 0
         self.first_feasible: list[int] = []  # per node that has one: the κ it tried up to its first feasible
+        self.start: dict[int, int] = {}  # node -> index of its first κ that in-cell draws still see (`restart`)
 
     def _reserve(self, n: int) -> None:
         cap = self.ret.shape[0]
@@ -307,6 +316,17 @@ class _Skeleton:
         done = t.edge_goal[:e] | (t.edge_feasible[:e] & (self.depth() >= self.horizon))
         return float(self.ret[:e][done].max()) if done.any() else -np.inf
 
+    def archive_start(self, node: int) -> int:
+        """Where `node`'s κ seen by in-cell draws begin: a node with no feasible κ whose best return has
+        not risen over its last `restart` κ forgets them, so its climb starts over from uniform draws."""
+        t, begin = self.tree, self.start.get(node, 0)
+        n = int(t.node_num_edges[node])
+        if self.cfg.restart and t.node_num_feasible[node] == 0 and n - begin > self.cfg.restart:
+            r = self.ret[t.node_edges[node, begin:n]]
+            if len(r) - 1 - int(np.argmax(r)) >= self.cfg.restart:
+                begin = self.start[node] = n
+        return begin
+
     def plan_cut(self, edge: int) -> tuple[int, int, bool]:
         """Where to cut the prefix ending in `edge`: (node to add a κ at, generator edge, extend?)."""
         t = self.tree
@@ -323,10 +343,15 @@ class _Skeleton:
         position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
         generator = int(path[position])
         node = int(t.edge_node[generator])
+        begin = self.archive_start(node)
+        siblings = t.node_edges[node, begin : t.node_num_edges[node]]
+        if siblings.size == 0:  # a restarted climb's first draw is uniform
+            return node, -1, False
         if self.cfg.refine == "best":  # the own cell where it ties with the best: equal values say nothing
-            siblings = t.node_edges[node, : t.node_num_edges[node]]
             best = siblings[np.argmax(self.best_below[siblings])]
             generator = generator if self.best_below[generator] >= self.best_below[best] else int(best)
+        if generator not in siblings:  # κ_t itself is forgotten: the climb's best since its restart
+            generator = int(siblings[np.argmax(self.best_below[siblings])])
         return node, generator, False
 
     def add(self, nodes: np.ndarray, u: np.ndarray) -> None:
@@ -490,12 +515,12 @@ def search(
         extend = np.ones(size, bool)
         for j, (s, node, gen, ext) in enumerate(lanes):
             run = runs[s]
-            edges = run.tree.node_edges[node, : run.tree.node_num_edges[node]]
+            edges = run.tree.node_edges[node, run.start.get(node, 0) : run.tree.node_num_edges[node]]
             depth = np.full(len(edges), run.tree.node_depth[node])
             points[j, : len(edges), : run.tree.kappa_dim] = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
             valid[j, : len(edges)] = True
-            extend[j] = ext or rng.random() < cfg.omega
-            generator[j] = int(np.flatnonzero(edges == gen)[0]) if not ext else 0
+            extend[j] = ext or gen < 0 or rng.random() < cfg.omega
+            generator[j] = int(np.flatnonzero(edges == gen)[0]) if gen >= 0 else 0
         key, sub = jax.random.split(key)
         u, spent = timed(
             _cut, jax.random.split(sub, size), points, valid, generator, extend, first_level=cfg.first_level

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from toy_problems import Needle, Sliver, TwoStep, Unpadded, Vee
+from toy_problems import Needle, Plateau, Sliver, TwoStep, Unpadded, Vee
 
 from envs.synthetic import Synthetic
 from gtamp_jax import sequence_search, voot
@@ -156,6 +156,7 @@ def test_the_searched_tree_carries_max_backed_up_values():
         ((TwoStep(), 10), {"graft": 1}, "graft must be"),
         ((TwoStep(), 10), {"dead_end": -1}, "dead_end must be"),
         ((TwoStep(), 10), {"dead_end_scale": float("nan")}, "dead_end_scale must be"),
+        ((TwoStep(), 10), {"restart": -1}, "restart must be an integer >= 0"),
     ],
 )
 def test_bad_input(args, kwargs, match):
@@ -177,3 +178,19 @@ def test_a_refinement_in_the_best_siblings_cell_climbs_where_the_prefixs_own_cel
 def test_refine_names_its_choices():
     with pytest.raises(ValueError, match="refine must be 'own' or 'best'"):
         sequence_search.search(Vee(), 10, refine="bestest")
+
+
+@pytest.mark.slow
+def test_a_climb_that_stopped_rising_restarts_from_uniform_draws_and_finds_the_other_basin():
+    """Plateau: VOO's climb that reaches a's flat top stays there (nothing in b's basin scores higher),
+    and only ω's uniform draws can hit b's feasible disc; restarting after 30 κ without a rise gives
+    each new climb another chance to start in b's basin."""
+    runs = {
+        r: [
+            sequence_search.search(Plateau(), 600, seed=s, batch=1, refine="best", first_level=1, restart=r)
+            for s in range(8)
+        ]
+        for r in (0, 30)
+    }
+    goals = {r: sum(x.status == "goal" for x in res) for r, res in runs.items()}
+    assert goals[30] == 8 and goals[0] <= 4, goals

@@ -241,3 +241,27 @@ class Unpadded:
         sq = jnp.sum(used * (kappa - target) ** 2)
         feasible = sq <= 0.25
         return Transition(state + 1.0, (1.0 - sq).astype(jnp.float32), feasible, feasible & (depth == 1))
+
+
+@dataclasses.dataclass(frozen=True)
+class Plateau:
+    """One step on [0, 1]²: only κ within 0.03 of b = (0.8, 0.8) is feasible (a goal worth 1). An
+    infeasible κ scores `0.35 − ‖κ − b‖ − 1` in b's basin and, nearer a = (0.2, 0.2), up to a flat −0.6
+    within 0.1 of a: a climb that reaches a's plateau is higher than anything in b's basin and stops
+    rising there."""
+
+    horizon: int = 1
+    discount: float = 1.0
+    kappa_dim: int = 2
+
+    def space(self, depth):
+        return Box([0.0, 0.0], [1.0, 1.0])
+
+    def init_state(self):
+        return jnp.zeros((), jnp.int32)
+
+    def step(self, state, depth, kappa):
+        to_a, to_b = jnp.linalg.norm(kappa - 0.2), jnp.linalg.norm(kappa - 0.8)
+        feasible = to_b < 0.02
+        tail = jnp.maximum(jnp.minimum(0.4, 0.7 - to_a), 0.35 - to_b) - 1.0
+        return Transition(state, jnp.where(feasible, 1.0, tail).astype(jnp.float32), feasible, feasible)
