@@ -25,7 +25,7 @@ from gtamp_jax.spaces import Box
 from gtamp_jax.tree import NO_EDGE, Tree
 from gtamp_jax.voo import VOO
 
-__all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "make"]
+__all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "archive_start", "make"]
 
 
 class Proposer(Protocol):
@@ -118,6 +118,18 @@ def _voo_propose(
     return jax.vmap(block)(jnp.maximum(slots, 0), points[rows], values[rows], count[rows], omega[rows])
 
 
+def archive_start(tree: Tree, start: dict[int, int], node: int, restart: int) -> int:
+    """Index of `node`'s first κ that its draws still see, kept in `start`: a node with no feasible κ
+    whose best reward has not risen over its last `restart` κ forgets them (0: never)."""
+    begin = start.get(node, 0)
+    n = int(tree.node_num_edges[node])
+    if restart and tree.node_num_feasible[node] == 0 and n - begin > restart:
+        r = tree.edge_reward[tree.node_edges[node, begin:n]]
+        if len(r) - 1 - int(np.argmax(r)) >= restart:
+            begin = start[node] = n
+    return begin
+
+
 class VOOProposer:
     """VOO at every node; beyond the tree it keeps only where each restarted node's archive begins.
 
@@ -143,18 +155,9 @@ class VOOProposer:
     def _starts(self, tree: Tree, nodes: np.ndarray) -> np.ndarray:
         """Where each node's archive begins: a node with no feasible κ whose best reward has not risen
         for `restart` κ forgets them, so its VOO starts over from uniform draws."""
-        out = np.zeros(len(nodes), np.int64)
         if not self.restart:
-            return out
-        for i, node in enumerate(nodes.tolist()):
-            begin = self.start.get(node, 0)
-            n = int(tree.node_num_edges[node])
-            if tree.node_num_feasible[node] == 0 and n - begin > self.restart:
-                r = tree.edge_reward[tree.node_edges[node, begin:n]]
-                if len(r) - 1 - int(np.argmax(r)) >= self.restart:
-                    begin = self.start[node] = n
-            out[i] = begin
-        return out
+            return np.zeros(len(nodes), np.int64)
+        return np.array([archive_start(tree, self.start, node, self.restart) for node in nodes.tolist()], np.int64)
 
     def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
         m, kd = len(nodes), tree.kappa_dim

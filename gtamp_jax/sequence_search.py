@@ -66,6 +66,7 @@ import numpy as np
 from gtamp_jax import cells
 from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, quick_jit, timed
 from gtamp_jax.problem import Problem, check, kappa_dim, padded
+from gtamp_jax.proposers import archive_start
 from gtamp_jax.spaces import Box
 from gtamp_jax.tree import NO_CHILD, NO_EDGE, NO_PARENT, ROOT_INDEX, Tree
 from gtamp_jax.voo import VOO
@@ -316,17 +317,6 @@ class _Skeleton:
         done = t.edge_goal[:e] | (t.edge_feasible[:e] & (self.depth() >= self.horizon))
         return float(self.ret[:e][done].max()) if done.any() else -np.inf
 
-    def archive_start(self, node: int) -> int:
-        """Where `node`'s κ seen by in-cell draws begin: a node with no feasible κ whose best return has
-        not risen over its last `restart` κ forgets them, so its climb starts over from uniform draws."""
-        t, begin = self.tree, self.start.get(node, 0)
-        n = int(t.node_num_edges[node])
-        if self.cfg.restart and t.node_num_feasible[node] == 0 and n - begin > self.cfg.restart:
-            r = self.ret[t.node_edges[node, begin:n]]
-            if len(r) - 1 - int(np.argmax(r)) >= self.cfg.restart:
-                begin = self.start[node] = n
-        return begin
-
     def plan_cut(self, edge: int) -> tuple[int, int, bool]:
         """Where to cut the prefix ending in `edge`: (node to add a κ at, generator edge, extend?)."""
         t = self.tree
@@ -343,7 +333,7 @@ class _Skeleton:
         position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
         generator = int(path[position])
         node = int(t.edge_node[generator])
-        begin = self.archive_start(node)
+        begin = archive_start(t, self.start, node, self.cfg.restart)
         siblings = t.node_edges[node, begin : t.node_num_edges[node]]
         if siblings.size == 0:  # a restarted climb's first draw is uniform
             return node, -1, False

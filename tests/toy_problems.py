@@ -245,9 +245,9 @@ class Unpadded:
 
 @dataclasses.dataclass(frozen=True)
 class Plateau:
-    """One step on [0, 1]²: only κ within 0.03 of b = (0.8, 0.8) is feasible (a goal worth 1). An
+    """One step on [0, 1]²: only κ within 0.02 of b = (0.8, 0.8) is feasible (a goal worth 1). An
     infeasible κ scores `0.35 − ‖κ − b‖ − 1` in b's basin and, nearer a = (0.2, 0.2), up to a flat −0.6
-    within 0.1 of a: a climb that reaches a's plateau is higher than anything in b's basin and stops
+    within 0.3 of a: a climb that reaches a's plateau is higher than anything in b's basin and stops
     rising there."""
 
     horizon: int = 1
