@@ -11,6 +11,7 @@ geometry and end configurations without the motions, for searches that screen ca
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 from collections.abc import Sequence
@@ -115,6 +116,18 @@ class GTAMP:
         self.key_region = np.array([self.key.get(i, "") for i in range(len(spec.objects))], dtype=object)
         self.num_motion_checks = 0
         self.trace: list | None = None  # when a list, each feasible motion's path is appended (renders)
+        self._estimated: GTAMP | None = None
+
+    def estimated(self) -> GTAMP:
+        """This problem with `estimate_motion` on, sharing its scene, checker and roadmap: VOOT's roll-outs
+        step it (`VOOTConfig.rollout_motion`) so that a fresh edge's first value plans no motion."""
+        if self.estimate_motion:
+            return self
+        if self._estimated is None:
+            self._estimated = copy.copy(self)
+            self._estimated.estimate_motion = True
+            self._estimated.num_motion_checks, self._estimated.trace = 0, None
+        return self._estimated
 
     def space(self, depth: int) -> Box:
         op = self.skeleton[depth]

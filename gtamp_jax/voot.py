@@ -73,7 +73,11 @@ class VOOTConfig:
     a node holds before a root switch spread over its space instead of copying its best κ.
     `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
     "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
-    value (0 steps: value 0). `n_switch`: when > 0, the root moves to its best child once it holds
+    value (0 steps: value 0). The roll-out's κ are screened as the tree's are (`attempts`, on the host
+    then), and with `rollout_motion = "estimated"` it steps `problem.estimated()`, the same problem with
+    its motions scored by straight-line length and not planned (seed §3.2: a fast first estimate of a
+    fresh edge that postpones the motion planner); the tree's own κ are always checked.
+    `n_switch`: when > 0, the root moves to its best child once it holds
     that many feasible κ (the reference's root switching) and, in a batch, has sent as many simulations
     below them as one lane at a time would have (`_Search._searched`); `n_back` > 0 undoes a switch
     that stalls: a root that has gone `n_back` simulations without the best return rising hands the
@@ -125,6 +129,7 @@ class VOOTConfig:
     dead_end_scale: float = 0.0
     max_depth: int = 0
     rollout: int = 0
+    rollout_motion: Literal["checked", "estimated"] = "checked"
     n_switch: int = 0
     n_back: int = 0
     stop_at_goal: bool = False
@@ -183,6 +188,10 @@ class VOOTConfig:
             raise ValueError(
                 f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}"
             )
+        if self.rollout_motion not in ("checked", "estimated"):
+            raise ValueError(f"VOOT: rollout_motion must be 'checked' or 'estimated', got {self.rollout_motion!r}")
+        if self.rollout_motion == "estimated" and not self.rollout:
+            raise ValueError("VOOT: rollout_motion='estimated' applies to roll-outs; set rollout >= 1 steps")
         if self.backup not in ("max", "mean"):
             raise ValueError(f"VOOT: backup must be 'max' or 'mean', got {self.backup!r}")
         if self.proposer not in ("voo", "uniform", "doo", "randdoo"):
@@ -311,6 +320,7 @@ class _Search:
         )
         self.evaluate = evaluator(problem, shard=cfg.shard)
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
+        self.model = problem.estimated() if cfg.rollout_motion == "estimated" else problem  # pyright: ignore[reportAttributeAccessIssue] (checked in `search`)
         parts = getattr(problem, "parts", lambda depth: 1)
         self.parts = np.array([int(parts(t)) for t in range(self.horizon)], np.int64)
         self.tree = Tree(kappa_dim(problem))
@@ -429,12 +439,12 @@ class _Search:
                 u = u.copy()
                 u[guided] = np.asarray(g)[:, : u.shape[1]]
         u = np.clip(u, 0.0, 1.0)
-        return u if a == 1 else self._screened(nodes, depth, u.reshape(m, a, -1))
+        return u if a == 1 else self._screened(self.states.gather(nodes), depth, u.reshape(m, a, -1))
 
-    def _screened(self, nodes: np.ndarray, depth: np.ndarray, cand: np.ndarray) -> np.ndarray:
-        """One κ `[m, kd]` per node from its candidates `cand [m, a, kd]`, part by part: the parts that
-        pass are kept, and the next part is the first candidate's that passes after them — so each part
-        of a multi-part operator (a k-place's boxes) gets its own `a` tries."""
+    def _screened(self, states: Any, depth: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """One κ `[m, kd]` per state of the batch `states [m]` from its candidates `cand [m, a, kd]`, part
+        by part: the parts that pass are kept, and the next part is the first candidate's that passes
+        after them — so each part of a multi-part operator (a k-place's boxes) gets its own `a` tries."""
         screen = self.screen
         if screen is None:  # `attempts = 1`: the first candidate is the κ
             return cand[:, 0]
@@ -451,9 +461,10 @@ class _Search:
             trial = np.where(keep, chosen[rows, None], cand[rows]).reshape(len(rows) * a, kd)
             size = bucket(len(trial))
             at = np.repeat(depth[rows], a)
+            index = pad(np.repeat(rows, a), size)
             passed, spent = timed(
                 screen,
-                self.states.gather(pad(np.repeat(nodes[rows], a), size)),
+                jax.tree.map(lambda x, i=index: x[i], states),
                 pad(at, size).astype(np.int32),
                 pad(self.geometry.from_unit(at, trial), size),
             )
@@ -532,6 +543,8 @@ class _Search:
         """Roll-out returns `[m]` from `nodes` at the depth limit (zeros without roll-outs)."""
         if not self.cfg.rollout or len(nodes) == 0:
             return np.zeros(len(nodes))
+        if self.screen is not None or self.model is not self.problem:
+            return self._host_rollout(nodes)
         size = bucket(len(nodes))
         self.key, k_roll = jax.random.split(self.key)
         depth = self.tree.node_depth[nodes].astype(np.int32)
@@ -547,6 +560,42 @@ class _Search:
         self.compile_s += spent
         self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.rollout, self.horizon - depth)))
         return np.asarray(values, np.float64)[: len(nodes)]
+
+    def _host_rollout(self, nodes: np.ndarray) -> np.ndarray:
+        """`_leaf_values` step by step on the host: each step's κ screened from `attempts` uniform
+        candidates (`_screened`) and evaluated by `self.model`, all live roll-outs in one call."""
+        cfg, m = self.cfg, len(nodes)
+        states = self.states.gather(nodes)
+        depth = self.tree.node_depth[nodes].astype(np.int64)
+        alive = depth < self.horizon
+        total, scale = np.zeros(m), np.ones(m)
+        step = evaluator(self.model, shard=cfg.shard)
+        for _ in range(cfg.rollout):
+            rows = np.flatnonzero(alive)
+            if not len(rows):
+                break
+            self.key, k_draw = jax.random.split(self.key)
+            at = jax.tree.map(lambda x, r=rows: x[r], states)
+            cand = np.asarray(jax.random.uniform(k_draw, (len(rows), cfg.attempts, self.tree.kappa_dim)))
+            u = self._screened(at, depth[rows], cand)
+            size = bucket(len(rows))
+            out, spent = timed(
+                step,
+                jax.tree.map(lambda x, n=size: pad(x, n), at),
+                pad(depth[rows], size).astype(np.int32),
+                pad(self.geometry.from_unit(depth[rows], u), size),
+            )
+            self.compile_s += spent
+            out = jax.tree.map(lambda x, n=rows.size: np.asarray(x)[:n], out)
+            self.num_rollout_steps += len(rows)
+            total[rows] += scale[rows] * out.reward
+            scale[rows] *= self.problem.discount
+            go_on = out.feasible.astype(bool) & ~out.goal.astype(bool)
+            for leaf, new in zip(jax.tree.leaves(states), jax.tree.leaves(out.state), strict=True):
+                leaf[rows[go_on]] = new[go_on]
+            depth[rows[go_on]] += 1
+            alive[rows] = go_on & (depth[rows] < self.horizon)
+        return total
 
     def simulate(self, root: int, k: int) -> list[tuple[list[int], float]]:
         """`k` simulations from `root` at once; returns each one's path and leaf value, backed up."""
@@ -709,6 +758,11 @@ def search(
         raise ValueError(
             f"VOOT: attempts={cfg.attempts} needs problem.screen(state, depth, kappa) -> bool (a cheap "
             f"necessary condition of feasibility); {type(problem).__name__} has none, so use attempts=1"
+        )
+    if cfg.rollout_motion == "estimated" and not callable(getattr(problem, "estimated", None)):
+        raise ValueError(
+            f"VOOT: rollout_motion='estimated' needs problem.estimated() -> Problem (the problem with its "
+            f"motions estimated); {type(problem).__name__} has none, so use rollout_motion='checked'"
         )
     if cfg.sampler or cfg.q_model:
         from gtamp_jax.learning.guides import load_guides

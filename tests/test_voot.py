@@ -324,6 +324,22 @@ def test_rollout_values_leaves_at_the_depth_limit():
     assert len(res.best_plan) == 2  # roll-out κ never enter the plan
 
 
+def test_screened_rollouts_reach_the_horizon_where_uniform_ones_die_at_once():
+    # A uniform κ of Corners passes with probability 0.0081, so unscreened roll-outs end at their
+    # first step; screened as the tree's κ are (100 tries a part), each runs to the horizon and values
+    # its fresh edge at every reward still to come: 1 a step, so Q = horizon − depth on every edge.
+    problem = Corners(horizon=6)
+    screened = voot.search(problem, 30, seed=0, attempts=100, rollout=10)
+    plain = voot.search(problem, 30, seed=0, attempts=100)
+    for res in (screened, plain):
+        assert res.num_infeasible == 0
+    t = screened.tree
+    depth = t.node_depth[t.edge_node[: t.num_edges]]
+    np.testing.assert_allclose(t.edge_q[: t.num_edges], problem.horizon - depth)
+    q = plain.tree.edge_q[: plain.tree.num_edges]
+    assert np.any(q < problem.horizon - plain.tree.node_depth[plain.tree.edge_node[: plain.tree.num_edges]])
+
+
 def test_root_switching_commits_to_the_best_child():
     p = Synthetic("rastrigin", 3, horizon=4)
     res = voot.search(p, 300, seed=0, n_switch=2)
@@ -463,6 +479,9 @@ def test_the_best_goal_plan_is_kept_beside_a_better_return_that_reaches_no_goal(
         ({"attempts": 0}, "attempts must be"),
         ({"attempts": 4, "proposer": "doo"}, "attempts must be 1 with proposer 'doo'"),
         ({"attempts": 4}, "needs problem.screen"),
+        ({"rollout_motion": "planned"}, "rollout_motion must be 'checked' or 'estimated'"),
+        ({"rollout_motion": "estimated"}, "applies to roll-outs; set rollout >= 1"),
+        ({"rollout_motion": "estimated", "rollout": 4}, r"needs problem.estimated\(\)"),
     ],
 )
 def test_bad_settings(kwargs, match):

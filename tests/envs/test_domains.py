@@ -54,6 +54,27 @@ def test_a_hand_made_two_box_packing_scores_as_computed(two_boxes):
     np.testing.assert_allclose(out.state.objects[0], [[6.3, 3.0, -PI], [6.3, 2.4, -PI]], atol=1e-5)
 
 
+def test_the_estimated_twin_scores_straight_line_motions_and_plans_none(two_boxes):
+    p = two_boxes
+    twin = p.estimated()
+    assert twin is p.estimated() and twin.estimated() is twin and not p.estimate_motion
+    assert twin.scene is p.scene and twin.check is p.check and twin.roadmap is p.roadmap
+    kappa = np.array([[6.3, 3.0, PI, 6.3, 2.4, PI]], np.float32)
+    before = p.num_motion_checks
+    checked = p.step_batch(batch(p.init_state()), np.array([0]), kappa)
+    estimated = twin.step_batch(batch(p.init_state()), np.array([0]), kappa)
+    assert p.num_motion_checks > before and twin.num_motion_checks == 0
+    assert estimated.feasible[0] and estimated.goal[0]
+    np.testing.assert_allclose(estimated.state.objects, checked.state.objects)
+    assert estimated.reward[0] == pytest.approx(checked.reward[0])  # the empty room's paths are straight lines
+
+
+def test_voot_rolls_out_on_estimated_motions_without_planning_any():
+    p = Packing("tight", num_big=0, num_small=4, per_node=2)
+    res = voot.search(p, 16, seed=0, attempts=20, rollout=5, rollout_motion="estimated")
+    assert res.num_rollout_steps > 0 and p.num_motion_checks > 0 and p.estimated().num_motion_checks == 0
+
+
 @pytest.mark.parametrize(
     "second, why",
     [
