@@ -39,7 +39,10 @@ learned Q of the same training run (seed §5), blended with the Monte-Carlo valu
 at its chosen setting with the root switch after 5 feasible κ instead of 10, to read how much the switch
 paces the first goal. `voot + look-ahead` and `pw-uct + look-ahead` (named with `--methods`, packing only)
 are the paper's VOOT and PW-UCT at their chosen settings on the instance whose nodes look ahead (seed §8:
-a node's placements feasible only if the next box can still be placed, `envs.packing`).
+a node's placements feasible only if the next box can still be placed, `envs.packing`). `voot + roll-outs`
+and `pw-uct + roll-outs` (named with `--methods`) are the paper's VOOT and PW-UCT at their chosen settings
+with each fresh node valued by a roll-out to the horizon (seed §3.2): screened uniform κ as the tree's, on
+the problem with estimated motions (`VOOTConfig.rollout_motion`), so that it plans no motion.
 """
 
 from __future__ import annotations
@@ -133,6 +136,10 @@ SWITCHED = {  # a tuned method at its chosen setting with a quicker root switch:
 LOOKED = {  # a tuned method at its chosen setting on the packing instance whose nodes look ahead (seed §8)
     f"{m} + look-ahead": m for m in ("voot", "pw-uct")
 }
+ROLLOUT = 30  # roll-out steps: to the end of both domains' skeletons (packing 7 nodes, fetching 27 operators)
+ROLLED = {  # a tuned method at its chosen setting with fresh nodes valued by roll-outs on estimated motions (seed §3.2)
+    f"{m} + roll-outs": m for m in ("voot", "pw-uct")
+}
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
     OURS: {},
@@ -150,6 +157,8 @@ def options(domain: str, method: str, setting: dict, batch: int = 1) -> dict:
         return {**options(domain, SWITCHED[method], setting, batch), "n_switch": SWITCH}
     if method in LOOKED:
         return options(domain, LOOKED[method], setting, batch)
+    if method in ROLLED:
+        return {**options(domain, ROLLED[method], setting, batch), "rollout": ROLLOUT, "rollout_motion": "estimated"}
     if method in OWN:
         return {"batch": batch, "attempts": PAPER["attempts"], "n_switch": PAPER["n_switch"], **OWN[method], **setting}
     opts = {**PAPER, "batch": batch, "decay": decay, **setting}
@@ -236,8 +245,8 @@ def chosen(rows: list[dict], domain: str, method: str) -> dict:
 
 def tuned_as(method: str) -> str:
     """The method whose tuning rows choose `method`'s setting: itself, or the one it adds `n_back`, the
-    look-ahead or a quicker root switch to."""
-    return BACKED.get(method) or LOOKED.get(method) or SWITCHED.get(method, method)
+    look-ahead, roll-outs or a quicker root switch to."""
+    return BACKED.get(method) or LOOKED.get(method) or ROLLED.get(method) or SWITCHED.get(method, method)
 
 
 def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
@@ -258,7 +267,7 @@ def evaluated(rows: list[dict], earlier: bool = True) -> list[dict]:
 def _methods(rows: list[dict], domain: str) -> list[str]:
     """The method labels of `domain`'s rows: the paper's methods, those given `n_back`, ours, then earlier choices."""
     names = list(dict.fromkeys(r["method"] for r in rows if r["domain"] == domain))
-    order = [*GRIDS, *BACKED, *LOOKED, *SWITCHED, *OWN]
+    order = [*GRIDS, *BACKED, *LOOKED, *ROLLED, *SWITCHED, *OWN]
     return sorted(names, key=lambda m: (order.index(m) if m in order else len(order), m))
 
 
@@ -407,6 +416,7 @@ BASELINES = (
     "uniform",
     "pw-uct + n_back",
     "pw-uct + look-ahead",
+    "pw-uct + roll-outs",
     "uniform + π",
     "uniform + Q",
     *(f"{m}, n_switch {SWITCH}" for m in ("pw-uct", "randdoot", "uniform")),
@@ -441,12 +451,12 @@ def paired_first_goal(rows: list[dict]) -> list[str]:
         for method in (
             m
             for m in _methods(rows, domain)
-            if m not in BASELINES and (m in GRIDS or m in BACKED or m in LOOKED or m in SWITCHED or m in OWN)
+            if m not in BASELINES and any(m in group for group in (GRIDS, BACKED, LOOKED, ROLLED, SWITCHED, OWN))
         ):
             for base in (
                 b
                 for b in BASELINES
-                if b in by and (b in SWITCHED) == (method in SWITCHED) and (b in LOOKED) == (method in LOOKED)
+                if b in by and all((b in group) == (method in group) for group in (SWITCHED, LOOKED, ROLLED))
             ):
                 seeds = sorted(set(by[method]) & set(by[base]))
                 if not seeds:
@@ -541,7 +551,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stage", choices=["tune", "eval", "batched"], required=True)
     parser.add_argument("--domains", nargs="+", choices=list(DOMAINS), default=["packing", "fetching"])
     parser.add_argument(
-        "--methods", nargs="+", choices=[*GRIDS, *BACKED, *LOOKED, *SWITCHED, *OWN], default=[*DEFAULT_METHODS, *OWN]
+        "--methods",
+        nargs="+",
+        choices=[*GRIDS, *BACKED, *LOOKED, *ROLLED, *SWITCHED, *OWN],
+        default=[*DEFAULT_METHODS, *OWN],
     )
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--tune-seeds", type=int, default=3)
