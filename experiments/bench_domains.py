@@ -39,8 +39,8 @@ learned Q of the same training run (seed §5), blended with the Monte-Carlo valu
 at its chosen setting with the root switch after 5 feasible κ instead of 10, to read how much the switch
 paces the first goal. `voot + look-ahead` and `pw-uct + look-ahead` (named with `--methods`, packing only)
 are the paper's VOOT and PW-UCT at their chosen settings on the instance whose nodes look ahead (seed §8:
-a node's placements feasible only if the next box can still be placed, `envs.packing`). `voot + roll-outs`
-and `pw-uct + roll-outs` (named with `--methods`) are the paper's VOOT and PW-UCT at their chosen settings
+a node's placements feasible only if the next box can still be placed, `envs.packing`). `METHOD + roll-outs`
+(named with `--methods`; VOOT, PW-UCT, RandDOOT and uniform) is a method at its chosen setting
 with each fresh node valued by a roll-out to the horizon (seed §3.2): screened uniform κ as the tree's, on
 the problem with estimated motions (`VOOTConfig.rollout_motion`), so that it plans no motion.
 """
@@ -138,7 +138,7 @@ LOOKED = {  # a tuned method at its chosen setting on the packing instance whose
 }
 ROLLOUT = 30  # roll-out steps: to the end of both domains' skeletons (packing 7 nodes, fetching 27 operators)
 ROLLED = {  # a tuned method at its chosen setting with fresh nodes valued by roll-outs on estimated motions (seed §3.2)
-    f"{m} + roll-outs": m for m in ("voot", "pw-uct")
+    f"{m} + roll-outs": m for m in ("voot", "pw-uct", "randdoot", "uniform")
 }
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
@@ -416,7 +416,7 @@ BASELINES = (
     "uniform",
     "pw-uct + n_back",
     "pw-uct + look-ahead",
-    "pw-uct + roll-outs",
+    *(f"{m} + roll-outs" for m in ("pw-uct", "randdoot", "uniform")),
     "uniform + π",
     "uniform + Q",
     *(f"{m}, n_switch {SWITCH}" for m in ("pw-uct", "randdoot", "uniform")),
