@@ -321,6 +321,7 @@ class _Search:
         self.evaluate = evaluator(problem, shard=cfg.shard)
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
         self.model = problem.estimated() if cfg.rollout_motion == "estimated" else problem  # pyright: ignore[reportAttributeAccessIssue] (checked in `search`)
+        self.evaluate_model = evaluator(self.model, shard=cfg.shard)  # the roll-outs' step
         parts = getattr(problem, "parts", lambda depth: 1)
         self.parts = np.array([int(parts(t)) for t in range(self.horizon)], np.int64)
         self.tree = Tree(kappa_dim(problem))
@@ -569,7 +570,6 @@ class _Search:
         depth = self.tree.node_depth[nodes].astype(np.int64)
         alive = depth < self.horizon
         total, scale = np.zeros(m), np.ones(m)
-        step = evaluator(self.model, shard=cfg.shard)
         for _ in range(cfg.rollout):
             rows = np.flatnonzero(alive)
             if not len(rows):
@@ -580,7 +580,7 @@ class _Search:
             u = self._screened(at, depth[rows], cand)
             size = bucket(len(rows))
             out, spent = timed(
-                step,
+                self.evaluate_model,
                 jax.tree.map(lambda x, n=size: pad(x, n), at),
                 pad(depth[rows], size).astype(np.int32),
                 pad(self.geometry.from_unit(depth[rows], u), size),
