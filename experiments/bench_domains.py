@@ -35,6 +35,9 @@ is the learned sampler's with probability 1 − p (p tuned), trained by `gtamp t
 configs/learning/fetching_house.toml` on the house with its obstacles moved (instances 1–56, never the
 benchmark's instance 0); `voot-paper-decay + Q` and `uniform + Q` instead start each new κ's value at the
 learned Q of the same training run (seed §5), blended with the Monte-Carlo value at weight q (tuned).
+`voot + π` and `pw-uct + π` (named with `--methods`, packing only; `uniform + π` runs on packing too)
+are the paper's VOOT and PW-UCT at their packing choices with the sampler trained by `gtamp train
+configs/learning/packing_reference.toml` (instances 200–247, never an evaluation or tuning seed).
 `METHOD, n_switch 5` (named with `--methods`; PW-UCT, RandDOOT, uniform and voot-paper-decay) is a method
 at its chosen setting with the root switch after 5 feasible κ instead of 10, to read how much the switch
 paces the first goal. `voot + look-ahead` and `pw-uct + look-ahead` (named with `--methods`, packing only)
@@ -110,10 +113,13 @@ GRIDS = {  # the paper's methods and the settings tuned for each
 GUIDED = {  # the learned sampler (seed §4) proposing a share 1 − p of the candidates, at a method's chosen setting
     "voot-paper-decay + π": {"proposer": "voo", "omega": 0.5, "omega_decay": 30},  # voot-paper-decay's on fetching
     "uniform + π": {"proposer": "uniform"},  # the same guide in the same tree with uniform proposals: the baseline
+    "voot + π": {"proposer": "voo", "omega": 0.5, "first_level": 0},  # voot's choice on packing
+    "pw-uct + π": {"proposer": "uniform", "widening": "seed", "alpha": 1.0, "delta": 0.3, "c": 1.0},  # pw-uct's
 }
 GRIDS |= {m: [{**base, "p": p} for p in (0.3, 0.5, 0.7)] for m, base in GUIDED.items()}
-SAMPLERS = {  # the domains with a learned sampler: `gtamp train configs/learning/fetching_house.toml`, instances 1-56
-    "fetching": "benchmarks/domains/learned/fetching_house_sampler.npz",
+SAMPLERS = {  # the domains with a learned sampler, each from `gtamp train` on instances the benchmark never runs
+    "fetching": "benchmarks/domains/learned/fetching_house_sampler.npz",  # configs/learning/fetching_house.toml
+    "packing": "benchmarks/domains/learned/packing_reference_sampler.npz",  # configs/learning/packing_reference.toml
 }
 PRIORED = {  # the learned Q (seed §5) starting each new κ's value, blended with the Monte-Carlo value at weight q
     "voot-paper-decay + Q": GUIDED["voot-paper-decay + π"],
@@ -139,6 +145,12 @@ LOOKED = {  # a tuned method at its chosen setting on the packing instance whose
 ROLLOUT = 30  # roll-out steps: to the end of both domains' skeletons (packing 7 nodes, fetching 27 operators)
 ROLLED = {  # a tuned method at its chosen setting with fresh nodes valued by roll-outs on estimated motions (seed §3.2)
     f"{m} + roll-outs": m for m in ("voot", "pw-uct", "randdoot", "uniform")
+}
+ONLY_ON = {  # methods whose setting, or instance, is one domain's
+    **{m: "packing" for m in LOOKED},
+    "voot + π": "packing",
+    "pw-uct + π": "packing",
+    **{m: "fetching" for m in ("voot-paper-decay + π", "voot-paper-decay + Q")},
 }
 OURS = "voot (ours)"
 OWN = {  # the library's VOOT with the reference's screening and root switching, and with a stalled switch undone
@@ -418,6 +430,7 @@ BASELINES = (
     "pw-uct + look-ahead",
     *(f"{m} + roll-outs" for m in ("pw-uct", "randdoot", "uniform")),
     "uniform + π",
+    "pw-uct + π",
     "uniform + Q",
     *(f"{m}, n_switch {SWITCH}" for m in ("pw-uct", "randdoot", "uniform")),
 )
@@ -572,8 +585,8 @@ def main(argv: list[str] | None = None) -> int:
         if missing := [f"{m} on {d}" for m in args.methods if m in learned for d in args.domains if d not in models]:
             runs_on = ", ".join(models)
             parser.error(f"{', '.join(missing)}: no learned {what} for that domain; these methods run on {runs_on}")
-    if looked := [f"{m} on {d}" for m in args.methods if m in LOOKED for d in args.domains if d != "packing"]:
-        parser.error(f"{', '.join(looked)}: the look-ahead is the reference packing instance's; run it on packing")
+    if elsewhere := [f"{m} on {d}" for m in args.methods if m in ONLY_ON for d in args.domains if d != ONLY_ON[m]]:
+        parser.error(f"{', '.join(elsewhere)}: that method's setting or instance is one domain's; run it on that one")
     out = Path(args.out)
     writer, done = bench.resumable(out / "runs.jsonl", key, args.resume)
     budget = {d: args.packing_budget if d.startswith("packing") else args.fetching_budget for d in DOMAINS}

@@ -81,19 +81,34 @@ def test_a_learned_method_adds_only_the_domains_checkpoint_and_its_weight_to_its
             assert bench_domains.options("fetching", method, setting) == {**base, weight: setting[weight], option: path}
     assert Path(path).is_file()
     with pytest.raises(SystemExit):
-        bench_domains.main(["--stage", "eval", "--domains", "packing", "--methods", f"uniform + {suffix}"])
-    assert f"uniform + {suffix} on packing: no learned {what}" in capsys.readouterr().err
+        bench_domains.main(["--stage", "eval", "--domains", "packing-tight", "--methods", f"uniform + {suffix}"])
+    assert f"uniform + {suffix} on packing-tight: no learned {what}" in capsys.readouterr().err
+
+
+def test_the_packing_sampler_guides_voot_and_pw_uct_at_their_packing_choices_and_runs_on_packing_alone(capsys):
+    path = bench_domains.SAMPLERS["packing"]
+    for method, base in (("voot + π", "voot"), ("pw-uct + π", "pw-uct")):
+        for setting in bench_domains.GRIDS[method]:
+            unguided = {k: v for k, v in setting.items() if k != "p"}
+            assert unguided in bench_domains.GRIDS[base]  # a setting the base method was tuned over
+            opts = bench_domains.options("packing", method, setting)
+            assert opts == {**bench_domains.options("packing", base, unguided), "p": setting["p"], "sampler": path}
+        with pytest.raises(SystemExit):
+            bench_domains.main(["--stage", "eval", "--domains", "fetching", "--methods", method])
+        assert f"{method} on fetching: that method's setting or instance is one domain's" in capsys.readouterr().err
+    assert Path(path).is_file() and "pw-uct + π" in bench_domains.BASELINES
 
 
 @pytest.mark.slow
-def test_the_committed_fetching_sampler_fits_the_benchmarks_house_and_proposes_inside_each_operators_box():
+@pytest.mark.parametrize("domain", ["fetching", "packing"])
+def test_a_committed_sampler_fits_its_benchmark_instance_and_proposes_inside_each_operators_box(domain):
     import jax
 
     from gtamp_jax.learning.guides import Sampler
     from gtamp_jax.problem import padded
 
-    problem = bench_domains.problem_for("fetching", 0)
-    sampler = Sampler(problem, bench_domains.SAMPLERS["fetching"])
+    problem = bench_domains.problem_for(domain, 0)
+    sampler = Sampler(problem, bench_domains.SAMPLERS[domain])
     states = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], 4, 0), problem.init_state())
     u = sampler.propose(jax.random.key(0), states, np.array([0, 0, 1, 1]))
     used = padded(problem).used[[0, 0, 1, 1]]
@@ -150,7 +165,7 @@ def test_a_looking_ahead_method_is_its_base_on_the_instance_that_looks_ahead(cap
     assert not bench_domains.problem_for("packing", 0).lookahead
     with pytest.raises(SystemExit):
         bench_domains.main(["--stage", "eval", "--domains", "fetching", "--methods", "voot + look-ahead"])
-    assert "voot + look-ahead on fetching: the look-ahead is the reference packing" in capsys.readouterr().err
+    assert "voot + look-ahead on fetching: that method's setting or instance is one domain's" in capsys.readouterr().err
 
 
 def test_a_quicker_switch_changes_only_n_switch_at_the_base_methods_choice():
