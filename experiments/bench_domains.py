@@ -30,14 +30,14 @@ proposals in PW-UCT's tree (seed widening |A| ≤ 0.3·N, its c and VOO's ω tun
 uniform proposers are compared with the tree rule held equal; `voot-decay` and `voot-paper-decay` are
 `voot-sw` and the paper's VOOT with VOO's ω falling from 1 over a node's first κ (`omega_decay`), so
 that a node's κ spread before it exploits. `voot-paper-decay + π` and `uniform + π` (named with
-`--methods`, fetching only) add the learned sampler of seed §4 to the paper's tree: each screened candidate
+`--methods`; the first on fetching only) add the learned sampler of seed §4 to the paper's tree: each screened candidate
 is the learned sampler's with probability 1 − p (p tuned), trained by `gtamp train
 configs/learning/fetching_house.toml` on the house with its obstacles moved (instances 1–56, never the
 benchmark's instance 0); `voot-paper-decay + Q` and `uniform + Q` instead start each new κ's value at the
 learned Q of the same training run (seed §5), blended with the Monte-Carlo value at weight q (tuned).
-`voot + π` and `pw-uct + π` (named with `--methods`, packing only; `uniform + π` runs on packing too)
-are the paper's VOOT and PW-UCT at their packing choices with the sampler trained by `gtamp train
-configs/learning/packing_reference.toml` (instances 200–247, never an evaluation or tuning seed).
+`voot + π` and `pw-uct + π` (named with `--methods`, packing only) are the paper's VOOT and PW-UCT at
+their packing choices with the sampler trained by `gtamp train configs/learning/packing_reference.toml`
+(instances 200–247, never an evaluation or tuning seed), which `uniform + π` uses on packing.
 `METHOD, n_switch 5` (named with `--methods`; PW-UCT, RandDOOT, uniform and voot-paper-decay) is a method
 at its chosen setting with the root switch after 5 feasible κ instead of 10, to read how much the switch
 paces the first goal. `voot + look-ahead` and `pw-uct + look-ahead` (named with `--methods`, packing only)
