@@ -184,10 +184,12 @@ def test_refine_names_its_choices():
 def test_a_climb_that_stopped_rising_restarts_from_uniform_draws_and_finds_the_other_basin():
     """Plateau: VOO's climb that reaches a's flat top stays there (nothing in b's basin scores higher),
     and only ω's uniform draws can hit b's feasible disc; restarting after 30 κ without a rise gives
-    each new climb another chance to start in b's basin."""
+    each new climb another chance to start in b's basin (a run ends at its goal: the goal is what is read)."""
     runs = {
         r: [
-            sequence_search.search(Plateau(), 600, seed=s, batch=1, refine="best", first_level=1, restart=r)
+            sequence_search.search(
+                Plateau(), 600, seed=s, batch=1, refine="best", first_level=1, restart=r, stop_at_goal=True
+            )
             for s in range(8)
         ]
         for r in (0, 30)

@@ -117,8 +117,9 @@ def test_a_clearing_that_boxes_the_robot_in_away_from_its_object_is_no_goal():
 
 @pytest.mark.slow
 def test_sequence_search_solves_the_chain_and_clears_past_grasps_that_lead_nowhere():
+    # each search ends at its first goal, as the spec configs' sequence method runs them
     sp = specs.load("configs/problems/lookahead.toml")
-    out = chain.solve(sp, lambda p, b, s: sequence_search.search(p, b, seed=s), 700, seed=1)
+    out = chain.solve(sp, lambda p, b, s: sequence_search.search(p, b, seed=s, stop_at_goal=True), 700, seed=1)
     assert out.status == "solved", out.failure
     assert out.operations == ["pick(b1)", "place(b1, shelf)", "pick(b2)", "place(b2, shelf)"]
     # the first clearing subproblem of two_regions_blocked: its first feasible picks leave the obstacle
@@ -128,7 +129,7 @@ def test_sequence_search_solves_the_chain_and_clears_past_grasps_that_lead_nowhe
     base = GTAMP(sp)
     world = World(*(np.asarray(a) for a in base.init_state()))
     clear = next(p for sub in decompose(sp) if (p := subproblem(sub, world, base, "store", set())) is not None)
-    res = sequence_search.search(clear, 1000, seed=1)
+    res = sequence_search.search(clear, 1000, seed=1, stop_at_goal=True)
     assert res.status == "goal"
 
 
