@@ -31,6 +31,7 @@ from gtamp_jax.spaces import Box
 __all__ = ["VOO", "VOOState", "cell_radii"]
 
 BLOCK_ROWS = 512  # archive rows per cell test of a one-step chain
+MAX_REDRAWS = 8  # fresh chains a proposal may start when its draw repeats another point of the ask
 
 
 class VOOState(NamedTuple):
@@ -43,6 +44,16 @@ class VOOState(NamedTuple):
     num_dropped: jax.Array  # [] int32, points told past capacity inside a trace (an error on the host)
     omega: jax.Array  # [] float32, probability of a uniform proposal (data, so it can be vmapped)
     lam: jax.Array  # [] float32, weight of the cell radius in the optimistic form
+
+
+def repeats(points: jax.Array, rank: jax.Array, member: jax.Array) -> jax.Array:
+    """`[m]` bool: row i of `points [m, d]` equals, in every coordinate, a `member` row of lower `rank` —
+    one sort of the rows, not `m²` comparisons, so that a large ask pays `m log m`."""
+    keys = jnp.where(member[:, None], points, jnp.nan)
+    order = jnp.lexsort((rank, *(keys[:, j] for j in range(keys.shape[1] - 1, -1, -1))))
+    ordered = keys[order]
+    same = jnp.concatenate([jnp.zeros(1, bool), jnp.all(ordered[1:] == ordered[:-1], axis=1)])
+    return jnp.zeros(points.shape[0], bool).at[order].set(same) & member
 
 
 def best_index(key: jax.Array, values: jax.Array, valid: jax.Array) -> jax.Array:
@@ -149,8 +160,9 @@ class VOO:
         )
 
     def ask(self, key: jax.Array, state: VOOState, n: int) -> tuple[jax.Array, VOOState]:
-        """`n` proposals `[n, d]`, distinct but where `faces` moves several draws onto one point of the
-        box's boundary; `key` is consumed. The state is returned unchanged."""
+        """`n` proposals `[n, d]`, distinct in float32 and none equal to the cell's generator (a draw that
+        repeats one is drawn again), but where `faces` moves several draws onto one point of the box's
+        boundary; `key` is consumed. The state is returned unchanged."""
         if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
             raise ValueError(f"VOO.ask: n must be an integer >= 1, got {n!r}")
         return self._ask(key, state, int(n)), state
@@ -231,9 +243,24 @@ class VOO:
                 lambda: quadratic_step(self.space, state.points, state.values, state.count, b, state.values[generator]),
                 lambda: jnp.zeros_like(b),
             )
-        in_cell = self.sample_in_cell(k_cell, state.points, valid, b, n, step, model_rows)
+        in_cell = self.sample_in_cell(k_cell, state.points, valid, b, n, step, model_rows, ~use_uniform)
         uniform = self.space.sample(k_uniform, n)
-        return jnp.where(use_uniform[:, None], uniform, in_cell)
+        if n == 1:
+            return jnp.where(use_uniform[:, None], uniform, in_cell)
+        rank = jnp.where(use_uniform, n, 0) + jnp.arange(n)  # cell draws first, then uniform ones by row
+
+        def redraw(carry):  # a uniform draw that repeats an earlier proposal is drawn again
+            tries, x = carry
+            again = repeats(x, rank, jnp.ones(n, bool)) & use_uniform
+            fresh = self.space.sample(jax.random.fold_in(k_uniform, tries + 1), n)
+            return tries + 1, jnp.where(again[:, None], fresh, x)
+
+        def clash(carry):
+            tries, x = carry
+            return (tries < MAX_REDRAWS) & jnp.any(repeats(x, rank, jnp.ones(n, bool)) & use_uniform)
+
+        x = jnp.where(use_uniform[:, None], uniform, in_cell)
+        return jax.lax.while_loop(clash, redraw, (jnp.zeros((), jnp.int32), x))[1]
 
     def sample_in_cell(
         self,
@@ -244,18 +271,25 @@ class VOO:
         n: int,
         step: jax.Array | None = None,
         model_rows: jax.Array | None = None,
+        live: jax.Array | None = None,
     ) -> jax.Array:
-        """`n` independent points `[n, d]` in the Voronoi cell of `b`.
+        """`n` independent points `[n, d]` in the Voronoi cell of `b`, distinct in float32 and none equal
+        to `b`.
 
         Each proposal follows the reference's rejection chain: one draw at shrink level
         `first_level`, then the next, … and
-        the first draw inside the cell is kept. All proposals advance together, `chunk` levels per
-        step; a proposal with no accepted draw by `max_levels` takes its draw closest to `b`. Where one
+        the first draw inside the cell is kept. Each step draws `chunk` levels of every proposal's chain;
+        a proposal with no accepted draw by `max_levels` takes its draw closest to `b`. Where one
         step holds every level (an ask of one or two with the defaults), an archive past `BLOCK_ROWS`
         rows is tested in blocks up to its last valid point, so that a host loop's young archive costs
         what it holds, not its capacity. With a
         model `step` (non-zero), the `model_rows [n]` draw `step·e^(1−k)` plus noise a tenth its
         length at level `k` instead.
+
+        Deep levels draw within a few float32 steps of `b`, where two draws (or a draw and `b`) can be the
+        same number: such a draw starts a fresh chain at `first_level` (up to `MAX_REDRAWS` times), so
+        each row keeps its own level. Only the `live [n]` rows (default all) count as taken — a row the
+        caller replaces needs no room — and with `faces`, points on the box's boundary may repeat.
         """
         space = self.space
         d = space.dim
@@ -306,8 +340,8 @@ class VOO:
         along_rows = rows[:, None, None] & jnp.any(model != 0)
         noise = 0.1 * jnp.sqrt(jnp.sum(model**2) / d)
 
-        def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [chunk] -> [n, chunk, d]
-            shrink = jnp.exp(-levels.astype(jnp.float32))[None, :, None]
+        def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [n, chunk] -> [n, chunk, d]
+            shrink = jnp.exp(-levels.astype(jnp.float32))[..., None]
             k_normal, k_uniform = jax.random.split(step_key)
             normal = jax.random.normal(k_normal, (n, chunk, d))  # a draw the proposal does not use is compiled away
             uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
@@ -321,33 +355,48 @@ class VOO:
                 return x
             return jnp.where(along_rows, (model + noise * normal) * shrink * np.e, x)
 
+        live = jnp.ones(n, bool) if live is None else live
+        order = jnp.arange(n)
+
         def cond(carry):
-            level, done, _, _ = carry
-            return ~jnp.all(done) & (level <= self.max_levels)
+            _, level, done, _, _, _ = carry
+            return jnp.any(~done & (level <= self.max_levels))
 
         def body(carry):
-            level, done, chosen, closest = carry
-            levels = level + jnp.arange(chunk)
-            offsets = draw(jax.random.fold_in(key, level), levels)
+            step_index, level, done, chosen, closest, redraws = carry
+            levels = level[:, None] + jnp.arange(chunk)[None, :]  # [n, chunk]
+            offsets = draw(jax.random.fold_in(key, self.first_level + step_index * chunk), levels)
             x = b + offsets
             if self.faces:  # a draw past the box lands on its faces instead of being rejected
                 x = jnp.clip(x, lo, hi)
                 offsets = x - b
             ok = inside(offsets.reshape(n * chunk, d)).reshape(n, chunk)
-            ok &= jnp.all((x >= lo) & (x <= hi), axis=-1) & (levels <= self.max_levels)[None, :]
+            ok &= jnp.all((x >= lo) & (x <= hi), axis=-1) & (levels <= self.max_levels)
             first = jnp.argmax(ok, axis=1)
             accept = ~done & jnp.any(ok, axis=1)
-            chosen = jnp.where(accept[:, None], x[jnp.arange(n), first], chosen)
-            sq = jnp.where(levels[None, :] <= self.max_levels, jnp.sum(weights * offsets**2, -1), jnp.inf)
-            nearest = x[jnp.arange(n), jnp.argmin(sq, axis=1)]
+            drawn = x[order, first]
+            # b ranks first, then the rows already chosen, then this step's by row
+            taken = jnp.concatenate([b[None], jnp.where(done[:, None], chosen, drawn)])
+            rank = jnp.concatenate([jnp.zeros(1, jnp.int32), 1 + order + jnp.where(done, 0, n)])
+            member = jnp.concatenate([jnp.ones(1, bool), live & (done | accept)])
+            again = repeats(taken, rank, member)[1:] & accept & live & (redraws < MAX_REDRAWS)
+            if self.faces:
+                again &= ~jnp.any((drawn == lo) | (drawn == hi), axis=-1)
+            accept &= ~again
+            chosen = jnp.where(accept[:, None], drawn, chosen)
+            sq = jnp.where(levels <= self.max_levels, jnp.sum(weights * offsets**2, -1), jnp.inf)
+            nearest = x[order, jnp.argmin(sq, axis=1)]
             closest = jnp.where(done[:, None], closest, jnp.clip(nearest, lo, hi))
-            return level + chunk, done | accept, chosen, closest
+            level = jnp.where(again, self.first_level, level + chunk)
+            return step_index + 1, level, done | accept, chosen, closest, redraws + again
 
         init = (
-            jnp.asarray(self.first_level, jnp.int32),
+            jnp.zeros((), jnp.int32),
+            jnp.full((n,), self.first_level, jnp.int32),
             jnp.zeros((n,), bool),
             jnp.zeros((n, d), jnp.float32),
             jnp.zeros((n, d), jnp.float32),
+            jnp.zeros((n,), jnp.int32),
         )
-        _, done, chosen, closest = jax.lax.while_loop(cond, body, init)
+        _, _, done, chosen, closest, _ = jax.lax.while_loop(cond, body, init)
         return jnp.where(done[:, None], chosen, closest)

@@ -2,7 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
@@ -51,6 +51,7 @@ SHAPES = [
 @pytest.mark.parametrize("dim,n,proposal,faces", SHAPES)
 @settings(max_examples=4, deadline=None)
 @given(count=st.integers(1, CAPACITY), seed=st.integers(0, 10_000))
+@example(count=18, seed=5756)  # two gaussian draws in 1-D were one float32 number (1.1065347)
 def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, faces, count, seed):
     space = Box(-np.arange(1, dim + 1, dtype=float), np.arange(1, dim + 1, dtype=float) * 2)
     opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal, faces=faces)
@@ -69,6 +70,20 @@ def test_proposals_lie_in_bounds_and_in_the_best_cell(dim, n, proposal, faces, c
     assert np.all(nearest_is_best(space, x, points, values))
     if not faces:  # draws past the box moved onto it can meet at one point of a face or corner
         assert len(np.unique(x, axis=0)) == n
+
+
+@pytest.mark.parametrize("proposal", ["gaussian", "centered_uniform"])
+def test_a_one_dimensional_archive_of_close_points_gives_distinct_proposals(proposal):
+    """Cells a few hundred float32 numbers wide: deep levels draw the same number twice, or the best point
+    itself, unless a repeat is drawn again."""
+    space = Box([0.0], [1.0])
+    opt = VOO(space, omega=0.0, capacity=CAPACITY, proposal=proposal, faces=False)
+    x = 0.5 + 1e-5 * np.arange(-20, 20, dtype=np.float32)
+    state = opt.tell(opt.init(), x[:, None], -np.abs(x - 0.5))
+    for seed in range(4):
+        u = np.asarray(opt.ask(jax.random.key(seed), state, 16)[0])
+        assert len(np.unique(u)) == 16 and not np.isin(u, np.float32(x)).any()
+        assert np.all(nearest_is_best(space, u, x[:, None], -np.abs(x - 0.5)))
 
 
 @pytest.mark.slow
