@@ -27,3 +27,34 @@ def _compilations_within_the_mapping_limit():
     held, limit = _mappings()
     if limit and held > limit // 2:
         jax.clear_caches()
+
+
+EXTRAS = {"bbob": ("cocoex", "cocopp"), "ray": ("ray",)}  # the optional extras tests use, by their modules
+_missing_extras: list[str] = []
+
+
+def _needs_extra(extra: str) -> None:
+    import importlib.util
+
+    absent = [m for m in EXTRAS[extra] if importlib.util.find_spec(m) is None]
+    if absent:
+        _missing_extras.append(extra)
+        pytest.skip(f"needs the '{extra}' extra ({', '.join(absent)} missing): pip install -e '.[{extra}]'")
+
+
+@pytest.fixture
+def needs_extra():
+    """`needs_extra(name)` skips the test, naming the extra and how to install it, when its modules are
+    missing; such skips are counted in the summary (`pytest_terminal_summary`). The README's install has
+    every extra, so there they never happen."""
+    return _needs_extra
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _missing_extras:
+        counts = ", ".join(f"{e}: {_missing_extras.count(e)}" for e in sorted(set(_missing_extras)))
+        terminalreporter.write_line(
+            f"{len(_missing_extras)} tests skipped for want of an optional extra ({counts}); "
+            'the README\'s install (python -m pip install -e ".[dev]" -c constraints.txt) has them all',
+            yellow=True,
+        )

@@ -305,7 +305,8 @@ def test_bbob_refuses_ngopt_where_nevergrad_cannot_run_before_writing_anything(t
 
 
 @pytest.mark.slow
-def test_bbob_runs_through_cocos_observer_and_reads_precision_from_the_values(tmp_path, capsys):
+def test_bbob_runs_through_cocos_observer_and_reads_precision_from_the_values(tmp_path, capsys, needs_extra):
+    needs_extra("bbob")
     from experiments import bench_bbob, cli
 
     out = tmp_path / "bbob"

@@ -68,6 +68,8 @@ def test_every_key_of_every_schema_has_a_meaning():
 
 def test_the_pages_name_commands():
     assert "gtamp run configs/blackbox/griewank10.toml" in COMMANDS and "python -m pytest -q" in COMMANDS
+    readme = fenced(ROOT / "README.md")
+    assert [c for c in readme if c.startswith("python -m pip install")] == [readme[0]], "one install, first"
     assert any(c.startswith("python -m experiments.bench_domains --stage eval") for c in COMMANDS)
 
 
@@ -105,19 +107,23 @@ def check_module(argv: list[str], capsys) -> None:
 
 
 @pytest.mark.parametrize("command", COMMANDS)
-def test_every_named_command_parses_and_its_config_validates(command, capsys):
+def test_every_named_command_parses_and_its_config_validates(command, capsys, needs_extra):
     argv = shlex.split(command)
     if argv[:4] == ["python", "-m", "pip", "install"]:
         extras = re.search(r"\.\[([\w,]+)\]", command)
         declared = (ROOT / "pyproject.toml").read_text()
         assert extras and all(f"\n{e} = [" in declared for e in extras.group(1).split(","))
         assert "-c constraints.txt" in command and (ROOT / "constraints.txt").exists()
+        if command in fenced(ROOT / "README.md"):
+            assert command in (ROOT / ".ci" / "run").read_text().splitlines(), "the README's install command is CI's"
     elif argv[:3] == ["python", "-m", "pytest"]:
         if command in fenced(ROOT / "README.md"):
             assert command in (ROOT / ".ci" / "run").read_text().splitlines(), "the README's test command is CI's"
         marks = [w for a, b in itertools.pairwise(argv[3:]) if a == "-m" for w in re.findall(r"\w+", b) if w != "not"]
         assert all(f'"{m}:' in (ROOT / "pyproject.toml").read_text() for m in marks), marks
     elif argv[:2] == ["python", "-m"]:
+        if argv[2] == "cocopp":
+            needs_extra("bbob")
         check_module(argv[2:], capsys)
     else:
         assert argv[0] == "gtamp", command

@@ -145,8 +145,8 @@ def test_a_killed_sweep_loses_nothing_and_resumes(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-def test_ray_gives_the_local_numbers(tmp_path):
-    pytest.importorskip("ray")
+def test_ray_gives_the_local_numbers(tmp_path, needs_extra):
+    needs_extra("ray")
     local, remote = config(tmp_path, name="local"), config(tmp_path, name="remote")
     assert gtamp("sweep", str(local), "--quiet").returncode == 0
     proc = gtamp("sweep", str(remote), "--ray", "--quiet")
