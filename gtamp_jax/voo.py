@@ -46,9 +46,14 @@ class VOOState(NamedTuple):
     lam: jax.Array  # [] float32, weight of the cell radius in the optimistic form
 
 
+PAIRWISE = 64  # rows up to which `repeats` compares every pair; past it, one sort (`m log m`)
+
+
 def repeats(points: jax.Array, rank: jax.Array, member: jax.Array) -> jax.Array:
-    """`[m]` bool: row i of `points [m, d]` equals, in every coordinate, a `member` row of lower `rank` —
-    one sort of the rows, not `m²` comparisons, so that a large ask pays `m log m`."""
+    """`[m]` bool: row i of `points [m, d]` equals, in every coordinate, a `member` row of lower `rank`."""
+    if points.shape[0] <= PAIRWISE:
+        same = jnp.all(points[:, None] == points[None], axis=-1) & member[None, :] & (rank[None, :] < rank[:, None])
+        return jnp.any(same, axis=1) & member
     keys = jnp.where(member[:, None], points, jnp.nan)
     order = jnp.lexsort((rank, *(keys[:, j] for j in range(keys.shape[1] - 1, -1, -1))))
     ordered = keys[order]
@@ -375,11 +380,14 @@ class VOO:
             first = jnp.argmax(ok, axis=1)
             accept = ~done & jnp.any(ok, axis=1)
             drawn = x[order, first]
-            # b ranks first, then the rows already chosen, then this step's by row
-            taken = jnp.concatenate([b[None], jnp.where(done[:, None], chosen, drawn)])
-            rank = jnp.concatenate([jnp.zeros(1, jnp.int32), 1 + order + jnp.where(done, 0, n)])
-            member = jnp.concatenate([jnp.ones(1, bool), live & (done | accept)])
-            again = repeats(taken, rank, member)[1:] & accept & live & (redraws < MAX_REDRAWS)
+            if n == 1:
+                again = jnp.all(drawn == b, axis=-1)
+            else:  # b ranks first, then the rows already chosen, then this step's by row
+                taken = jnp.concatenate([b[None], jnp.where(done[:, None], chosen, drawn)])
+                rank = jnp.concatenate([jnp.zeros(1, jnp.int32), 1 + order + jnp.where(done, 0, n)])
+                member = jnp.concatenate([jnp.ones(1, bool), live & (done | accept)])
+                again = repeats(taken, rank, member)[1:]
+            again &= accept & live & (redraws < MAX_REDRAWS)
             if self.faces:
                 again &= ~jnp.any((drawn == lo) | (drawn == hi), axis=-1)
             accept &= ~again
