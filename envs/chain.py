@@ -51,6 +51,7 @@ class Chained:
     bound: Bound | None = None  # the lower bound on any plan's operations (`envs.bound`), when asked for
     bound_s: float = 0.0  # seconds the bound took, outside `total_s`
     backtracks: int = 0  # times an object's failed subproblem sent the chain back to the object packed before it
+    num_compiles: int = 0  # programs XLA compiled over every search of the chain
 
     @property
     def num_operations(self) -> int:
@@ -258,6 +259,7 @@ def solve(
         least,
         time.perf_counter() - started - total_s,
         run.backtracks,
+        run.num_compiles,
     )
 
 
@@ -294,6 +296,7 @@ class _Run:
     wall_s: float = 0.0
     compile_s: float = 0.0
     backtracks: int = 0
+    num_compiles: int = 0
 
     def __post_init__(self):
         self.world = _unbatched(jax.tree.map(lambda a: np.asarray(a)[None], self.base.init_state()))
@@ -334,6 +337,7 @@ class _Run:
                 problem, keep_out = again or problem, None
             res = self.search(problem, self.budget, self.seed + i + 1000 * attempt)
             self.wall_s, self.compile_s = self.wall_s + res.wall_s, self.compile_s + res.compile_s
+            self.num_compiles += res.num_compiles
             row["simulations"] += res.num_simulations
             row["evaluations"] += res.num_evaluations
             row["wall_s"] += res.wall_s

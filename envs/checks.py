@@ -11,7 +11,8 @@ may touch (the one being picked). The carried object's body is parked below the 
   written into the model per element, penetration read from the contacts after MJX's bounding-sphere
   broad phase (`broadphase` nearest pairs, exact by a fallback); batch sizes padded to powers
   of two (at least `min_batch`) so that recompiles are rare, and compiled kernels kept in JAX's
-  persistent cache (`cache_dir`, `$GTAMP_JAX_CACHE`; None: off) so that later processes skip XLA.
+  persistent cache (`cache_dir`: a folder, "" for `gtamp_jax.compiles.cache_dir`'s, None: off) so that later
+  processes skip XLA.
 
 Both answer `feasible[b]`: no penetration deeper than `tol` (metres) outside the allowed pair.
 
@@ -33,12 +34,12 @@ import mujoco.batch
 import numpy as np
 
 from envs.scene import PARK_Z, Scene, free_carry, yaw_quat
+from gtamp_jax import compiles
 from gtamp_jax.evaluate import bucket, pad
 
 __all__ = ["Configs", "MJXChecker", "NativeChecker", "TOL", "checker", "configs", "physics_model"]
 
 TOL = 1e-3  # penetration (m) below which surfaces count as touching, not colliding
-DEFAULT_CACHE = os.environ.get("GTAMP_JAX_CACHE", "~/.cache/gtamp-jax/xla")  # MJX's compiled kernels persist here
 
 
 class Configs(NamedTuple):
@@ -208,16 +209,15 @@ class MJXChecker:
         tol: float = TOL,
         min_batch: int = 64,
         broadphase: int = 7,
-        cache_dir: str | None = DEFAULT_CACHE,
+        cache_dir: str | None = "",
     ):
         import jax
         import jax.numpy as jnp
         from mujoco import mjx
 
         self.scene, self.tol, self.layout, self.min_batch = scene, tol, _Layout(scene), min_batch
-        if cache_dir and not jax.config.jax_compilation_cache_dir:
-            jax.config.update("jax_compilation_cache_dir", os.path.expanduser(cache_dir))
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        if cache_dir is not None and not jax.config.jax_compilation_cache_dir:
+            compiles.use_persistent_cache(cache_dir)
         g = scene.carry_geom
         robot = np.asarray(scene.robot_geoms)
         obstacles = np.asarray(scene.obstacle_geoms)

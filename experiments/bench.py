@@ -50,7 +50,11 @@ def resumable(path: Path, key: Callable[[dict], tuple], resume: bool) -> tuple[r
 
 def _end_with(parent: int) -> None:
     """A worker's initializer: a thread that ends the worker once the process that started it is gone,
-    so that a benchmark killed mid-run leaves no runs behind holding the cores."""
+    so that a benchmark killed mid-run leaves no runs behind holding the cores; and JAX's persistent
+    compilation cache (`$GTAMP_JAX_CACHE`, "off" for none), so that workers after the first compile little."""
+    from gtamp_jax import compiles
+
+    compiles.use_persistent_cache()
 
     def watch() -> None:
         while os.getppid() == parent:

@@ -1,12 +1,18 @@
-"""Compile seconds against search seconds for the tree and sequence searches, first run and warm.
+"""Compiles per search, end to end: what a first search compiles, what later ones do, and what batches pay.
 
-    python -m experiments.bench_compile [--budget 3000] [--out benchmarks/compile/runs.jsonl]
+    python -m experiments.bench_compile [--parts seeds warm throughput] [--out benchmarks/compile/runs.jsonl]
 
-Each method runs twice in one fresh process on Griewank-10 (seeds 0 and 1): the first run pays every
-compile its shapes need, the second none (`compile_s` 0 when no shape is new). Prints and appends one
-row per run with the best return, so that a change to the padding can be checked draw for draw.
-Rows of earlier commits stay in the file; the `compile` section of `benchmarks/RESULTS.md` shows every
-commit's rows side by side.
+`seeds`: in one fresh process per (problem, K), with the persistent cache off, a first search (seed 0)
+and then two more (seed 1 at the same budget, seed 2 at half of it), each row with the programs JAX
+compiled (its own compile events, `gtamp_jax.compiles`), their seconds and the search seconds. Problems:
+the six-step Griewank-10 chain at K = 1, 8 and 32, the reference packing and fetching at the library's
+VOOT with the reference's screening and root switching (the `voot (ours) + n_back` options), and the
+doorway spec solved by its chain. `warm`: the first search again in two fresh processes sharing a
+persistent cache in a new folder, the second reading every program back. `throughput`: ten seeds of the
+chain in one process at K = 1 (1500 simulations) and K = 32 (the same, and ten times as many so that
+it runs as long as K = 1), end to end (compiles included) and at K = 1's seconds of each seed (compiles
+included on both sides). Every row is appended to OUT with its commit; the `compile` section of
+`benchmarks/RESULTS.md` shows the rows of the newest commit that made each part.
 """
 
 from __future__ import annotations
@@ -14,89 +20,227 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import jax
+import numpy as np
 
 from experiments import bench, results
 from experiments.bench_blackbox import write_section
 
-METHODS = ("sequence", "voot", "voot K=8", "randdoot K=8", "doot K=8")
+CHAIN = "chain"  # the six-step Griewank-10 chain
+BUDGETS = {CHAIN: 1500, "packing": 60, "fetching": 60, "doorway": 300}
+SEEDS = {CHAIN: (1, 8, 32), "packing": (1, 8), "fetching": (1, 8), "doorway": (8,)}
+OURS = {"attempts": 50, "n_switch": 10, "n_back": 50}  # the library's VOOT with the reference's screening
 
 
-def run(method: str, budget: int) -> list[dict]:
-    from envs.synthetic import Synthetic
-    from gtamp_jax import sequence_search, voot
+def _search(problem: str, batch: int, budget: int, seed: int) -> dict:
+    """One search of `problem` in this process: its row (compiles from JAX's events)."""
+    from gtamp_jax import compiles
 
-    problem = Synthetic("griewank", 10)
-    rows = []
-    for seed in (0, 1):
-        t0 = time.perf_counter()
-        if method == "sequence":
-            res = sequence_search.search(problem, budget, seed=seed)
+    t0 = time.perf_counter()
+    with compiles.counting() as built:
+        if problem == "doorway":
+            from experiments import cli, planning
+
+            cfg, raw, _ = cli.load("run", "configs/planning/spec_doorway.toml", [f"budget={budget}"])
+            method = next(m for m in cfg.methods if m.label == "voot")
+            out = planning.one_run(cfg, method, seed, raw)
+            best, search_s = out["best_return"], out["wall_s"]
         else:
-            name, _, k = method.partition(" K=")
-            res = voot.search(problem, budget, seed=seed, config=voot.preset(name, batch=int(k or 1)))
-        rows.append(
-            {
-                "method": method,
-                "seed": seed,
-                "budget": budget,
-                "best_return": res.best_return,
-                "compile_s": round(res.compile_s, 2),
-                "search_s": round(res.wall_s, 2),
-                "total_s": round(time.perf_counter() - t0, 2),
-                **results.provenance(),
-            }
-        )
+            from gtamp_jax import voot
+
+            res = voot.search(_problem(problem, seed), budget, seed=seed, batch=batch, **_options(problem))
+            best, search_s = res.best_return, res.wall_s
+    return {
+        "problem": problem,
+        "batch": batch,
+        "budget": budget,
+        "seed": seed,
+        "best_return": float(best),
+        "num_compiles": built.compiled,
+        "num_cache_hits": built.cache_hits,
+        "compile_s": round(built.seconds, 3),
+        "search_s": round(search_s, 3),
+        "total_s": round(time.perf_counter() - t0, 3),
+    }
+
+
+def _problem(name: str, seed: int):
+    if name == CHAIN:
+        from envs.synthetic import Synthetic
+
+        return Synthetic("griewank", 10, horizon=6)
+    from experiments.bench_domains import problem_for
+
+    return problem_for(name, seed)
+
+
+def _options(name: str) -> dict:
+    return {} if name == CHAIN else dict(OURS)
+
+
+def seeds_part(problem: str, batch: int) -> list[dict]:
+    """A fresh process's first three searches of `problem` at K = `batch` (the caller runs it in one)."""
+    budget = BUDGETS[problem]
+    plan = [(0, budget), (1, budget), (2, budget // 2)]
+    return [{"part": "seeds", "order": i, **_search(problem, batch, b, s)} for i, (s, b) in enumerate(plan)]
+
+
+def throughput_part() -> list[dict]:
+    """Ten seeds of the chain in this process at K = 1, then at K = 32 at the same budget and at ten times it."""
+    from envs.synthetic import Synthetic
+    from gtamp_jax import compiles, voot
+
+    problem, budget, rows = Synthetic("griewank", 10, horizon=6), BUDGETS[CHAIN], []
+    for batch, scale in ((1, 1), (32, 1), (32, 10)):
+        for seed in range(10):
+            t0 = time.perf_counter()
+            with compiles.counting() as built:
+                res = voot.search(problem, budget * scale, seed=seed, batch=batch)
+            rows.append(
+                {
+                    "part": "throughput",
+                    "problem": CHAIN,
+                    "batch": batch,
+                    "budget": budget * scale,
+                    "seed": seed,
+                    "best_return": res.best_return,
+                    "num_compiles": built.compiled,
+                    "compile_s": round(built.seconds, 3),
+                    "total_s": round(time.perf_counter() - t0, 3),
+                    "history": res.history.tolist(),
+                    "seconds": (res.seconds + built.seconds).tolist(),  # compiles counted as if all came first
+                }
+            )
     return rows
+
+
+def _fresh(code: str, env: dict | None = None) -> list[dict]:
+    """The rows a snippet prints (one JSON list on its last line) in a fresh Python process."""
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env={**os.environ, **(env or {})}
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=int, default=3000)
-    parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--parts", nargs="*", default=["seeds", "warm", "throughput"])
+    parser.add_argument("--problems", nargs="*", default=list(BUDGETS), choices=list(BUDGETS))
     parser.add_argument("--out", default="benchmarks/compile/runs.jsonl")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     args = parser.parse_args(argv)
-    # earlier commits' rows stay, to compare with
-    writer, _ = bench.resumable(Path(args.out), lambda r: (r["commit"], r["method"], r["seed"]), True)
-    for method in args.methods:  # a fresh process per method, so that no compile is shared
-        code = f"import json, experiments.bench_compile as b; print(json.dumps(b.run({method!r}, {args.budget})))"
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-        for row in json.loads(out.strip().splitlines()[-1]):
-            writer.append(row)
-            print(json.dumps({k: row[k] for k in ("method", "seed", "best_return", "compile_s", "search_s")}))
-    command = f"python -m experiments.bench_compile --budget {args.budget} --methods {' '.join(args.methods)}"
+    writer, _ = bench.resumable(Path(args.out), lambda r: (r["commit"], r.get("part"), r["problem"], r["seed"]), True)
+    extra = results.provenance()
+    off = {"GTAMP_JAX_CACHE": "off"}
+    prelude = "import json, experiments.bench_compile as b; "
+    if "seeds" in args.parts:
+        for problem in args.problems:
+            for batch in SEEDS[problem]:
+                for row in _fresh(prelude + f"print(json.dumps(b.seeds_part({problem!r}, {batch})))", off):
+                    writer.append(row | extra)
+                    print(json.dumps({k: row[k] for k in ("problem", "batch", "seed", "num_compiles", "compile_s")}))
+    if "warm" in args.parts:
+        with tempfile.TemporaryDirectory() as folder:
+            for problem in args.problems:
+                batch = max(SEEDS[problem])
+                code = (
+                    "import json, experiments.bench_compile as b; from gtamp_jax import compiles; "
+                    f"compiles.use_persistent_cache({folder!r}); "
+                    f"print(json.dumps([b._search({problem!r}, {batch}, {BUDGETS[problem]}, 0)]))"
+                )
+                for order in (0, 1):  # the cache filled, then read back
+                    (row,) = _fresh(code)
+                    writer.append({"part": "warm", "order": order, **row} | extra)
+                    print(json.dumps({k: row[k] for k in ("problem", "batch", "num_compiles", "compile_s")}))
+    if "throughput" in args.parts:
+        for row in _fresh(prelude + "print(json.dumps(b.throughput_part()))", off):
+            writer.append(row | extra)
+    command = "python -m experiments.bench_compile"
     write_section(Path(args.results), "compile", summarise(writer.rows, command))
     print(f"wrote {args.results}")
     return 0
 
 
+def _newest(rows: list[dict], part: str) -> list[dict]:
+    """The rows of `part` from the newest commit that made it."""
+    mine = [r for r in rows if r.get("part") == part]
+    if not mine:
+        return []
+    last = max(mine, key=lambda r: r.get("date", ""))["commit"]
+    return [r for r in mine if r["commit"] == last]
+
+
+def at_seconds(row: dict, seconds: float) -> float:
+    """The best return a run had after `seconds` (its compiles counted first)."""
+    done = np.flatnonzero(np.asarray(row["seconds"]) <= seconds)
+    return float(np.asarray(row["history"])[done[-1]]) if len(done) else -np.inf
+
+
 def summarise(rows: list[dict], command: str) -> str:
-    out = [
-        f"Command: `{command}` (once per commit shown). Machine: {platform.machine()}, {os.cpu_count()} cores, "
-        f"jax {jax.__version__}. Griewank-10, {rows[0]['budget']} simulations or evaluations; in one fresh process per "
-        "method, seed 0 runs first (paying every compile) and seed 1 after it. Best returns equal across "
-        "commits mean the same draws.",
-        "",
-        "| method | commit (date) | compile s, first run | search s, first run | search s, warm run | best return, "
-        "seeds 0 / 1 |",
-        "|---|---|---|---|---|---|",
-    ]
-    for method in dict.fromkeys(r["method"] for r in rows):
-        for commit in dict.fromkeys(r["commit"] for r in rows if r["method"] == method):
-            mine = {r["seed"]: r for r in rows if r["method"] == method and r["commit"] == commit}
-            if set(mine) != {0, 1}:
-                continue
-            first, warm = mine[0], mine[1]
+    out = []
+    seeds = _newest(rows, "seeds")
+    if seeds:
+        r0 = seeds[0]
+        out += [
+            f"Command: `{command} --parts seeds` at {r0['commit']} ({r0['date']}), {r0.get('processor', '')}. "
+            "One fresh process per row, persistent cache off: a first search (seed 0), then seed 1 at the same "
+            "budget and seed 2 at half of it. Compiles are JAX's own compile events; seconds are tracing, "
+            "lowering and compiling.",
+            "",
+            "| problem | K | budget | first search: compiles | compile s | search s | seed 1: compiles "
+            "| seed 2 (half budget): compiles |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for problem, batch in dict.fromkeys((r["problem"], r["batch"]) for r in seeds):
+            mine = sorted((r for r in seeds if (r["problem"], r["batch"]) == (problem, batch)), key=lambda r: r["order"])
+            first = mine[0]
             out.append(
-                f"| {method} | {commit} ({first['date']}) | {first['compile_s']:.1f} | {first['search_s']:.1f} | "
-                f"{warm['search_s']:.1f} | {first['best_return']:.2f} / {warm['best_return']:.2f} |"
+                f"| {problem} | {batch} | {first['budget']} | {first['num_compiles']} | {first['compile_s']:.2f} "
+                f"| {first['search_s']:.2f} | {mine[1]['num_compiles']} | {mine[2]['num_compiles']} |"
+            )
+    warm = _newest(rows, "warm")
+    if warm:
+        out += [
+            "",
+            f"Command: `{command} --parts warm`: the first search in a fresh process that fills a new persistent "
+            "cache, then in another fresh process that reads it.",
+            "",
+            "| problem | K | cold: compiles | compile s | warm: compiles | programs read back | compile s |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for problem in dict.fromkeys(r["problem"] for r in warm):
+            cold, hot = (next(r for r in warm if r["problem"] == problem and r["order"] == o) for o in (0, 1))
+            out.append(
+                f"| {problem} | {cold['batch']} | {cold['num_compiles']} | {cold['compile_s']:.2f} "
+                f"| {hot['num_compiles']} | {hot['num_cache_hits']} | {hot['compile_s']:.2f} |"
+            )
+    runs = _newest(rows, "throughput")
+    if runs:
+        one = {r["seed"]: r for r in runs if r["batch"] == 1}
+        out += [
+            "",
+            f"Command: `{command} --parts throughput`: ten seeds of the chain in one process, one after another, "
+            "end to end (compiles included); best return at equal simulations, and at K = 1's seconds of the "
+            "same seed (compiles counted on both sides).",
+            "",
+            "| K | simulations per run | end-to-end s (10 runs) | compile s | simulations / s | × K = 1 "
+            "| mean best return | at K = 1's seconds |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        base = sum(r["budget"] for r in one.values()) / sum(r["total_s"] for r in one.values())
+        for batch, budget in dict.fromkeys((r["batch"], r["budget"]) for r in runs):
+            mine = [r for r in runs if (r["batch"], r["budget"]) == (batch, budget)]
+            total = sum(r["total_s"] for r in mine)
+            rate = sum(r["budget"] for r in mine) / total
+            equal = np.mean([at_seconds(r, one[r["seed"]]["total_s"]) for r in mine])
+            out.append(
+                f"| {batch} | {budget} | {total:.1f} | {sum(r['compile_s'] for r in mine):.1f} | {rate:.0f} "
+                f"| {rate / base:.1f} | {np.mean([r['best_return'] for r in mine]):.1f} | {equal:.1f} |"
             )
     return "\n".join(out)
 

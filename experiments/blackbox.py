@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from experiments import plots, results
 from experiments.config import ConfigError
-from gtamp_jax import maximize, objectives, optimizers
+from gtamp_jax import compiles, maximize, objectives, optimizers
 from gtamp_jax.maximize import maximize_seeds
 
 
@@ -69,6 +69,7 @@ class BlackboxConfig:
     batch: int = 1
     output_dir: str = "results"
     seeds_in_parallel: bool = False  # all seeds of a method in one vmapped call (JAX objectives, jit-able methods)
+    compile_cache: str = ""  # compile cache: "" ($GTAMP_JAX_CACHE or ~/.cache/gtamp-jax/xla), "off" or a folder
 
     def validate(self, prefix: str) -> None:
         for key in ("budget", "seeds", "batch"):
@@ -91,11 +92,12 @@ def run(cfg: BlackboxConfig, raw: dict, show_progress: bool = True) -> Path:
     if cfg.seeds_in_parallel:
         for m in tqdm(cfg.methods, desc=cfg.name, unit="method", disable=not show_progress, leave=False):
             started = time.time()
-            runs = maximize_seeds(
-                obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method, batch=cfg.batch, **m.options
-            )
-            for seed, res in enumerate(runs):
-                writer.append(row(cfg, m, seed, raw, res, started))
+            with compiles.counting() as built:
+                runs = maximize_seeds(
+                    obj.fn, obj.space, cfg.budget, range(cfg.seeds), method=m.method, batch=cfg.batch, **m.options
+                )
+            for seed, res in enumerate(runs):  # the seeds' one compile counts with the first
+                writer.append(row(cfg, m, seed, raw, res, started, built.compiled if seed == 0 else 0))
     else:
         jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
         for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
@@ -112,11 +114,12 @@ def one_run(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict) -> dict:
     """One method × seed of `cfg`: its results row."""
     obj = objectives.get(cfg.objective.name, cfg.objective.dim)
     started = time.time()
-    res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch=cfg.batch, **m.options)
-    return row(cfg, m, seed, raw, res, started)
+    with compiles.counting() as built:
+        res = maximize(obj.fn, obj.space, cfg.budget, method=m.method, seed=seed, batch=cfg.batch, **m.options)
+    return row(cfg, m, seed, raw, res, started, built.compiled)
 
 
-def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started: float) -> dict:
+def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started: float, num_compiles: int) -> dict:
     return {
         "config": raw,
         "seed": seed,
@@ -131,6 +134,7 @@ def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started
         "num_nonfinite": res.num_nonfinite,
         "wall_s": res.wall_s,
         "compile_s": res.compile_s,
+        "num_compiles": num_compiles,
         "started_at": started,
         "versions": results.versions(),
         **results.provenance(),
@@ -139,11 +143,11 @@ def row(cfg: BlackboxConfig, m: MethodConfig, seed: int, raw: dict, res, started
 
 def summary_table(rows: list[dict]) -> str:
     """Markdown table: mean ± 95% CI of the final best value and seconds per run, per method."""
-    lines = ["| method | runs | final best (mean ± 95% CI) | wall s/run | compile s (once) |", "|---|---|---|---|---|"]
+    lines = ["| method | runs | final best (mean ± 95% CI) | wall s/run | compiles (s) |", "|---|---|---|---|---|"]
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
         best = results.cell([r["best_y"] for r in mine])
         wall = np.mean([r["wall_s"] for r in mine])
-        comp = np.sum([r["compile_s"] for r in mine])
-        lines.append(f"| {method} | {len(mine)} | {best} | {wall:.3f} | {comp:.2f} |")
+        comp = f"{sum(r.get('num_compiles', 0) for r in mine)} ({np.sum([r['compile_s'] for r in mine]):.2f})"
+        lines.append(f"| {method} | {len(mine)} | {best} | {wall:.3f} | {comp} |")
     return "\n".join(lines)

@@ -37,7 +37,10 @@ def load(command: str, config: str, overrides: list[str]) -> tuple[Any, dict, Ca
 
 
 def _run(args: argparse.Namespace) -> int:
+    from gtamp_jax import compiles
+
     cfg, raw, runner = load(args.command, args.config, args.overrides)
+    compiles.use_persistent_cache(cfg.compile_cache)
     runner(cfg, raw, show_progress=not args.quiet)
     return 0
 

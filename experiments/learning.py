@@ -51,6 +51,7 @@ class TrainRunConfig:
     model: TrainConfig = TrainConfig()  # shared by the models trained; `models` says which
     models: list[str] = dataclasses.field(default_factory=lambda: ["sampler", "q"])
     output_dir: str = "results"
+    compile_cache: str = ""  # compile cache: "" ($GTAMP_JAX_CACHE or ~/.cache/gtamp-jax/xla), "off" or a folder
 
     def validate(self, prefix: str) -> None:
         if not self.name or "/" in self.name:

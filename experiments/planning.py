@@ -258,6 +258,7 @@ class PlanningConfig:
     output_dir: str = "results"
     save_trees: bool = False
     instance_per_seed: bool = False  # seed s searches problem instance s (as the reference builds packing per seed)
+    compile_cache: str = ""  # compile cache: "" ($GTAMP_JAX_CACHE or ~/.cache/gtamp-jax/xla), "off" or a folder
 
     def validate(self, prefix: str) -> None:
         if self.instance_per_seed and self.problem.domain not in ("tracking", "packing", "fetching"):
@@ -385,6 +386,8 @@ def cost(res: voot.SearchResult) -> dict:
         "evaluations_per_s": res.num_evaluations / wall,
         "wall_s": res.wall_s,
         "compile_s": res.compile_s,
+        "num_compiles": res.num_compiles,
+        "num_cache_hits": res.num_cache_hits,
     }
 
 
@@ -446,6 +449,7 @@ def _spec_row(cfg: PlanningConfig, m: SearchConfig, seed: int, raw: dict, solver
         "num_infeasible": 0,
         "wall_s": out.wall_s,
         "compile_s": out.compile_s,
+        "num_compiles": out.num_compiles,
         "total_s": out.total_s,
         "started_at": started,
         "versions": results.versions(),
@@ -498,7 +502,7 @@ def summary_table(rows: list[dict]) -> str:
     """Markdown table: mean ± 95% CI of the best return, plan length and speed, per method."""
     lines = [
         "| method | runs | best return (mean ± 95% CI) | plan length | simulations/s | evaluations/s "
-        "| new κ per simulation | compile s (once) |",
+        "| new κ per simulation | compiles (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for method in dict.fromkeys(r["method"] for r in rows):
@@ -509,9 +513,9 @@ def summary_table(rows: list[dict]) -> str:
         rate = np.sum([r["budget"] for r in mine]) / wall
         evals = np.sum([r["num_evaluations"] for r in mine]) / wall
         fresh = np.mean([r.get("fresh_share", 1.0) for r in mine])
-        comp = np.sum([r["compile_s"] for r in mine])
+        comp = f"{sum(r.get('num_compiles', 0) for r in mine)} ({np.sum([r['compile_s'] for r in mine]):.2f})"
         lines.append(
-            f"| {method} | {len(mine)} | {best} | {length:.1f} | {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp:.2f} |"
+            f"| {method} | {len(mine)} | {best} | {length:.1f} | {rate:.0f} | {evals:.0f} | {fresh:.0%} | {comp} |"
         )
     return "\n".join(lines)
 

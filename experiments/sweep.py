@@ -182,14 +182,17 @@ def jobs(raw: dict) -> tuple[list[Job], dict]:
 def run_job(job: Job) -> dict:
     """Execute one run (in whatever process): the results row of its experiment kind."""
     from experiments import blackbox, planning
+    from gtamp_jax import compiles
 
     kind = job.config["kind"]
     if kind == "blackbox":
         cfg = from_dict(blackbox.BlackboxConfig, job.config)
+        compiles.use_persistent_cache(cfg.compile_cache)
         method = next(m for m in cfg.methods if m.name == job.method)
         row = blackbox.one_run(cfg, method, job.seed, job.config)
     else:
         cfg = from_dict(planning.PlanningConfig, job.config)
+        compiles.use_persistent_cache(cfg.compile_cache)
         method = next(m for m in cfg.methods if m.label == job.method)
         row = planning.one_run(cfg, method, job.seed, job.config)
     return {"key": job.key, "setting": job.setting, **row}

@@ -1,11 +1,10 @@
 """The batched evaluator seam of the tree searches: `(states[K], depth[K], κ[K]) -> Transition[K]` in
-one jitted `vmap(problem.step)` per problem; node states as NumPy tables, power-of-two batch sizes,
-and compile-time accounting."""
+one jitted `vmap(problem.step)` per problem, or the problem's own host-side batch (`step_batch`) where
+it has one; node states as NumPy tables, power-of-two batch sizes, and compile-time accounting."""
 
 from __future__ import annotations
 
 import functools
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -14,7 +13,17 @@ import numpy as np
 
 from gtamp_jax.problem import Problem
 
-__all__ = ["QuickJit", "Sharded", "StateTable", "bucket", "evaluator", "pad", "quick_jit", "timed"]
+__all__ = [
+    "HostBatch",
+    "QuickJit",
+    "Sharded",
+    "StateTable",
+    "batch_rows",
+    "bucket",
+    "evaluator",
+    "pad",
+    "quick_jit",
+]
 
 
 def bucket(n: int, least: int = 1, growth: int = 2) -> int:
@@ -27,6 +36,12 @@ def bucket(n: int, least: int = 1, growth: int = 2) -> int:
     return size
 
 
+def batch_rows(fn: Callable, m: int, least: int) -> int:
+    """The rows a batch of `m` goes to evaluator `fn` in: `m` for a host batch (`HostBatch`), else a
+    bucket of at least `least` (a search's own batch size), so that smaller batches meet no new shape."""
+    return m if not getattr(fn, "pads", True) else max(bucket(m), least)
+
+
 def pad(a: np.ndarray, size: int) -> np.ndarray:
     """`a [m, ...]` padded to `[size, ...]` by repeating its first row."""
     return a if a.shape[0] == size else np.concatenate([a, np.repeat(a[:1], size - a.shape[0], axis=0)])
@@ -35,14 +50,6 @@ def pad(a: np.ndarray, size: int) -> np.ndarray:
 def compiled(fn: Callable) -> int:
     """How many compiled versions the jitted `fn` holds; a call that grows the count compiled."""
     return fn._cache_size()  # pyright: ignore[reportAttributeAccessIssue] (jax's jit wrapper keeps it private)
-
-
-def timed(fn: Callable, *args, **kwargs) -> tuple[Any, float]:
-    """`fn(*args)` and the seconds it took if it had to compile, else 0."""
-    before = compiled(fn)
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args, **kwargs))
-    return out, (time.perf_counter() - t0 if compiled(fn) > before else 0.0)
 
 
 QUICK_COMPILE = {"xla_backend_optimization_level": 1}
@@ -109,10 +116,32 @@ class Sharded:
         return compiled(self.split) + compiled(self.whole)
 
 
+class HostBatch:
+    """A problem's own batch on the host (`step_batch`, `screen_batch`): NumPy in, NumPy out, nothing traced
+    or compiled, and no padding — a problem whose `step` is a host callback (`envs.gtamp`) answers the
+    whole batch in one call either way, and this way pays no dispatch and computes no padded rows."""
+
+    pads = False
+
+    def __init__(self, fn: Callable):
+        self.fn = fn
+
+    def __call__(self, states: Any, depth: Any, kappa: Any) -> Any:
+        return self.fn(jax.tree.map(np.asarray, states), np.asarray(depth), np.asarray(kappa, np.float32))
+
+    def _cache_size(self) -> int:
+        return 0
+
+
 def evaluator(problem: Problem, shard: bool = False, method: str = "step") -> Callable:
     """`jit(vmap(problem.step))` (or of another method with `step`'s signature, such as `screen`), kept
     per problem so that repeated searches compile once; with `shard` and more than one JAX device, the
-    batch is split over the devices (`Sharded`)."""
+    batch is split over the devices (`Sharded`). A problem with a host-side batch of the method
+    (`step_batch`, `screen_batch`: the same answers as the vmapped method, on NumPy batches) gets it
+    directly (`HostBatch`); callers read `pads` (False there) to skip padding to a bucket."""
+    host = getattr(problem, f"{method}_batch", None)
+    if callable(host):
+        return HostBatch(host)
     fn = getattr(problem, method)
     split = shard and jax.device_count() > 1
     make = (lambda: Sharded(fn)) if split else (lambda: jax.jit(jax.vmap(fn)))

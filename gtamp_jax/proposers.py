@@ -16,26 +16,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gtamp_jax.evaluate import bucket, quick_jit, timed
+from gtamp_jax.evaluate import bucket, quick_jit
 from gtamp_jax.optimizers import partition
 from gtamp_jax.optimizers.doo import doo_step
 from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState
 from gtamp_jax.problem import Padded
 from gtamp_jax.spaces import Box
-from gtamp_jax.tree import NO_EDGE, Tree
+from gtamp_jax.tree import Tree
 from gtamp_jax.voo import VOO
 
 __all__ = ["Proposer", "VOOProposer", "UniformProposer", "PartitionProposer", "archive_start", "make"]
 
 
 class Proposer(Protocol):
-    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
-        """Unit-cube κ `[len(nodes), kappa_dim]` for `nodes` (a node may repeat), and compile seconds."""
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Unit-cube κ `[len(nodes), kappa_dim]` for `nodes` (a node may repeat)."""
         ...
 
-    def propose_many(
-        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
-    ) -> tuple[np.ndarray, float]:
+    def propose_many(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int) -> np.ndarray:
         """`n` candidates `[len(nodes), n, kappa_dim]` per node, of which one will become the node's
         new κ (`added`); the first is what `propose` would give."""
         ...
@@ -47,75 +45,55 @@ class Proposer(Protocol):
 
 def _repeated(proposer, key, tree, nodes, depth, n):
     """`n` independent proposals per node: the proposer asked for every node `n` times."""
-    u, spent = proposer.propose(key, tree, np.repeat(nodes, n), np.repeat(depth, n))
-    return u.reshape(len(nodes), n, -1), spent
+    return proposer.propose(key, tree, np.repeat(nodes, n), np.repeat(depth, n)).reshape(len(nodes), n, -1)
 
 
-BLOCK_COPY = 8  # the cost of a block's copy of its archive, in lanes' cell tests (`_blocks`)
-
-
-def _blocks(lane: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lanes grouped by archive into blocks of `B` (a power of two): `slots [nb, B]` (each slot's lane,
-    −1 where empty) and each block's archive `[nb]`. A block copies its archive once and tests its
-    lanes' draws in one matrix product, so `B` is the one that makes padded slots plus copies fewest:
-    1 where every lane has an archive of its own, up to 64 where many lanes share one."""
-    archives, per = np.unique(lane, return_counts=True)
-    best = None
-    for width in (1, 2, 4, 8, 16, 32, 64):
-        nb = int(np.sum(-(-per // width)))
-        cost = bucket(nb) * (width + BLOCK_COPY)
-        if best is None or cost < best[0]:
-            best = (cost, width)
-        if width >= per.max():
-            break
-    width = best[1]
-    order = np.argsort(lane, kind="stable")
-    grouped = lane[order]
-    rank = np.arange(len(lane)) - np.searchsorted(grouped, grouped)  # position among its archive's lanes
-    first_block = np.concatenate([[0], np.cumsum(-(-per // width))])
-    block_of = first_block[np.searchsorted(archives, grouped)] + rank // width
-    nb = int(block_of.max()) + 1
-    slots = np.full((bucket(nb), width), -1, np.int64)
-    slots[block_of, rank % width] = order
-    rows = np.zeros(bucket(nb), np.int64)
-    rows[block_of] = lane[order]
-    return slots, rows
-
-
-@quick_jit(static_argnames=("size", "form", "lam", "first_level"))
+@quick_jit(static_argnames=("form", "lam", "first_level"))
 def _voo_propose(
     key: jax.Array,
     points: jax.Array,
     values: jax.Array,
+    quantile: jax.Array,
+    start: jax.Array,
     count: jax.Array,
     omega: jax.Array,
-    slots: jax.Array,
-    rows: jax.Array,
-    size: int,
+    leader: jax.Array,
+    archive: jax.Array,
+    lane: jax.Array,
     form: Literal["sampling", "optimistic"],
     lam: float,
     first_level: int,
 ) -> jax.Array:
-    """VOO proposals `[nb, B, kd]` for the lanes in `slots [nb, B]`, block b's from the archive `rows[b]`
-    of `points [R, W, kd]` (unit cube), `values [R, W]`, with that archive's ω (`omega [R]`): lane i
-    draws from `split(key, size)[i]`, and a block's lanes share the best κ its first lane picks
-    (`VOO.ask_shared`)."""
+    """VOO proposals `[M, kd]` for `M` lanes from archives stored as windows of one pool of unit-cube κ
+    (`VOO.ask_windows`): lane i draws with `split(key, M)[lane[i]]` in archive `archive[i]`, whose best κ
+    the key of lane `leader[a]` picks. Every shape is fixed by the search (lanes, pool rows, κ width),
+    none by what the archives hold, so a search compiles this once."""
     voo = VOO(
-        Box([0.0] * points.shape[2], [1.0] * points.shape[2]),
+        Box([0.0] * points.shape[1], [1.0] * points.shape[1]),
         form=form,
         lam=lam,
         first_level=first_level,
-        capacity=points.shape[1],
+        capacity=points.shape[0],
         mc_samples=256,
         quadratic=0.0,
         faces=False,
     )
+    keys = jax.random.split(key, lane.shape[0])
+    return voo.ask_windows(keys, points, values, quantile, start, count, omega, leader, archive, lane)
 
-    def block(lanes, p, v, n, w):
-        return voo.ask_shared(keys[lanes], voo.init()._replace(points=p, values=v, count=n, omega=w))
 
-    keys = jax.random.split(key, size)
-    return jax.vmap(block)(jnp.maximum(slots, 0), points[rows], values[rows], count[rows], omega[rows])
+_POOLS: dict[tuple, int] = {}  # the largest pool each kernel shape has compiled for, reused by smaller searches
+
+
+def _packed(count: np.ndarray, pool: int) -> list[np.ndarray]:
+    """Consecutive groups of archives whose counts `[r]` each fit a pool of `pool` rows."""
+    groups, at, filled = [], 0, 0
+    for i, c in enumerate(count.tolist()):
+        if filled + c > pool:
+            groups.append(np.arange(at, i))
+            at, filled = i, 0
+        filled += c
+    return [*groups, np.arange(at, len(count))]
 
 
 def archive_start(tree: Tree, start: dict[int, int], node: int, restart: int) -> int:
@@ -135,7 +113,12 @@ class VOOProposer:
 
     `omega_decay` > 0: a node's chance of a uniform κ falls linearly from 1 at its first κ to `omega`
     at its `omega_decay`-th, so a node's first κ spread over its space (the alternatives a root switch
-    chooses among) before its VOO exploits the best cell; 0 keeps ω constant.
+    chooses among) before its VOO exploits the best cell; 0 keeps ω constant. `lanes`: proposals per
+    call (the search's batch times its screening attempts), `pool`: rows for the archives of one call
+    (a node holds at most one κ per simulation, so the search sizes it from its budget); both fix the
+    kernel's shapes, so that a search compiles it once and another search with the same batch, a
+    budget up to this one's and any seed compiles nothing. A call that needs more grows them to the
+    next bucket.
     """
 
     def __init__(
@@ -147,10 +130,16 @@ class VOOProposer:
         first_level: int = 1,
         restart: int = 0,
         omega_decay: int = 0,
+        lanes: int = 1,
+        pool: int = 16,
     ):
         self.geometry, self.omega, self.form, self.lam = geometry, float(omega), form, float(lam)
         self.first_level, self.restart, self.omega_decay = int(first_level), int(restart), int(omega_decay)
         self.start: dict[int, int] = {}  # node -> index of its first κ the VOO still sees
+        self.lanes = bucket(lanes)
+        self.shape = (self.lanes, geometry.lo.shape[1], form, float(lam), int(first_level))
+        self.pool = max(bucket(pool, 16), _POOLS.get(self.shape, 0))
+        _POOLS[self.shape] = self.pool
 
     def _starts(self, tree: Tree, nodes: np.ndarray) -> np.ndarray:
         """Where each node's archive begins: a node with no feasible κ whose best reward has not risen
@@ -159,56 +148,62 @@ class VOOProposer:
             return np.zeros(len(nodes), np.int64)
         return np.array([archive_start(tree, self.start, node, self.restart) for node in nodes.tolist()], np.int64)
 
-    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
-        m, kd = len(nodes), tree.kappa_dim
-        size = bucket(m)
-        archives, first, lane = np.unique(nodes, return_index=True, return_inverse=True)  # one per node
-        r = len(archives)
-        table, mask = tree.edges_of(archives)
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        m = len(nodes)
+        archives, first, lane_archive = np.unique(nodes, return_index=True, return_inverse=True)  # one per node
         begin = self._starts(tree, archives)
-        if begin.any():  # a restarted node's archive holds its κ since the restart
-            cols = begin[:, None] + np.arange(table.shape[1])[None, :]
-            inside = cols < table.shape[1]
-            table = np.where(inside, np.take_along_axis(table, np.minimum(cols, table.shape[1] - 1), 1), NO_EDGE)
-            mask = table != NO_EDGE
-        wide = bucket(int((tree.node_num_edges[archives] - begin).max()), 16, growth=4)
-        table, mask = table[:, :wide], mask[:, :wide]
-        pad = np.where(mask, table, 0)
-        held = bucket(r)  # archives padded apart from the lanes: many lanes may share one
-        points = np.full((held, wide, kd), np.nan, np.float32)
-        values = np.full((held, wide), -np.inf, np.float32)
-        n = table.shape[1]
-        unit = self.geometry.to_unit(depth[first][:, None], tree.edge_kappa[pad])
-        points[:r, :n] = np.where(mask[..., None], unit, np.nan)
-        values[:r, :n] = np.where(mask, tree.edge_q[pad], -np.inf)
-        count = np.zeros(held, np.int32)
-        count[:r] = tree.node_num_edges[archives] - begin
-        omega = np.full(held, self.omega, np.float32)
-        if self.omega_decay:
-            omega += (1.0 - omega) * np.maximum(0.0, 1.0 - count / self.omega_decay).astype(np.float32)
-        slots, rows = _blocks(lane)
-        u, spent = timed(
-            _voo_propose,
-            key,
-            points,
-            values,
-            count,
-            omega,
-            slots.astype(np.int32),
-            rows.astype(np.int32),
-            size=size,
-            form=self.form,
-            lam=self.lam,
-            first_level=self.first_level,
-        )
-        out = np.empty((m, kd), np.float32)
-        filled = slots >= 0
-        out[slots[filled]] = np.asarray(u)[filled]
-        return out, spent
+        count = (tree.node_num_edges[archives] - begin).astype(np.int64)
+        if m > self.lanes or count.max() > self.pool:  # past what the search sized: the next bucket
+            self.lanes, self.pool = bucket(max(m, self.lanes)), bucket(max(int(count.max()), self.pool), 16)
+        out = np.empty((m, tree.kappa_dim), np.float32)
+        for mine in _packed(count, self.pool):  # archives whose κ fill one pool together: usually all of them
+            lanes = np.flatnonzero(np.isin(lane_archive, mine))
+            pool = self._pool(tree, archives[mine], begin[mine], count[mine], depth[first[mine]], first[mine])
+            which, ids = np.zeros(self.lanes, np.int32), np.zeros(self.lanes, np.int32)
+            which[: len(lanes)], ids[: len(lanes)] = np.searchsorted(mine, lane_archive[lanes]), lanes
+            u = _voo_propose(
+                key,
+                *pool,
+                which,
+                ids,
+                form=self.form,
+                lam=self.lam,
+                first_level=self.first_level,
+            )
+            out[lanes] = np.asarray(u)[: len(lanes)]
+        return out
 
-    def propose_many(
-        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
-    ) -> tuple[np.ndarray, float]:
+    def _pool(self, tree: Tree, archives, begin, count, depth, leaders) -> tuple[np.ndarray, ...]:
+        """The pool of `archives` (their κ from `begin`, `count` of them, at `depth`; the first lane of
+        each, `leaders`, picks its best κ) as `_voo_propose` reads it: points, values, quantiles and the
+        archives' starts, counts, ω and leaders."""
+        r, kd, size = len(archives), tree.kappa_dim, self.lanes
+        table, _ = tree.edges_of(archives)
+        cols = np.minimum(begin[:, None] + np.arange(table.shape[1])[None, :], table.shape[1] - 1)
+        held = np.arange(table.shape[1])[None, :] < count[:, None]
+        edges = np.take_along_axis(table, cols, 1)[held]  # every archive's κ, archive after archive
+        start = np.zeros(size, np.int32)
+        start[:r] = np.concatenate([[0], np.cumsum(count)[:-1]])
+        points = np.zeros((self.pool, kd), np.float32)
+        values = np.full(self.pool, -np.inf, np.float32)
+        quantile = np.zeros(self.pool, np.float32)
+        points[: len(edges)] = self.geometry.to_unit(np.repeat(depth, count), tree.edge_kappa[edges])
+        values[: len(edges)] = tree.edge_q[edges]
+        if self.form == "optimistic":  # each κ's value quantile within its own archive
+            for a in range(r):
+                rows = slice(start[a], start[a] + count[a])
+                rank = np.argsort(np.argsort(values[rows], kind="stable"), kind="stable")
+                quantile[rows] = rank / max(int(count[a]) - 1, 1)
+        counts = np.zeros(size, np.int32)
+        counts[:r] = count
+        omega = np.full(size, self.omega, np.float32)
+        if self.omega_decay:
+            omega += (1.0 - omega) * np.maximum(0.0, 1.0 - counts / self.omega_decay).astype(np.float32)
+        leader = np.zeros(size, np.int32)
+        leader[:r] = leaders
+        return points, values, quantile, start, counts, omega, leader
+
+    def propose_many(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int) -> np.ndarray:
         return _repeated(self, key, tree, nodes, depth, n)
 
     def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
@@ -221,15 +216,16 @@ def _uniform(key: jax.Array, shape: tuple[int, int]) -> jax.Array:
 
 
 class UniformProposer:
-    """Uniform κ at every node, blind to the node's archive: the proposer of PW-UCT."""
+    """Uniform κ at every node, blind to the node's archive: the proposer of PW-UCT. Draws for `lanes`
+    (the search's batch times its attempts) at least, one shape per search."""
 
-    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
-        u, spent = timed(_uniform, key, (bucket(len(nodes)), tree.kappa_dim))
-        return np.asarray(u)[: len(nodes)], spent
+    def __init__(self, lanes: int = 1):
+        self.lanes = bucket(lanes)
 
-    def propose_many(
-        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
-    ) -> tuple[np.ndarray, float]:
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        return np.asarray(_uniform(key, (max(bucket(len(nodes)), self.lanes), tree.kappa_dim)))[: len(nodes)]
+
+    def propose_many(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int) -> np.ndarray:
         return _repeated(self, key, tree, nodes, depth, n)
 
     def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
@@ -298,7 +294,7 @@ class PartitionProposer:
             t = self.trees[node] = grown
         return t
 
-    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
+    def propose(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
         kd = tree.kappa_dim
         unique, first, inverse, counts = np.unique(nodes, return_index=True, return_inverse=True, return_counts=True)
         trees = [self._tree(int(node), kd, int(c)) for node, c in zip(unique, counts, strict=True)]
@@ -311,8 +307,7 @@ class PartitionProposer:
         state = PartitionState(**{k: batch[k] for k in PartitionState._fields})
         count = np.concatenate([counts, np.zeros(size - len(unique), np.int64)]).astype(np.int32)
         weights = self.geometry.weights[np.concatenate([depth[first], np.full(size - len(unique), depth[first[0]])])]
-        (x, new, slot), spent = timed(
-            _partition_propose,
+        x, new, slot = _partition_propose(
             jax.random.split(key, size),
             state,
             count,
@@ -334,17 +329,15 @@ class PartitionProposer:
             rank[j] = seen.get(node, 0)
             seen[node] = rank[j] + 1
         self.asked = [(int(nodes[j]), int(slot[inverse[j], rank[j]])) for j in range(len(nodes))]
-        return x[inverse, rank], spent
+        return x[inverse, rank]
 
-    def propose_many(
-        self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int
-    ) -> tuple[np.ndarray, float]:
+    def propose_many(self, key: jax.Array, tree: Tree, nodes: np.ndarray, depth: np.ndarray, n: int) -> np.ndarray:
         """Randomised DOO: the asked cell's point, then `n − 1` more uniform points in the same cell
         (DOO's cell centre is one point: it takes `n = 1` only)."""
         k_ask, k_more = jax.random.split(key)
-        x, spent = self.propose(k_ask, tree, nodes, depth)
+        x = self.propose(k_ask, tree, nodes, depth)
         if n == 1:
-            return x[:, None], spent
+            return x[:, None]
         if not self.randomized:
             raise ValueError("DOO proposes one point per cell (its centre): attempts must be 1 with proposer 'doo'")
         lo, hi = np.zeros((len(nodes), 1, x.shape[1])), np.ones((len(nodes), 1, x.shape[1]))
@@ -352,7 +345,7 @@ class PartitionProposer:
             if slot >= 0:
                 lo[j, 0], hi[j, 0] = self.trees[node]["lo"][slot], self.trees[node]["hi"][slot]
         more = lo + np.asarray(jax.random.uniform(k_more, (len(nodes), n - 1, x.shape[1]))) * (hi - lo)
-        return np.concatenate([x[:, None], more], 1).astype(x.dtype), spent
+        return np.concatenate([x[:, None], more], 1).astype(x.dtype)
 
     def added(self, nodes: np.ndarray, edges: np.ndarray) -> None:
         for (node, slot), edge in zip(self.asked, np.asarray(edges).tolist(), strict=True):
@@ -381,11 +374,14 @@ def make(
     first_level: int = 1,
     restart: int = 0,
     omega_decay: int = 0,
+    lanes: int = 1,
+    pool: int = 16,
 ) -> Proposer:
+    """The proposer `name`; `lanes` and `pool` size a VOO's kernel (`VOOProposer`)."""
     if name == "voo":
-        return VOOProposer(geometry, omega, form, lam, first_level, restart, omega_decay)
+        return VOOProposer(geometry, omega, form, lam, first_level, restart, omega_decay, lanes, pool)
     if name == "uniform":
-        return UniformProposer()
+        return UniformProposer(lanes)
     if name in ("doo", "randdoo"):
         return PartitionProposer(geometry, lam, randomized=name == "randdoo")
     raise ValueError(f"proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {name!r}")

@@ -63,8 +63,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gtamp_jax import cells
-from gtamp_jax.evaluate import StateTable, bucket, compiled, evaluator, pad, quick_jit, timed
+from gtamp_jax import cells, compiles
+from gtamp_jax.evaluate import StateTable, batch_rows, bucket, evaluator, pad, quick_jit
 from gtamp_jax.problem import Problem, check, kappa_dim, padded
 from gtamp_jax.proposers import archive_start
 from gtamp_jax.spaces import Box
@@ -152,20 +152,29 @@ class SequenceConfig:
 
 @quick_jit(static_argnames=("first_level",))
 def _cut(
-    keys: jax.Array, points: jax.Array, valid: jax.Array, generator: jax.Array, extend: jax.Array, first_level: int
+    keys: jax.Array,
+    points: jax.Array,
+    start: jax.Array,
+    count: jax.Array,
+    generator: jax.Array,
+    extend: jax.Array,
+    first_level: int,
 ) -> jax.Array:
-    """Per lane a unit-cube κ: uniform when extending, else inside the cell of `points[generator]`."""
-    dim = points.shape[2]
+    """Per lane a unit-cube κ: uniform when extending, else inside the cell of pool row `generator` among
+    its node's κ, rows `[start, start + count)` of the pool `points [T, kd]` (`VOO.sample_in_cell`'s
+    window: shapes fixed by the search, not by what the nodes hold)."""
+    dim = points.shape[1]
     voo = VOO(
-        Box([0.0] * dim, [1.0] * dim), capacity=points.shape[1], quadratic=0.0, first_level=first_level, faces=False
+        Box([0.0] * dim, [1.0] * dim), capacity=points.shape[0], quadratic=0.0, first_level=first_level, faces=False
     )
+    valid = jnp.zeros(points.shape[0], bool)  # unread: every lane tests its window
 
-    def one(key, p, v, g, ext):
+    def one(key, s, n, g, ext):
         k_cell, k_uniform = jax.random.split(key)
-        inside = voo.sample_in_cell(k_cell, jnp.where(v[:, None], p, 0.0), v, p[g], 1)[0]
-        return jnp.where(ext, jax.random.uniform(k_uniform, p.shape[1:]), inside)
+        inside = voo.sample_in_cell(k_cell, points, valid, points[g], 1, window=(s, n))[0]
+        return jnp.where(ext, jax.random.uniform(k_uniform, (dim,)), inside)
 
-    return jax.vmap(one)(keys, points, valid, generator, extend)
+    return jax.vmap(one)(keys, start, count, generator, extend)
 
 
 class _ToGo:
@@ -348,7 +357,7 @@ class _Skeleton:
         """Evaluate unit-cube κ `u [m, kd]` at `nodes [m]` in one call and file the new prefixes."""
         t = self.tree
         m = len(nodes)
-        size = bucket(m)
+        size = batch_rows(self.evaluate, m, bucket(self.cfg.batch))
         depth = t.node_depth[nodes]
         kappa = self.geometry.from_unit(depth, np.clip(u, 0.0, 1.0))
         out = self.evaluate(self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32), pad(kappa, size))
@@ -474,79 +483,82 @@ def search(
     rng = np.random.default_rng(seed)  # which refinements draw over the whole box (ω)
     history = np.full(budget, -np.inf)
     best, best_at, incumbent = -np.inf, (0, -1), -np.inf
-    done, certificate, compile_s, reached = 0, None, 0.0, False
+    done, certificate, reached = 0, None, False
+    pool = bucket(budget, 16)  # a node holds at most one κ per evaluation
     admissible = all(r.learned is None for r in runs)
     exact = all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
     proven = cfg.lam_units == "absolute" and exact and admissible
-    t0 = time.perf_counter()
-    while done < budget and not (reached and cfg.stop_at_goal):
-        live = [r for r in runs if r.pruned is None]
-        open_ = [r.bounds() for r in live]
-        bound = np.concatenate([b for b, _, _ in open_]) if live else np.zeros(0)
-        if bound.size == 0:
-            break
-        owner = np.concatenate([np.full(len(b), r.index) for r, (b, _, _) in zip(live, open_, strict=True)])
-        last = np.concatenate([e for _, e, _ in open_])
-        top = max(t for _, _, t in open_)  # the stop reads the bounds that dead ends left alone
-        if cfg.use_radius and incumbent >= top - cfg.tolerance:
-            certificate = top - incumbent if proven else None
-            break
-        k = min(cfg.batch, budget - done, bound.size)
-        order = np.argsort(-bound, kind="stable")[:k]
-        chosen = [(float(bound[i]), int(owner[i]), int(last[i])) for i in order]
-        lanes = [(s, *runs[s].plan_cut(e)) for _, s, e in chosen]
-        m = len(lanes)
-        size = bucket(m, cfg.batch)  # one lane count for the whole search: the cut compiles once per width
-        kd = max(r.tree.kappa_dim for r in runs)
-        wide = bucket(max(int(runs[s].tree.node_num_edges[n]) for s, n, _, _ in lanes), 16, growth=4)
-        points = np.zeros((size, wide, kd), np.float32)
-        valid = np.zeros((size, wide), bool)
-        generator = np.zeros(size, np.int32)
-        extend = np.ones(size, bool)
-        for j, (s, node, gen, ext) in enumerate(lanes):
-            run = runs[s]
-            edges = run.tree.node_edges[node, run.start.get(node, 0) : run.tree.node_num_edges[node]]
-            depth = np.full(len(edges), run.tree.node_depth[node])
-            points[j, : len(edges), : run.tree.kappa_dim] = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
-            valid[j, : len(edges)] = True
-            extend[j] = ext or gen < 0 or rng.random() < cfg.omega
-            generator[j] = int(np.flatnonzero(edges == gen)[0]) if gen >= 0 else 0
-        key, sub = jax.random.split(key)
-        u, spent = timed(
-            _cut, jax.random.split(sub, size), points, valid, generator, extend, first_level=cfg.first_level
-        )
-        compile_s += spent
-        u = np.array(u)
-        for j, (s, node, _, ext) in enumerate(lanes):
-            if ext and cfg.graft and (kappa := runs[s].grafted(node)) is not None:
-                u[j, : len(kappa)] = kappa
-        for s in sorted({s for s, _, _, _ in lanes}):
-            mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
-            run = runs[s]
-            first = run.tree.num_edges
-            before = compiled(run.evaluate) + compiled(cells.mc_radii)
-            t_eval = time.perf_counter()
-            run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
-            if compiled(run.evaluate) + compiled(cells.mc_radii) > before:  # a call that compiled
-                compile_s += time.perf_counter() - t_eval
-            new = np.arange(first, run.tree.num_edges)
-            for i, e in enumerate(new):
-                if run.ret[e] > best:
-                    best, best_at = float(run.ret[e]), (s, int(e))
-                history[done + i] = best
-            done += len(new)
-            incumbent = max(incumbent, run.complete_best())
-            reached |= bool(run.tree.edge_goal[new].any())
-        for run in runs if cfg.use_radius and admissible else []:
-            if run.pruned is None:
-                _, _, top = run.bounds()
-                if top < incumbent - cfg.tolerance:
-                    run.pruned = {
-                        "evaluations": done,
-                        "best_bound": top,
-                        "incumbent": incumbent,
-                        "why": "best bound below the best complete return",
-                    }
+    with compiles.counting() as built:
+        t0 = time.perf_counter()
+        while done < budget and not (reached and cfg.stop_at_goal):
+            live = [r for r in runs if r.pruned is None]
+            open_ = [r.bounds() for r in live]
+            bound = np.concatenate([b for b, _, _ in open_]) if live else np.zeros(0)
+            if bound.size == 0:
+                break
+            owner = np.concatenate([np.full(len(b), r.index) for r, (b, _, _) in zip(live, open_, strict=True)])
+            last = np.concatenate([e for _, e, _ in open_])
+            top = max(t for _, _, t in open_)  # the stop reads the bounds that dead ends left alone
+            if cfg.use_radius and incumbent >= top - cfg.tolerance:
+                certificate = top - incumbent if proven else None
+                break
+            k = min(cfg.batch, budget - done, bound.size)
+            order = np.argsort(-bound, kind="stable")[:k]
+            chosen = [(float(bound[i]), int(owner[i]), int(last[i])) for i in order]
+            lanes = [(s, *runs[s].plan_cut(e)) for _, s, e in chosen]
+            m = len(lanes)
+            size = bucket(m, cfg.batch)  # one lane count for the whole search
+            kd = max(r.tree.kappa_dim for r in runs)
+            windows: dict[tuple[int, int], tuple[int, np.ndarray]] = {}  # (skeleton, node) -> its rows, once
+            for s, node, *_ in lanes:
+                if (s, node) not in windows:
+                    t = runs[s].tree
+                    edges = t.node_edges[node, runs[s].start.get(node, 0) : t.node_num_edges[node]]
+                    windows[(s, node)] = (sum(len(e) for _, e in windows.values()), edges)
+            pool = max(pool, bucket(sum(len(e) for _, e in windows.values()), 16))  # grown past the budget's if need be
+            points = np.zeros((pool, kd), np.float32)
+            for (s, node), (at, edges) in windows.items():
+                run = runs[s]
+                depth = np.full(len(edges), run.tree.node_depth[node])
+                unit = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
+                points[at : at + len(edges), : run.tree.kappa_dim] = unit
+            start, count = np.zeros(size, np.int32), np.zeros(size, np.int32)
+            generator = np.zeros(size, np.int32)
+            extend = np.ones(size, bool)
+            for j, (s, node, gen, ext) in enumerate(lanes):
+                at, edges = windows[(s, node)]
+                start[j], count[j] = at, len(edges)
+                extend[j] = ext or gen < 0 or rng.random() < cfg.omega
+                generator[j] = at + (int(np.flatnonzero(edges == gen)[0]) if gen >= 0 else 0)
+            key, sub = jax.random.split(key)
+            u = _cut(jax.random.split(sub, size), points, start, count, generator, extend, first_level=cfg.first_level)
+            u = np.array(u)
+            for j, (s, node, _, ext) in enumerate(lanes):
+                if ext and cfg.graft and (kappa := runs[s].grafted(node)) is not None:
+                    u[j, : len(kappa)] = kappa
+            for s in sorted({s for s, _, _, _ in lanes}):
+                mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
+                run = runs[s]
+                first = run.tree.num_edges
+                run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
+                new = np.arange(first, run.tree.num_edges)
+                for i, e in enumerate(new):
+                    if run.ret[e] > best:
+                        best, best_at = float(run.ret[e]), (s, int(e))
+                    history[done + i] = best
+                done += len(new)
+                incumbent = max(incumbent, run.complete_best())
+                reached |= bool(run.tree.edge_goal[new].any())
+            for run in runs if cfg.use_radius and admissible else []:
+                if run.pruned is None:
+                    _, _, top = run.bounds()
+                    if top < incumbent - cfg.tolerance:
+                        run.pruned = {
+                            "evaluations": done,
+                            "best_bound": top,
+                            "incumbent": incumbent,
+                            "why": "best bound below the best complete return",
+                        }
     history[done:] = best
     s, edge = best_at
     run = runs[s]
@@ -570,8 +582,10 @@ def search(
         num_grafted=0,
         root_switches=[],
         root_backs=[],
-        wall_s=time.perf_counter() - t0 - compile_s,
-        compile_s=compile_s,
+        wall_s=time.perf_counter() - t0 - built.seconds,
+        compile_s=built.seconds,
+        num_compiles=built.compiled,
+        num_cache_hits=built.cache_hits,
         tree=t,
         states=run.states.used(t.num_nodes),
         skeleton=s,

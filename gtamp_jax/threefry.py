@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.extend import random as jex_random
 
-__all__ = ["IMPL", "unrolled"]
+__all__ = ["IMPL", "uniform_at", "unrolled"]
 
 ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))  # the two alternating groups of four rounds
 PARITY = np.uint32(0x1BD11BDA)
@@ -95,3 +95,14 @@ def unrolled(key: jax.Array) -> jax.Array:
     if not jnp.issubdtype(key.dtype, jax.dtypes.prng_key) or jax.random.key_impl(key) != "threefry2x32":
         return key
     return jax.random.wrap_key_data(jax.random.key_data(key), impl=IMPL)
+
+
+def uniform_at(key: jax.Array, index: jax.Array) -> jax.Array:
+    """`jax.random.uniform(key, (n,))[index]` for a default key and any `n` past the largest index,
+    without drawing the rest: with `jax_threefry_partitionable` on, draw i of a flat shape hashes only
+    its own counter. `index` any shape of non-negative integers below 2**32."""
+    data = jax.random.key_data(key)
+    low = jnp.asarray(index).astype(jnp.uint32)
+    b0, b1 = hash_2x32(data[0], data[1], jnp.zeros_like(low), low)
+    mantissa = ((b0 ^ b1) >> np.uint32(9)) | np.array(1.0, np.float32).view(np.uint32)
+    return jnp.maximum(0.0, jax.lax.bitcast_convert_type(mantissa, jnp.float32) - 1.0)

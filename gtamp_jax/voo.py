@@ -27,10 +27,12 @@ from jax.core import Tracer
 from gtamp_jax.cells import cell_radii
 from gtamp_jax.quadratic import num_neighbours, quadratic_step
 from gtamp_jax.spaces import Box
+from gtamp_jax.threefry import uniform_at
 
-__all__ = ["VOO", "VOOState", "cell_radii"]
+__all__ = ["VOO", "VOOState", "best_in_window", "cell_radii"]
 
 BLOCK_ROWS = 512  # archive rows per cell test of a one-step chain
+WINDOW_ROWS = 64  # pool rows per step of a windowed archive's loops (`VOO.ask_windows`)
 MAX_REDRAWS = 8  # fresh chains a proposal may start when its draw repeats another point of the ask
 
 
@@ -73,6 +75,32 @@ def best_index(key: jax.Array, values: jax.Array, valid: jax.Array) -> jax.Array
         lambda: jnp.argmax(jnp.where(ties, jax.random.uniform(key, values.shape), -1.0)),
         lambda: jnp.argmax(ties),
     )
+
+
+def best_in_window(key: jax.Array, values: jax.Array, start: jax.Array, count: jax.Array) -> jax.Array:
+    """`best_index` of the archive held in rows `[start, start + count)` of `values [T]`, as a row of
+    `values`: ties are broken by the draws `best_index` makes for the archive alone (its i-th row's
+    uniform is `uniform_at(key, i)`), hashed a block of `WINDOW_ROWS` at a time, so that a pool sized
+    for a whole search costs what the archive holds."""
+    rows = jnp.arange(values.shape[0])
+    inside = (rows >= start) & (rows < start + count)
+    masked = jnp.where(inside, values, -jnp.inf)
+    ties = inside & (masked == jnp.max(masked))
+
+    def tie_break() -> jax.Array:
+        def block(j, carry):
+            best_u, best_i = carry
+            index = j * WINDOW_ROWS + jnp.arange(WINDOW_ROWS)  # within the archive
+            tied = (index < count) & ties[jnp.minimum(start + index, values.shape[0] - 1)]
+            u = jnp.where(tied, uniform_at(key, index), -1.0)
+            k = jnp.argmax(u)
+            better = u[k] > best_u
+            return jnp.where(better, u[k], best_u), jnp.where(better, index[k], best_i)
+
+        blocks = (count + WINDOW_ROWS - 1) // WINDOW_ROWS
+        return start + jax.lax.fori_loop(0, blocks, block, (jnp.float32(-2.0), jnp.int32(0)))[1]
+
+    return jax.lax.cond(jnp.sum(ties) > 1, tie_break, lambda: jnp.where(jnp.any(ties), jnp.argmax(ties), start))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,14 +232,83 @@ class VOO:
             num_dropped=state.num_dropped + jnp.sum(idx >= self.capacity).astype(jnp.int32),
         )
 
-    def ask_shared(self, keys: jax.Array, state: VOOState) -> jax.Array:
-        """One proposal `[m, d]` per key of `keys [m]`, each what `ask(key, state, 1)` draws, except that
-        every lane draws in the cell of one best point, picked by `keys[0]` (ties broken once, not per
-        lane). The lanes then share the archive's differences to that point, and their cell tests are
-        one matrix product instead of `m` copies of the archive. Traceable; the caller jits it."""
+    def ask_windows(
+        self,
+        keys: jax.Array,
+        points: jax.Array,
+        values: jax.Array,
+        quantile: jax.Array,
+        start: jax.Array,
+        count: jax.Array,
+        omega: jax.Array,
+        leader: jax.Array,
+        archive: jax.Array,
+        lane: jax.Array,
+    ) -> jax.Array:
+        """One proposal `[m, d]` per lane from archives stored as windows of one pool: the tree searches'
+        many small archives in arrays whose shapes do not depend on what they hold, so that a search
+        compiles this once. Archive a is rows `[start[a], start[a] + count[a])` of `points [T, d]` and
+        `values [T]` (`quantile [T]`: each row's value quantile within its archive, which the optimistic
+        form reads), asked with uniform probability `omega[a]`. Lane i asks archive `archive[i]` with key
+        `keys[lane[i]]` and draws what `ask(keys[lane[i]], that archive alone, 1)` draws, except that the
+        lanes of an archive all draw in the cell of one best point, picked by `keys[leader[a]]` (ties
+        broken once, not per lane). Loops over an archive run to its count, not the pool's size.
+        Traceable; the caller jits it."""
         parts = jax.vmap(lambda k: jax.random.split(k, 5))(keys)
-        generator = self._generator(parts[0, 0], parts[0, 1], state)
-        return jax.vmap(lambda p: self._around(p[2], p[3], p[4], state, generator, 1)[0])(parts)
+        window = functools.partial(self._window_generator, points, values, quantile)
+        generator = jax.vmap(window)(parts[leader, 0], parts[leader, 1], start, count)
+
+        def one(p: jax.Array, a: jax.Array) -> jax.Array:
+            state = self.init()._replace(points=points, values=values, count=count[a], omega=omega[a])
+            return self._around(p[2], p[3], p[4], state, generator[a], 1, window=(start[a], count[a]))[0]
+
+        return jax.vmap(one)(parts[lane], archive)
+
+    def _window_generator(
+        self,
+        points: jax.Array,
+        values: jax.Array,
+        quantile: jax.Array,
+        k_pick: jax.Array,
+        k_radius: jax.Array,
+        start: jax.Array,
+        count: jax.Array,
+    ) -> jax.Array:
+        """`_generator` of the archive in rows `[start, start + count)`, as a row of the pool."""
+        if self.form != "optimistic":
+            return best_in_window(k_pick, values, start, count)
+        radii = self._window_radii(k_radius, points, start, count)
+        if self.optimism == "lipschitz":
+            score = values + self.lam * radii
+        else:
+            score = quantile + self.lam * radii / self.space.diameter
+        return best_in_window(k_pick, score, start, count)
+
+    def _window_radii(self, key: jax.Array, points: jax.Array, start: jax.Array, count: jax.Array) -> jax.Array:
+        """`cell_radii` `[T]` of the archive in rows `[start, start + count)` (0 elsewhere), its nearest
+        generators found a block of rows at a time."""
+        space, pool = self.space, points.shape[0]
+        rows = min(WINDOW_ROWS, pool)
+        mid = jnp.asarray((space.lo + space.hi) / 2, points.dtype)
+        u = space.sample(key, self.mc_samples) - mid
+
+        def block(j, carry):
+            best, nearest = carry
+            lo = jnp.minimum(start + j * rows, pool - rows)
+            index = lo + jnp.arange(rows)
+            v = (index >= start) & (index < start + count)
+            p = jax.lax.dynamic_slice_in_dim(points, lo, rows)
+            sq = jnp.where(v[None, :], space.pairwise_sq_distance(u, jnp.where(v[:, None], p - mid, 0.0)), jnp.inf)
+            k = jnp.argmin(sq, axis=1)
+            near = jnp.min(sq, axis=1)
+            closer = near < best
+            return jnp.where(closer, near, best), jnp.where(closer, index[k], nearest)
+
+        init = (jnp.full(self.mc_samples, jnp.inf, points.dtype), jnp.zeros(self.mc_samples, jnp.int32))
+        best, nearest = jax.lax.fori_loop(0, (count + rows - 1) // rows, block, init)
+        radii = jax.ops.segment_max(jnp.sqrt(best), nearest, num_segments=pool)
+        inside = (jnp.arange(pool) >= start) & (jnp.arange(pool) < start + count)
+        return jnp.where(inside, jnp.maximum(radii, 0.0), 0.0)
 
     @functools.partial(jax.jit, static_argnames=("self", "n"))
     def _ask(self, key: jax.Array, state: VOOState, n: int) -> jax.Array:
@@ -234,10 +331,18 @@ class VOO:
         return best_index(k_pick, state.values, valid)
 
     def _around(
-        self, k_cell: jax.Array, k_uniform: jax.Array, k_mix: jax.Array, state: VOOState, generator: jax.Array, n: int
+        self,
+        k_cell: jax.Array,
+        k_uniform: jax.Array,
+        k_mix: jax.Array,
+        state: VOOState,
+        generator: jax.Array,
+        n: int,
+        window: tuple[jax.Array, jax.Array] | None = None,
     ) -> jax.Array:
-        """`n` proposals: each uniform with probability ω, else in the cell of `generator`."""
-        valid = jnp.arange(self.capacity) < state.count
+        """`n` proposals: each uniform with probability ω, else in the cell of `generator`; with `window`
+        `(start, count)`, the archive is those rows of `state.points` (`ask_windows`)."""
+        valid = jnp.arange(state.points.shape[0]) < state.count
         b = state.points[generator]
         use_uniform = (jax.random.uniform(k_mix, (n,)) < state.omega) | (state.count == 0)
         step = model_rows = None
@@ -248,7 +353,7 @@ class VOO:
                 lambda: quadratic_step(self.space, state.points, state.values, state.count, b, state.values[generator]),
                 lambda: jnp.zeros_like(b),
             )
-        in_cell = self.sample_in_cell(k_cell, state.points, valid, b, n, step, model_rows, ~use_uniform)
+        in_cell = self.sample_in_cell(k_cell, state.points, valid, b, n, step, model_rows, ~use_uniform, window)
         uniform = self.space.sample(k_uniform, n)
         if n == 1:
             return jnp.where(use_uniform[:, None], uniform, in_cell)
@@ -277,6 +382,7 @@ class VOO:
         step: jax.Array | None = None,
         model_rows: jax.Array | None = None,
         live: jax.Array | None = None,
+        window: tuple[jax.Array, jax.Array] | None = None,
     ) -> jax.Array:
         """`n` independent points `[n, d]` in the Voronoi cell of `b`, distinct in float32 and none equal
         to `b`.
@@ -295,6 +401,8 @@ class VOO:
         same number: such a draw starts a fresh chain at `first_level` (up to `MAX_REDRAWS` times), so
         each row keeps its own level. Only the `live [n]` rows (default all) count as taken — a row the
         caller replaces needs no room — and with `faces`, points on the box's boundary may repeat.
+        With `window` `(start, count)` the archive is rows `[start, start + count)` of `points` (`valid`
+        unread), tested `WINDOW_ROWS` at a time up to its count.
         """
         space = self.space
         d = space.dim
@@ -315,7 +423,20 @@ class VOO:
             to_p = space.sq_distance(offsets[:, None, :], rel[None, :, :])
             return jnp.all((to_b[:, None] <= to_p) | ~v[None, :], axis=1)
 
-        if one_step and capacity > BLOCK_ROWS:
+        if window is not None:
+            start, count = window
+            span = min(WINDOW_ROWS, capacity)
+
+            def inside(offsets: jax.Array) -> jax.Array:
+                def block(j, ok):
+                    lo = jnp.minimum(start + j * span, capacity - span)  # clamped; repeats test twice, harmlessly
+                    index = lo + jnp.arange(span)
+                    v = (index >= start) & (index < start + count)
+                    rel, half = half_spaces(jax.lax.dynamic_slice_in_dim(points, lo, span), v)
+                    return ok & test(offsets, rel, half, v)
+
+                return jax.lax.fori_loop(0, (count + span - 1) // span, block, jnp.ones(offsets.shape[0], bool))
+        elif one_step and capacity > BLOCK_ROWS:
             # the last block is clamped inside the archive; the rows it repeats are tested twice, harmlessly
             blocks = (jnp.max(jnp.where(valid, jnp.arange(capacity), -1)) + BLOCK_ROWS) // BLOCK_ROWS
 

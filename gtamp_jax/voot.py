@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any, Literal
 import jax
 import numpy as np
 
-from gtamp_jax import proposers
-from gtamp_jax.evaluate import StateTable, bucket, evaluator, pad, timed
+from gtamp_jax import compiles, proposers
+from gtamp_jax.evaluate import StateTable, batch_rows, bucket, evaluator, pad
 from gtamp_jax.problem import Padded, Problem, check, kappa_dim, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
@@ -279,7 +279,7 @@ class SearchResult:
     root_switches: list[int]  # simulations after which the root moved down
     root_backs: list[int]  # simulations after which a stalled root moved back up (`n_back`)
     wall_s: float  # search seconds, compiles excluded
-    compile_s: float
+    compile_s: float  # seconds JAX spent tracing, lowering and compiling programs (or reading them back)
     tree: Tree
     states: Any  # the node states, one row per tree node
     skeleton: int = 0  # which skeleton the best plan belongs to (sequence search)
@@ -293,6 +293,8 @@ class SearchResult:
     seconds: np.ndarray | None = None  # [simulations] search seconds (compiles excluded) after each simulation's batch
     goal_plan: list[np.ndarray] = dataclasses.field(default_factory=list)  # the best-return plan that ends in a goal
     goal_return: float | None = None  # its return (None: no goal reached)
+    num_compiles: int = 0  # programs XLA compiled during the search (0 once its shapes are compiled)
+    num_cache_hits: int = 0  # programs read back from the persistent compilation cache instead
 
     @property
     def num_empty(self) -> int:
@@ -310,16 +312,27 @@ class SearchResult:
 class _Search:
     """One search's tree, node states, proposer and counters; `run` spends the budget."""
 
-    def __init__(self, problem: Problem, seed: int, cfg: VOOTConfig, guide=None, prior=None):
+    def __init__(self, problem: Problem, seed: int, cfg: VOOTConfig, budget: int, guide=None, prior=None):
         self.problem, self.cfg, self.guide, self.prior = problem, cfg, guide, prior
         self.horizon = problem.horizon
         self.limit = min(cfg.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
         self.proposer = proposers.make(
-            cfg.proposer, self.geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart, cfg.omega_decay
+            cfg.proposer,
+            self.geometry,
+            cfg.omega,
+            cfg.form,
+            cfg.lam,
+            cfg.first_level,
+            cfg.restart,
+            cfg.omega_decay,
+            lanes=cfg.batch * cfg.attempts,
+            pool=budget,  # a node holds at most one κ per simulation
         )
         self.evaluate = evaluator(problem, shard=cfg.shard)
         self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
+        self.lanes = bucket(cfg.batch)  # jitted batches are padded to these sizes at least: one shape each
+        self.candidates = bucket(cfg.batch * cfg.attempts)
         self.model = problem.estimated() if cfg.rollout_motion == "estimated" else problem  # pyright: ignore[reportAttributeAccessIssue] (checked in `search`)
         self.evaluate_model = evaluator(self.model, shard=cfg.shard)  # the roll-outs' step
         parts = getattr(problem, "parts", lambda depth: 1)
@@ -328,7 +341,7 @@ class _Search:
         self.tree.add_root()
         self.states = StateTable(problem.init_state())
         self.key = jax.random.key(seed)
-        self.compile_s = 0.0
+        self.built = compiles.Compiles()  # what the search compiled (`run` counts it)
         self.num_infeasible = self.num_rollout_steps = self.num_screened = 0
         self.first_feasible = [0, 0]  # over nodes that have a feasible κ: κ tried up to the first, nodes
         self.reopened = {}  # node -> its κ count when a κ of it was last lowered to a dead end's value
@@ -426,15 +439,13 @@ class _Search:
         m = len(nodes)
         self.key, k_ask = jax.random.split(self.key)
         if a == 1:
-            u, spent = self.proposer.propose(k_ask, t, nodes, depth)
+            u = self.proposer.propose(k_ask, t, nodes, depth)
         else:
-            u, spent = self.proposer.propose_many(k_ask, t, nodes, depth, a)
-            u = u.reshape(m * a, -1)
-        self.compile_s += spent
+            u = self.proposer.propose_many(k_ask, t, nodes, depth, a).reshape(m * a, -1)
         rows, rows_depth = np.repeat(nodes, a), np.repeat(depth, a)
         if self.guide is not None and cfg.p < 1.0:
             self.key, k_mix, k_guide = jax.random.split(self.key, 3)
-            guided = np.asarray(jax.random.uniform(k_mix, (m * a,))) >= cfg.p
+            guided = np.asarray(jax.random.uniform(k_mix, (max(m * a, self.candidates),)))[: m * a] >= cfg.p
             if guided.any():
                 g = self.guide.propose(k_guide, self.states.gather(rows[guided]), rows_depth[guided])
                 u = u.copy()
@@ -460,16 +471,14 @@ class _Search:
                 break
             keep = np.arange(kd)[None, None] < (fixed[rows] * width[rows])[:, None, None]
             trial = np.where(keep, chosen[rows, None], cand[rows]).reshape(len(rows) * a, kd)
-            size = bucket(len(trial))
+            size = batch_rows(screen, len(trial), self.candidates)
             at = np.repeat(depth[rows], a)
             index = pad(np.repeat(rows, a), size)
-            passed, spent = timed(
-                screen,
+            passed = screen(
                 jax.tree.map(lambda x, i=index: x[i], states),
                 pad(at, size).astype(np.int32),
                 pad(self.geometry.from_unit(at, trial), size),
             )
-            self.compile_s += spent
             self.num_screened += len(trial)
             passed = np.asarray(passed)[: len(trial)].reshape(len(rows), a)
             best = np.argmax(passed, axis=1)  # the first of the most parts passed
@@ -484,12 +493,9 @@ class _Search:
         (`NO_CHILD` where infeasible or a goal)."""
         t = self.tree
         m = len(nodes)
-        size = bucket(m)
+        size = batch_rows(self.evaluate, m, self.lanes)
         depth = t.node_depth[nodes]
-        out, spent = timed(
-            self.evaluate, self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32), pad(kappa, size)
-        )
-        self.compile_s += spent
+        out = self.evaluate(self.states.gather(pad(nodes, size)), pad(depth, size).astype(np.int32), pad(kappa, size))
         out = jax.tree.map(lambda a: np.asarray(a)[:m], out)
         feasible, goal = out.feasible.astype(bool), out.goal.astype(bool)
         edges = t.add_edges(nodes, kappa, out.reward.astype(np.float64), feasible, goal)
@@ -546,11 +552,10 @@ class _Search:
             return np.zeros(len(nodes))
         if self.screen is not None or self.model is not self.problem:
             return self._host_rollout(nodes)
-        size = bucket(len(nodes))
+        size = max(bucket(len(nodes)), self.lanes)
         self.key, k_roll = jax.random.split(self.key)
         depth = self.tree.node_depth[nodes].astype(np.int32)
-        values, spent = timed(
-            rollout,
+        values = rollout(
             self.problem,
             self.cfg.rollout,
             self.geometry,
@@ -558,7 +563,6 @@ class _Search:
             self.states.gather(pad(nodes, size)),
             pad(depth, size),
         )
-        self.compile_s += spent
         self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.rollout, self.horizon - depth)))
         return np.asarray(values, np.float64)[: len(nodes)]
 
@@ -576,16 +580,15 @@ class _Search:
                 break
             self.key, k_draw = jax.random.split(self.key)
             at = jax.tree.map(lambda x, r=rows: x[r], states)
-            cand = np.asarray(jax.random.uniform(k_draw, (len(rows), cfg.attempts, self.tree.kappa_dim)))
+            shape = (max(len(rows), self.lanes), cfg.attempts, self.tree.kappa_dim)
+            cand = np.asarray(jax.random.uniform(k_draw, shape))[: len(rows)]
             u = self._screened(at, depth[rows], cand)
-            size = bucket(len(rows))
-            out, spent = timed(
-                self.evaluate_model,
+            size = batch_rows(self.evaluate_model, len(rows), self.lanes)
+            out = self.evaluate_model(
                 jax.tree.map(lambda x, n=size: pad(x, n), at),
                 pad(depth[rows], size).astype(np.int32),
                 pad(self.geometry.from_unit(depth[rows], u), size),
             )
-            self.compile_s += spent
             out = jax.tree.map(lambda x, n=rows.size: np.asarray(x)[:n], out)
             self.num_rollout_steps += len(rows)
             total[rows] += scale[rows] * out.reward
@@ -661,6 +664,11 @@ class _Search:
         return g
 
     def run(self, budget: int) -> SearchResult:
+        """Spend `budget` simulations, counting what JAX compiles meanwhile (`compiles.counting`)."""
+        with compiles.counting() as self.built:
+            return self._spend(budget)
+
+    def _spend(self, budget: int) -> SearchResult:
         t, cfg = self.tree, self.cfg
         history = np.full(budget, -np.inf)
         spent = np.zeros(budget, np.int64)
@@ -685,7 +693,7 @@ class _Search:
                 history[done + i] = best_return
                 ends[done + i] = best_path[-1] if best_path else -1
             spent[done : done + k] = t.num_edges
-            seconds[done : done + k] = time.perf_counter() - t0 - self.compile_s
+            seconds[done : done + k] = time.perf_counter() - t0 - self.built.seconds
             done += k
             if self.reached_goal and first_goal is None:
                 first_goal = done
@@ -705,7 +713,7 @@ class _Search:
                     best = int(grown[np.argmax(t.edge_q[grown])])
                     prefix, root, stalled = prefix + [best], int(t.edge_child[best]), 0
                     switches.append(done)
-        wall = time.perf_counter() - t0 - self.compile_s
+        wall = time.perf_counter() - t0 - self.built.seconds
         plan = [e for e in best_path if t.edge_feasible[e]]
         status = "goal" if self.reached_goal else ("feasible" if plan else "no feasible κ")
         history, spent, ends, seconds = history[:done], spent[:done], ends[:done], seconds[:done]
@@ -723,7 +731,9 @@ class _Search:
             root_switches=switches,
             root_backs=backs,
             wall_s=wall,
-            compile_s=self.compile_s,
+            compile_s=self.built.seconds,
+            num_compiles=self.built.compiled,
+            num_cache_hits=self.built.cache_hits,
             tree=t,
             states=self.states.used(t.num_nodes),
             evaluations=spent,
@@ -774,4 +784,4 @@ def search(
             f"VOOT: a guide mixes with the 'voo' or 'uniform' proposer, not {cfg.proposer!r} "
             "(a partition proposer owns the cells of its κ)"
         )
-    return _Search(problem, seed, cfg, guide, prior).run(budget)
+    return _Search(problem, seed, cfg, budget, guide, prior).run(budget)

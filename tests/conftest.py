@@ -1,3 +1,5 @@
+import os
+
 import jax
 import pytest
 
@@ -58,3 +60,9 @@ def pytest_terminal_summary(terminalreporter):
             'the README\'s install (python -m pip install -e ".[dev]" -c constraints.txt) has them all',
             yellow=True,
         )
+
+
+def pytest_configure(config):
+    """The suite's processes keep no compiled programs on disk (the command line would, by default): tests
+    of the cache name their own folder."""
+    os.environ["GTAMP_JAX_CACHE"] = "off"

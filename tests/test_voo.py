@@ -183,24 +183,89 @@ def test_ties_for_the_best_are_broken_at_random():
     assert np.any(x < 0.3) and np.any(x > 0.7) and not np.any((x > 0.3) & (x < 0.7))
 
 
+def windows(opt: VOO, archives: list[tuple[np.ndarray, np.ndarray]], pool: int):
+    """`ask_windows`' arrays for `archives` (points, values) stored one after another in a pool of `pool` rows."""
+    points, values = np.zeros((pool, opt.space.dim), np.float32), np.full(pool, -np.inf, np.float32)
+    count = np.array([len(v) for _, v in archives], np.int32)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int32)
+    for (p, v), s in zip(archives, start, strict=True):
+        points[s : s + len(v)], values[s : s + len(v)] = p, v
+    return points, values, np.zeros(pool, np.float32), start, count
+
+
+@pytest.mark.parametrize("form", ["sampling", "optimistic"])
+def test_lanes_asking_windows_of_one_pool_draw_what_each_would_ask_of_its_archive_alone(form, monkeypatch):
+    """Two archives at rows 0–39 and 40–64 of a 128-row pool, tested 16 rows at a time: a lane draws what
+    `ask(key, archive, 1)` draws — every lane in the sampling form; in the optimistic form (ω = 0), whose
+    cell comes from random radii, the archive's leading lane, and the others in that same cell."""
+    monkeypatch.setattr(voo_module, "WINDOW_ROWS", 16)
+    space = Box([0.0] * 3, [1.0] * 3)
+    omega = 0.3 if form == "sampling" else 0.0
+    opt = VOO(space, omega=omega, form=form, capacity=128, quadratic=0.0, faces=False, mc_samples=64)
+    alone = VOO(space, omega=omega, form=form, capacity=CAPACITY, quadratic=0.0, faces=False, mc_samples=64)
+    archives = []
+    for seed, n in ((1, 40), (2, 25)):
+        x = np.asarray(jax.random.uniform(jax.random.key(seed), (n, 3)))
+        archives.append((x, -np.sum((x - 0.3 * seed) ** 2, axis=1).astype(np.float32)))
+    points, values, quantile, start, count = windows(opt, archives, 128)
+    for a, (_, v) in enumerate(archives):
+        quantile[start[a] : start[a] + count[a]] = np.argsort(np.argsort(v, kind="stable")) / (count[a] - 1)
+    keys = jax.random.split(jax.random.key(5), 24)
+    archive = np.arange(24) % 2
+    leader = np.array([0, 1], np.int32)  # the first lane of each archive picks its best point
+    args = (points, values, quantile, start, count, np.full(2, omega, np.float32), leader, archive, np.arange(24))
+    drawn = np.asarray(jax.jit(opt.ask_windows)(keys, *args))
+    for i in range(24):
+        x, v = archives[archive[i]]
+        own = np.asarray(alone.ask(keys[i], alone.tell(alone.init(), x, v), 1)[0][0])
+        if form == "sampling" or i == archive[i]:
+            np.testing.assert_allclose(drawn[i], own, atol=1e-6)
+    if form == "optimistic":
+        for a, (x, _) in enumerate(archives):
+            nearest = np.argmin(np.sum((drawn[archive == a][:, None] - x[None]) ** 2, -1), axis=1)
+            assert len(set(nearest.tolist())) == 1  # one cell for every lane of the archive
+
+
 @pytest.mark.parametrize("faces", [False, True])
 def test_lanes_sharing_an_archive_draw_what_each_would_alone_and_share_one_cell_on_ties(faces):
-    """`ask_shared` is `ask(key, state, 1)` per lane where the best point is unique; on a tie every
-    lane draws in the one cell that the first lane's key picks."""
+    """One archive in a pool of 64 rows: a lane draws `ask(key, state, 1)` where the best point is
+    unique; on a tie every lane draws in the one cell that the leading lane's key picks."""
     space = Box([0.0] * 3, [1.0] * 3)
     opt = VOO(space, omega=0.3, capacity=CAPACITY, quadratic=0.0, faces=faces)
     x = jax.random.uniform(jax.random.key(1), (40, 3))
-    state = opt.tell(opt.init(), x, -jnp.sum((x - 0.3) ** 2, axis=1))
+    y = -jnp.sum((x - 0.3) ** 2, axis=1)
+    state = opt.tell(opt.init(), x, y)
     keys = jax.random.split(jax.random.key(2), 24)
-    shared = np.asarray(jax.jit(opt.ask_shared)(keys, state))
+    one = np.zeros(1, np.int32)
+    points, values, quantile, start, count = windows(opt, [(np.asarray(x), np.asarray(y))], CAPACITY)
+    ask = jax.jit(opt.ask_windows)
+    shared = np.asarray(
+        ask(
+            keys,
+            points,
+            values,
+            quantile,
+            start,
+            count,
+            np.full(1, 0.3, np.float32),
+            one,
+            np.zeros(24, np.int32),
+            np.arange(24),
+        )
+    )
     alone = np.stack([np.asarray(opt.ask(k, state, 1)[0][0]) for k in keys])
     np.testing.assert_allclose(shared, alone, atol=1e-6)
     tied = VOO(space, omega=0.0, capacity=CAPACITY, quadratic=0.0, faces=faces)
-    two = tied.tell(tied.init(), jnp.array([[0.1] * 3, [0.9] * 3]), jnp.array([1.0, 1.0]))
+    two = windows(tied, [(np.array([[0.1] * 3, [0.9] * 3], np.float32), np.array([1.0, 1.0], np.float32))], CAPACITY)
     for seed in range(4):
-        drawn = np.asarray(jax.jit(tied.ask_shared)(jax.random.split(jax.random.key(seed), 16), two))
+        k = jax.random.split(jax.random.key(seed), 16)
+        drawn = np.asarray(
+            jax.jit(tied.ask_windows)(k, *two, np.zeros(1, np.float32), one, np.zeros(16, np.int32), np.arange(16))
+        )
         near_first = np.sum((drawn - 0.1) ** 2, 1) <= np.sum((drawn - 0.9) ** 2, 1)
         assert near_first.all() or not near_first.any()
+        lead = tied.tell(tied.init(), two[0][:2], two[1][:2])
+        assert np.allclose(drawn[0], np.asarray(tied.ask(k[0], lead, 1)[0][0]), atol=1e-6)  # the leader's own tie-break
 
 
 @pytest.mark.parametrize("count", [300, 1999])  # one block; four, the last clamped onto the third

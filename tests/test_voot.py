@@ -65,7 +65,7 @@ def sequential(problem, budget, seed, cfg):
         nonlocal key
         depth = int(tree.node_depth[node])
         key, sub = jax.random.split(key)
-        u, _ = proposer.propose(sub, tree, np.array([node]), np.array([depth]))
+        u = proposer.propose(sub, tree, np.array([node]), np.array([depth]))
         edge, child = evaluate(node, geometry.from_unit(np.array([depth]), np.clip(u, 0, 1)))
         proposer.added(np.array([node]), np.array([edge]))
         if child is None:
@@ -202,16 +202,12 @@ def test_a_node_with_no_feasible_kappa_whose_best_stopped_rising_restarts_its_vo
     geometry = padded(Walls())
     nodes, depth = np.zeros(512, np.int64), np.zeros(512, np.int64)
     barren = _barren_root(grid, rewards, np.zeros(len(grid), bool))
-    fresh, _ = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(
+    fresh = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(
         jax.random.key(0), barren, nodes, depth
     )
-    kept, _ = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0).propose(
-        jax.random.key(0), barren, nodes, depth
-    )
+    kept = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0).propose(jax.random.key(0), barren, nodes, depth)
     live = _barren_root(grid, rewards, np.arange(len(grid)) == 0)
-    alive, _ = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(
-        jax.random.key(0), live, nodes, depth
-    )
+    alive = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(jax.random.key(0), live, nodes, depth)
     quadrants = np.histogram2d(fresh[:, 0], fresh[:, 1], bins=2, range=[[0, 1], [0, 1]])[0] / 512
     assert np.all(np.abs(quadrants - 0.25) < 0.07), quadrants
     for near in (kept, alive):
@@ -231,7 +227,7 @@ def test_omega_decay_spreads_a_nodes_first_kappa_and_falls_to_omega_by_its_horiz
 
     def far(decay):
         voo = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0, decay)
-        u, _ = voo.propose(jax.random.key(1), tree, nodes, depth)
+        u = voo.propose(jax.random.key(1), tree, nodes, depth)
         return np.mean(np.abs(u - 0.1).max(axis=1) > 0.1)
 
     assert 0.9 * 0.96 - 0.04 < far(360) < 0.9 * 0.96 + 0.04
@@ -349,19 +345,38 @@ def test_root_switching_commits_to_the_best_child():
     np.testing.assert_array_equal(res.best_plan[0], t.edge_kappa[first])
 
 
-@pytest.mark.parametrize(
-    "lane",
-    [np.arange(5), np.zeros(1600, np.int64), np.array([3, 0, 3, 3, 1, 0, 3]), np.repeat([0, 1, 2], [1, 1, 90])],
-)
-def test_lanes_are_grouped_by_archive_into_blocks_that_hold_each_lane_once(lane):
-    slots, rows = proposers._blocks(lane)
-    held = slots[slots >= 0]
-    np.testing.assert_array_equal(np.sort(held), np.arange(len(lane)))
-    for block, archive in zip(slots, rows, strict=True):
-        assert np.all(lane[block[block >= 0]] == archive)
-    if len(np.unique(lane)) == len(lane):  # no archive shared: one lane a block, as before blocks
-        assert slots.shape[1] == 1
-    assert slots.shape[0] & (slots.shape[0] - 1) == 0  # a power of two: few compiled shapes
+@pytest.mark.parametrize("count", [[5], [16, 1, 16], [10, 12, 9, 3], [3, 17, 2]])
+def test_archives_are_packed_into_pools_in_order_each_once_and_within_its_size(count):
+    groups = proposers._packed(np.array(count), 16)
+    np.testing.assert_array_equal(np.concatenate(groups), np.arange(len(count)))
+    assert all(len(g) == 1 or np.sum(np.array(count)[g]) <= 16 for g in groups)
+
+
+def test_archives_past_one_pool_are_asked_in_several_calls_and_draw_the_same():
+    """Three nodes hold 10, 12 and 9 κ: a pool of 16 rows asks them in three calls, one of 64 in one,
+    with the same draws; a pool too small for an archive grows to hold it."""
+    tree = Tree(2)
+    tree.add_root()
+    rng = np.random.default_rng(0)
+    root = tree.add_edges(
+        np.zeros(2, np.int64), rng.random((2, 2), np.float32), np.zeros(2), np.ones(2, bool), np.zeros(2, bool)
+    )
+    nodes = np.concatenate([[0], tree.add_children(root)])
+    for node, n in zip(nodes, [10, 12, 9], strict=True):
+        edges = tree.add_edges(
+            np.full(n, node), rng.random((n, 2), np.float32), rng.random(n), np.ones(n, bool), np.zeros(n, bool)
+        )
+        tree.edge_q[edges] = tree.edge_reward[edges]
+    lanes = np.repeat(nodes, 4)
+    geometry = padded(Walls())
+
+    def draws(pool):
+        voo = proposers.make("voo", geometry, 0.2, "sampling", 0.5, 1, 0, lanes=len(lanes), pool=pool)
+        return voo.propose(jax.random.key(3), tree, lanes, np.zeros(len(lanes), np.int64)), voo.pool
+
+    (small, grown), (large, _) = draws(8), draws(64)
+    np.testing.assert_array_equal(small, large)
+    assert grown >= 12  # at least the largest archive (a larger pool compiled before is reused)
 
 
 def test_a_batched_root_switch_waits_for_the_simulations_one_lane_would_have_sent_below_the_root():
