@@ -29,8 +29,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from envs.broadphase import reach, separated, swept_apart
-from envs.checks import Configs
+from envs.broadphase import ASK, CLEAR, GAP, decide, decide_alone, reach, swept_apart
+from envs.checks import TOL, Configs
 from envs.scene import Scene
 
 __all__ = ["Motion", "Roadmap", "estimate"]
@@ -77,6 +77,29 @@ class Motion:
     length: np.ndarray  # [B] cost of the path (inf where infeasible)
     paths: list[np.ndarray]  # B arrays of poses [m, 3] (empty where infeasible)
     checks: int  # configurations checked
+
+
+@dataclasses.dataclass(eq=False)
+class _Search:
+    """One lazy search: queries `group` that share a start and obstacles (template row `q0`), their ends'
+    nodes `near [1 + g, c]` (the start first), which joined `[1 + g, c]` and at what cost, the layout's
+    verdicts (`blocked`, `verified`, shared with every search among the same obstacles), its per-object
+    entries, each goal's connecting-region nodes (`vias`), and the goals still open (`todo`)."""
+
+    group: np.ndarray
+    q0: int
+    near: np.ndarray
+    joined: np.ndarray
+    cost: np.ndarray
+    blocked: np.ndarray
+    verified: np.ndarray
+    entries: list
+    vias: list
+    todo: list[int]
+    rounds: int = 0
+    routes: dict = dataclasses.field(default_factory=dict)
+    edges: dict = dataclasses.field(default_factory=dict)
+    need: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 class Roadmap:
@@ -161,6 +184,11 @@ class Roadmap:
             shape=(n, n),
         )
         self.static_checks = self.num_checks
+        both = np.concatenate([self.src, self.dst]), np.concatenate([self.dst, self.src])
+        self._slot = np.lexsort((both[1], both[0]))  # CSR order: by node, then by neighbour
+        self._indices = both[1][self._slot]
+        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(both[0], minlength=n))])
+        self._weights = np.concatenate([self.cost, self.cost])[self._slot] + 1e-9
 
     @property
     def num_nodes(self) -> int:
@@ -220,10 +248,14 @@ class Roadmap:
         )
 
     def _poses(self, c: Configs) -> np.ndarray:
-        """Verdicts of configurations `c`: the planar separation test, then the engine on the rest."""
+        """Verdicts of configurations `c`: the exact test of the scene's boxes (`envs.broadphase.decide`),
+        then the engine on the few it leaves open (on all of them without `broadphase`)."""
         self.num_checks += len(c.robot)
-        ok = separated(self.scene, c) if self.broadphase else np.zeros(len(c.robot), bool)
-        rest = np.flatnonzero(~ok)
+        if self.broadphase:
+            code = decide(self.scene, c, getattr(self.check, "tol", TOL))
+            ok, rest = code == CLEAR, np.flatnonzero(code == ASK)
+        else:
+            ok, rest = np.zeros(len(c.robot), bool), np.arange(len(c.robot))
         self.num_engine_checks += len(rest)
         for a in range(0, len(rest), CHUNK):
             part = rest[a : a + CHUNK]
@@ -251,7 +283,10 @@ class Roadmap:
     def plan(self, start: np.ndarray, goal: np.ndarray, template: Configs) -> Motion:
         """Paths from `start [B, 3]` to `goal [B, 3]` among `template`'s objects, carrying what it carries
         (its robot columns 3: give the gripper's pose). Queries that share the start and everything but
-        the goal share one search: one Dijkstra tree per round and one verdict per edge."""
+        the goal share one search: one Dijkstra tree per round and one verdict per edge. The searches of
+        every other start or layout run in the same rounds, and each round checks the edges all of them
+        need in one batch (`_check`): a batch of queries costs its searches' Dijkstras and one round
+        of checks per round, not one per query."""
         b = len(start)
         before = self.num_checks
         feasible, length, paths = np.zeros(b, bool), np.full(b, np.inf), [np.zeros((0, 3)) for _ in range(b)]
@@ -269,112 +304,147 @@ class Roadmap:
                 for a in (template.robot[:, 3:], template.objects, template.held, template.carry, start)
             )
             groups.setdefault(key, []).append(q)
-        for group in groups.values():
-            self._group(np.array(group), start, goal, template, vias, feasible, length, paths)
+        searches = self._searches([np.array(g) for g in groups.values()], start, goal, template, vias)
+        while searches:
+            for search in searches:
+                self._route(search, template)
+            self._check([(search.need, search) for search in searches], template)
+            for search in searches:
+                self._settle(search, start, goal, feasible, length, paths)
+            searches = [search for search in searches if search.todo]
         return Motion(feasible, length, paths, self.num_checks - before)
 
-    def _group(self, group, start, goal, template, vias, feasible, length, paths) -> None:
-        """Lazy search for queries `group` that share a start and obstacles; fills the answers in place."""
-        n, g, q0 = self.num_nodes, len(group), group[0]
-        ends = np.concatenate([start[q0][None], goal[group]])
-        near = np.argsort(estimate(ends[:, None], self.nodes[None], self.turn), axis=1)[:, : self.connect]  # [1 + g, c]
-        seg_a, seg_b = np.repeat(ends, self.connect, axis=0), self.nodes[near.ravel()]
-        joined = self._clear(_segments(seg_a, seg_b, self.resolution), template, np.full(len(seg_a), q0)).reshape(
-            1 + g, self.connect
-        )
-        cost = estimate(seg_a, seg_b, self.turn).reshape(1 + g, self.connect)
-        if not joined[0].any():
-            return
-        blocked, verified = self._verdicts(template, q0)
-        if self.per_object:
-            self._prefill(template, q0, blocked, verified)
-        todo = [i for i in range(g) if joined[1 + i].any()]
-        rounds = 0
-        while todo:  # every round blocks a new edge of each unresolved path
-            rounds += 1
-            if self.pockets and rounds in (FLOOD_ROUNDS + 1, LAZY_ROUNDS + 1):  # drop goals walled off from the start
-                cap = POCKET if rounds == FLOOD_ROUNDS + 1 else n
-                start_nodes = near[0][joined[0]]
-                todo = [
-                    i
-                    for i in todo
-                    if vias[group[i]] is not None
-                    or not self._walled_off(
-                        start_nodes, near[1 + i][joined[1 + i]], template, q0, blocked, verified, cap
-                    )
-                ]
-                if not todo:
-                    break
-            if rounds == LAZY_ROUNDS + 1:  # check the rest at once: the next search is exact
-                need = np.flatnonzero(~verified)
-                blocked[need] = self._blocked(need, template, q0)
-                verified[:] = True
-            open_ = ~blocked
-            s_n, s_c = near[0][joined[0]], cost[0][joined[0]]
-            g_src, g_dst, g_w = [], [], []
-            for i in todo:
-                g_src.append(near[1 + i][joined[1 + i]])
-                g_dst.append(np.full(joined[1 + i].sum(), n + 1 + i))
-                g_w.append(cost[1 + i][joined[1 + i]])
-            src = np.concatenate([self.src[open_], self.dst[open_], np.full(len(s_n), n)] + g_src)
-            dst = np.concatenate([self.dst[open_], self.src[open_], s_n] + g_dst)
-            w = np.concatenate([self.cost[open_], self.cost[open_], s_c] + g_w) + 1e-9
-            graph = csr_matrix((w, (src, dst)), shape=(n + 1 + g, n + 1 + g))
-            d_s, p_s = dijkstra(graph, indices=n, return_predecessors=True)
-            with_via = [i for i in todo if vias[group[i]] is not None]
-            if with_via:
-                d_g, p_g = dijkstra(graph.T.tocsr(), indices=[n + 1 + i for i in with_via], return_predecessors=True)
-            routes = {}
-            for i in todo:
-                via = vias[group[i]]
-                if via is None:
-                    if np.isfinite(d_s[n + 1 + i]):
-                        routes[i] = (_chain(p_s, n + 1 + i), d_s[n + 1 + i])
-                elif len(via):
-                    j = with_via.index(i)
-                    total = d_s[via] + d_g[j][via]
-                    k = int(np.argmin(total))
-                    if np.isfinite(total[k]):
-                        routes[i] = (_chain(p_s, via[k]) + _chain(p_g[j], via[k])[::-1][1:], total[k])
-            todo = [i for i in todo if i in routes]
-            routes = {i: (np.array([c for c in chain if c < n], np.int64), c) for i, (chain, c) in routes.items()}
-            edges = {i: self._edges(nodes) for i, (nodes, _) in routes.items()}
-            need = np.unique(np.concatenate([e for e in edges.values()] + [np.zeros(0, np.int64)]))
-            if self.halo and rounds > 1:  # a path blocked before: check the edges around it as well
-                near_path = np.unique(np.concatenate([nodes for nodes, _ in routes.values()] + [np.zeros(0, np.int64)]))
-                for _ in range(self.halo):
-                    around = self.edge_ids[near_path].tocoo()
-                    need = np.union1d(need, around.data.astype(np.int64) - 1)
-                    near_path = np.union1d(near_path, around.col)
-            need = need[~verified[need]]
-            if len(need):
-                blocked[need] = self._blocked(need, template, q0)
-                verified[need] = True
-            still = []
-            for i in todo:
-                if blocked[edges[i]].any():
-                    still.append(i)
-                    continue
-                q = group[i]
-                feasible[q], length[q] = True, routes[i][1]
-                paths[q] = np.concatenate([start[q][None], self.nodes[routes[i][0]], goal[q][None]])
-            todo = still
+    def _searches(self, groups: list[np.ndarray], start, goal, template: Configs, vias: list) -> list[_Search]:
+        """A lazy search per group of queries sharing a start and obstacles, their ends joined to the
+        roadmap's nearest nodes (every group's joining segments checked in one batch)."""
+        if not groups:
+            return []
+        ends = [np.concatenate([start[g[0]][None], goal[g]]) for g in groups]
+        near = [np.argsort(estimate(e[:, None], self.nodes[None], self.turn), axis=1)[:, : self.connect] for e in ends]
+        seg_a = np.concatenate([np.repeat(e, self.connect, axis=0) for e in ends])
+        seg_b = self.nodes[np.concatenate([n.ravel() for n in near])]
+        rows = np.concatenate([np.full(len(e) * self.connect, g[0]) for e, g in zip(ends, groups, strict=True)])
+        joined = self._clear(_segments(seg_a, seg_b, self.resolution), template, rows)
+        cost = estimate(seg_a, seg_b, self.turn)
+        out, at = [], 0
+        for g, e, n in zip(groups, ends, near, strict=True):
+            size = len(e) * self.connect
+            j = joined[at : at + size].reshape(len(e), self.connect)
+            c = cost[at : at + size].reshape(len(e), self.connect)
+            at += size
+            if not j[0].any():  # the start reaches no node
+                continue
+            blocked, verified = self._verdicts(template, int(g[0]))
+            entries = self._entries(template, int(g[0]))[1] if self.per_object else []
+            if entries:
+                _prefill(entries, blocked, verified)
+            todo = [i for i in range(len(g)) if j[1 + i].any()]
+            out.append(_Search(g, int(g[0]), n, j, c, blocked, verified, entries, [vias[q] for q in g], todo))
+        return [search for search in out if search.todo]
 
-    def _walled_off(
-        self,
-        a: np.ndarray,
-        b: np.ndarray,
-        template: Configs,
-        q: int,
-        blocked: np.ndarray,
-        verified: np.ndarray,
-        cap: int,
-    ) -> bool:
-        """Whether no clear path joins roadmap nodes `a` to nodes `b` among template row `q`'s obstacles:
-        grows both sets' components over clear edges, the smaller one a layer at a time, checking the
-        edges it reaches (`blocked` and `verified` updated in place). True once a component is closed
-        without meeting the other: a goal in a pocket, or a start boxed in, costs the pocket's edges,
-        not a sweep of the roadmap. False as soon as they meet, or once the smaller holds over `cap` nodes."""
+    def _route(self, s: _Search, template: Configs) -> None:
+        """One round of search `s`: its pocket tests and sweep when their rounds come, then the shortest
+        paths over the edges not known blocked, and the edges of those paths (with the halo) still to check."""
+        n = self.num_nodes
+        s.rounds += 1
+        if self.pockets and s.rounds in (FLOOD_ROUNDS + 1, LAZY_ROUNDS + 1):  # drop goals walled off from the start
+            cap = POCKET if s.rounds == FLOOD_ROUNDS + 1 else n
+            start_nodes = s.near[0][s.joined[0]]
+            s.todo = [
+                i
+                for i in s.todo
+                if s.vias[i] is not None
+                or not self._walled_off(start_nodes, s.near[1 + i][s.joined[1 + i]], template, s, cap)
+            ]
+        if s.todo and s.rounds == LAZY_ROUNDS + 1:  # check the rest at once: the next search is exact
+            need = np.flatnonzero(~s.verified)
+            self._check([(need, s)], template)
+        s.routes, s.need = {}, np.zeros(0, np.int64)
+        if not s.todo:
+            return
+        graph = self._graph(s.blocked, s.near[0][s.joined[0]], s.cost[0][s.joined[0]])
+        d_s, p_s = dijkstra(graph, indices=n, return_predecessors=True)
+        with_via = [i for i in s.todo if s.vias[i] is not None]
+        if with_via:  # from each goal, over the reversed edges: a source joined to its nodes
+            back = [
+                dijkstra(
+                    self._graph(s.blocked, s.near[1 + i][s.joined[1 + i]], s.cost[1 + i][s.joined[1 + i]]),
+                    indices=n,
+                    return_predecessors=True,
+                )
+                for i in with_via
+            ]
+        for i in s.todo:
+            via, nodes, w = s.vias[i], s.near[1 + i][s.joined[1 + i]], s.cost[1 + i][s.joined[1 + i]] + 1e-9
+            if via is None:
+                total = d_s[nodes] + w
+                k = int(np.argmin(total))
+                if np.isfinite(total[k]):
+                    s.routes[i] = (_chain(p_s, int(nodes[k])), float(total[k]))
+            elif len(via):
+                d_g, p_g = back[with_via.index(i)]
+                total = d_s[via] + d_g[via]
+                k = int(np.argmin(total))
+                if np.isfinite(total[k]):
+                    s.routes[i] = (_chain(p_s, int(via[k])) + _chain(p_g, int(via[k]))[::-1][1:], float(total[k]))
+        s.todo = [i for i in s.todo if i in s.routes]
+        s.routes = {i: (np.array([c for c in chain if c < n], np.int64), c) for i, (chain, c) in s.routes.items()}
+        s.edges = {i: self._edges(nodes) for i, (nodes, _) in s.routes.items()}
+        need = np.unique(np.concatenate([e for e in s.edges.values()] + [np.zeros(0, np.int64)]))
+        if self.halo and s.rounds > 1:  # a path blocked before: check the edges around it as well
+            near_path = np.unique(np.concatenate([nodes for nodes, _ in s.routes.values()] + [np.zeros(0, np.int64)]))
+            for _ in range(self.halo):
+                around = self.edge_ids[near_path].tocoo()
+                need = np.union1d(need, around.data.astype(np.int64) - 1)
+                near_path = np.union1d(near_path, around.col)
+        s.need = need[~s.verified[need]]
+
+    def _graph(self, blocked: np.ndarray, source: np.ndarray, cost: np.ndarray) -> csr_matrix:
+        """The roadmap with the edges known `blocked` cut (an infinite weight) and one more node, index
+        `num_nodes`, joined to nodes `source` at `cost`: one copy of the fixed CSR arrays, no sort."""
+        n, e = self.num_nodes, self.num_edges
+        data = self._weights.copy()
+        data[np.concatenate([blocked, blocked])[self._slot]] = np.inf
+        order = np.argsort(source, kind="stable")
+        indptr = np.concatenate([self._indptr, [2 * e + len(source)]])
+        indices = np.concatenate([self._indices, source[order]])
+        data = np.concatenate([data, (cost + 1e-9)[order]])
+        return csr_matrix((data, indices, indptr), shape=(n + 1, n + 1))
+
+    def _settle(self, s: _Search, start, goal, feasible, length, paths) -> None:
+        """After a round's checks: the goals of `s` whose path holds are answered; the rest search again."""
+        still = []
+        for i in s.todo:
+            if s.blocked[s.edges[i]].any():
+                still.append(i)
+                continue
+            q = s.group[i]
+            feasible[q], length[q] = True, s.routes[i][1]
+            paths[q] = np.concatenate([start[q][None], self.nodes[s.routes[i][0]], goal[q][None]])
+        s.todo = still
+
+    def _check(self, requests: list[tuple[np.ndarray, _Search]], template: Configs) -> None:
+        """Check the edges each search needs among its obstacles, every search's in one batch: searches
+        among the same layout share their verdicts, so each edge is checked once for all of them."""
+        merged: dict[int, tuple[np.ndarray, _Search]] = {}
+        for need, s in requests:
+            if len(need):
+                key = id(s.blocked)
+                merged[key] = (np.union1d(merged[key][0], need) if key in merged else need, s)
+        if not merged:
+            return
+        parts = list(merged.values())
+        answers = self._blocked_many(parts, template)
+        for (need, s), blocked in zip(parts, answers, strict=True):
+            s.blocked[need] = blocked
+            s.verified[need] = True
+
+    def _walled_off(self, a: np.ndarray, b: np.ndarray, template: Configs, s: _Search, cap: int) -> bool:
+        """Whether no clear path joins roadmap nodes `a` to nodes `b` among search `s`'s obstacles: grows
+        both sets' components over clear edges, the smaller one a layer at a time, checking the edges it
+        reaches (its verdicts updated in place). True once a component is closed without meeting the
+        other: a goal in a pocket, or a start boxed in, costs the pocket's edges, not a sweep of the
+        roadmap. False as soon as they meet, or once the smaller holds over `cap` nodes."""
         n = self.num_nodes
         reached = [np.zeros(n, bool), np.zeros(n, bool)]
         frontier = [np.unique(a), np.unique(b)]
@@ -390,11 +460,8 @@ class Roadmap:
                 return False
             rows = self.edge_ids[frontier[side]].tocoo()
             edge, other = rows.data.astype(np.int64) - 1, rows.col
-            need = np.unique(edge[~verified[edge]])
-            if len(need):
-                blocked[need] = self._blocked(need, template, q)
-                verified[need] = True
-            fresh = np.unique(other[~blocked[edge]])
+            self._check([(np.unique(edge[~s.verified[edge]]), s)], template)
+            fresh = np.unique(other[~s.blocked[edge]])
             fresh = fresh[~reached[side][fresh]]
             reached[side][fresh] = True
             frontier[side] = fresh
@@ -416,11 +483,13 @@ class Roadmap:
             self.verdicts.popitem(last=False)
         return known
 
-    def _entries(self, template: Configs, q: int) -> tuple[Configs, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    def _entries(
+        self, template: Configs, q: int
+    ) -> tuple[Configs, list[tuple[np.ndarray, np.ndarray, np.ndarray, int]]]:
         """Template row `q` and its obstacles' kept verdicts: per entry — the walls (unless the bare base's
         static roadmap settles them) and each object on the floor — its verdicts `[E]` int8 (0 unknown, 1
-        clear, 2 blocked; updated in place), the edges near it `[E]` bool and the object layout to check it
-        alone in."""
+        clear, 2 blocked; updated in place), the edges near it `[E]` bool, the object layout to check it
+        alone in and the object (−1: the walls)."""
         row = Configs(*(a[q : q + 1] for a in template))
         (x0, y0), (x1, y1) = self.scene.spec.workspace.lo, self.scene.spec.workspace.hi
         carry = b"".join(np.ascontiguousarray(a).tobytes() for a in (row.robot[:, 3:], row.held, row.carry))
@@ -437,65 +506,129 @@ class Roadmap:
         for key, o, pose in entries:
             kept = self.objects.pop(key, None)
             if kept is None:
-                if o < 0:
-                    near = np.ones(self.num_edges, bool)
+                if o < 0:  # the walls: every edge near them checked at once, as the static roadmap is
+                    near = self._near_walls(reach(self.scene, row)[0])
+                    verdicts = np.ones(self.num_edges, np.int8)
+                    edges = np.flatnonzero(near)
+                    clear = self._alone(
+                        self.edge_poses[edges],
+                        template,
+                        np.full(len(edges), q),
+                        np.full(len(edges), -1),
+                        np.zeros((len(edges), 3)),
+                    )
+                    verdicts[edges] = np.where(clear, 1, 2)
+                    kept = (verdicts, near)
                 else:
                     if radius is None:
                         half = np.array([b.size[:2] for b in self.scene.spec.objects], np.float64).reshape(-1, 2) / 2
                         radius = reach(self.scene, row)[0] + np.linalg.norm(half, axis=-1)  # [N]
                     near = np.linalg.norm(self.edge_mid - pose[:2], axis=-1) <= self.edge_half + radius[o]
-                kept = (np.zeros(self.num_edges, np.int8), near)
+                    kept = (np.zeros(self.num_edges, np.int8), near)
             self.objects[key] = kept
             alone = far.copy()
             if o >= 0:
                 alone[o] = pose
-            out.append((*kept, alone))
+            out.append((*kept, alone, o))
         while len(self.objects) > self.per_object:
             self.objects.popitem(last=False)
         return row, out
 
-    def _prefill(self, template: Configs, q: int, blocked: np.ndarray, verified: np.ndarray) -> None:
-        """What the kept per-object verdicts already settle for template row `q`'s layout, in place: an
-        edge is blocked when one of its obstacles is known to block it, clear when all are known not to."""
-        _, entries = self._entries(template, q)
-        unknown = np.zeros(self.num_edges, bool)
-        for verdicts, near, _ in entries:
-            blocked |= near & (verdicts == 2)
-            unknown |= near & (verdicts == 0)
-        verified |= blocked | ~unknown
+    def _near_walls(self, radius: float) -> np.ndarray:
+        """`[E]` the edges along which a robot of `radius` (about the base) may touch a wall or a side: the
+        others' swept disks are apart from every wall and inside the workspace."""
+        spec = self.scene.spec
+        r = self.edge_half + radius + GAP
+        (x0, y0), (x1, y1) = spec.workspace.lo, spec.workspace.hi
+        mid = self.edge_mid
+        near = ~((mid[:, 0] - r > x0) & (mid[:, 0] + r < x1) & (mid[:, 1] - r > y0) & (mid[:, 1] + r < y1))
+        for w in spec.walls:
+            c, s = np.cos(w.yaw), np.sin(w.yaw)
+            d = mid - np.asarray(w.center, np.float64)
+            local = np.abs(np.stack([d[:, 0] * c + d[:, 1] * s, d[:, 1] * c - d[:, 0] * s], -1))
+            near |= np.linalg.norm(np.maximum(local - np.asarray(w.size[:2]) / 2, 0.0), axis=-1) <= r
+        return near
 
-    def _blocked(self, edges: np.ndarray, template: Configs, q: int) -> np.ndarray:
-        """`[len(edges)]` bool: the edges blocked among template row `q`'s obstacles — with `per_object`,
-        from the verdicts kept per obstacle: each edge is checked only against the walls and the objects
-        near it whose verdict is not known yet, each alone, all in one batch."""
+    def _blocked_many(self, parts: list[tuple[np.ndarray, _Search]], template: Configs) -> list[np.ndarray]:
+        """For each `(edges, search)`, `[len(edges)]` bool: the edges blocked among that search's obstacles,
+        all in one batch — with `per_object`, from the verdicts kept per obstacle: each edge checked only
+        against the walls and the objects near it whose verdict is not known yet, each alone."""
         if not self.per_object:
-            return ~self._clear(self.edge_poses[edges], template, np.full(len(edges), q))
-        row, entries = self._entries(template, q)
-        todo = [np.flatnonzero(near[edges] & (verdicts[edges] == 0)) for verdicts, near, _ in entries]
-        count = [len(t) for t in todo]
-        if sum(count):
-            single = Configs(
-                np.repeat(row.robot, len(entries), 0),
-                np.stack([e[2] for e in entries]),
-                np.repeat(row.held, len(entries)),
-                np.repeat(row.carry, len(entries), 0),
-                np.full(len(entries), -1),
+            poses = self.edge_poses[np.concatenate([e for e, _ in parts])]
+            rows = np.concatenate([np.full(len(e), s.q0) for e, s in parts])
+            clear = self._clear(poses, template, rows)
+            return [~c for c in np.split(clear, np.cumsum([len(e) for e, _ in parts])[:-1])]
+        todo = []  # (search, entry, edges of it to check)
+        for edges, s in parts:
+            for entry in s.entries:
+                verdicts, near = entry[0], entry[1]
+                mine = edges[near[edges] & (verdicts[edges] == 0)]
+                if len(mine):
+                    todo.append((s, entry, mine))
+        if todo:
+            clear = self._alone(
+                self.edge_poses[np.concatenate([t[2] for t in todo])],
+                template,
+                np.concatenate([np.full(len(t[2]), t[0].q0) for t in todo]),
+                np.concatenate([np.full(len(t[2]), t[1][3]) for t in todo]),
+                np.concatenate([np.repeat(t[1][2][max(t[1][3], 0)][None], len(t[2]), 0) for t in todo]),
             )
-            clear = self._clear(
-                self.edge_poses[edges[np.concatenate(todo)]], single, np.repeat(np.arange(len(entries)), count)
-            )
-            for (verdicts, _, _), part, ok in zip(entries, todo, np.split(clear, np.cumsum(count)[:-1]), strict=True):
-                verdicts[edges[part]] = np.where(ok, 1, 2)
-        blocked = np.zeros(len(edges), bool)
-        for verdicts, near, _ in entries:
-            blocked |= near[edges] & (verdicts[edges] == 2)
-        return blocked
+            for (_, entry, mine), ok in zip(
+                todo, np.split(clear, np.cumsum([len(t[2]) for t in todo])[:-1]), strict=True
+            ):
+                entry[0][mine] = np.where(ok, 1, 2)
+        out = []
+        for edges, s in parts:
+            blocked = np.zeros(len(edges), bool)
+            for verdicts, near, *_ in s.entries:
+                blocked |= near[edges] & (verdicts[edges] == 2)
+            out.append(blocked)
+        return out
+
+    def _alone(
+        self, poses: np.ndarray, template: Configs, rows: np.ndarray, obstacle: np.ndarray, pose: np.ndarray
+    ) -> np.ndarray:
+        """`[Q]` whether each segment `poses [Q, M, 3]`, carrying what template row `rows[q]` carries, is
+        clear of its one obstacle: object `obstacle[q]` at `pose [Q, 3]` (−1: the walls and the sides).
+        Every pose in one exact test (`envs.broadphase.decide_alone`), the engine on the few it leaves open."""
+        q, m = poses.shape[:2]
+        flat = poses.reshape(-1, 3)
+        p = len(flat)
+        r = np.repeat(rows, m)
+        c = Configs(
+            np.concatenate([flat, template.robot[r, 3:]], -1),
+            np.broadcast_to(template.objects[0], (p, self.scene.num_objects, 3)),  # not read: one obstacle a pose
+            template.held[r],
+            template.carry[r],
+            np.full(p, -1),
+        )
+        obstacle, pose = np.repeat(obstacle, m), np.repeat(pose, m, axis=0)
+        self.num_checks += p
+        code = decide_alone(self.scene, c, obstacle, pose, getattr(self.check, "tol", TOL))
+        ok, ask = code == CLEAR, np.flatnonzero(code == ASK)
+        if len(ask):  # the engine sees the obstacle alone among the walls
+            self.num_engine_checks += len(ask)
+            alone = _park_all(Configs(*(f[ask] for f in c)), self.scene).objects
+            held = obstacle[ask] >= 0
+            alone[np.flatnonzero(held), obstacle[ask][held]] = pose[ask][held]
+            ok[ask] = self.check(Configs(c.robot[ask], alone, c.held[ask], c.carry[ask], c.touch[ask]))
+        return ok.reshape(q, m).all(-1)
 
     def _edges(self, nodes: np.ndarray) -> np.ndarray:
         """Edge ids along consecutive `nodes` (either direction)."""
         if len(nodes) < 2:
             return np.zeros(0, np.int64)
         return np.asarray(self.edge_ids[nodes[:-1], nodes[1:]]).ravel().astype(np.int64) - 1
+
+
+def _prefill(entries: list, blocked: np.ndarray, verified: np.ndarray) -> None:
+    """What per-object verdicts `entries` already settle for a layout, in place: an edge is blocked when
+    one of its obstacles is known to block it, clear when all are known not to."""
+    unknown = np.zeros(len(blocked), bool)
+    for verdicts, near, *_ in entries:
+        blocked |= near & (verdicts == 2)
+        unknown |= near & (verdicts == 0)
+    verified |= blocked | ~unknown
 
 
 def _stages(m: int) -> list[list[int]]:

@@ -1,12 +1,13 @@
-"""The planar separation test that settles configurations before the engine: footprints where MuJoCo
-puts the geoms, never "clear" where the engine finds a collision, and the same motions with it or without."""
+"""The exact test of the scene's boxes that settles configurations before the engine: footprints where
+MuJoCo puts the geoms, the engine's verdict wherever it decides, every pair as if tested alone, one obstacle
+at a time as the roadmap keeps its verdicts, and the same motions with it or without."""
 
 import mujoco
 import numpy as np
 import pytest
 from test_world import carrying_queries
 
-from envs import broadphase, checks, gtamp, scene, spec
+from envs import broadphase, checks, gtamp, motion, scene, spec
 
 
 def crowded_spec() -> spec.Spec:
@@ -70,15 +71,16 @@ def test_the_footprints_are_where_mujoco_puts_the_robot_geoms():
 
 
 @pytest.mark.parametrize("make", [crowded_spec, lambda: spec.load("configs/problems/two_rooms.toml")])
-def test_a_configuration_apart_in_the_plane_is_one_the_engine_finds_clear(make):
+def test_what_the_exact_test_decides_is_the_engines_verdict_and_it_leaves_almost_nothing_open(make):
     s = make()
     sc = scene.build(s)
-    c = random_configs(s, 4000, seed=1)
-    apart = broadphase.separated(sc, c)
-    clear = checks.checker(sc, "mujoco")(c)
-    assert not (apart & ~clear).any()
-    assert 0.05 < clear.mean() < 0.95  # both verdicts occur
-    assert apart.sum() > 0.5 * clear.sum()  # and most clear ones need no engine
+    c = random_configs(s, 20000, seed=1)
+    engine = checks.checker(sc, "mujoco")
+    code = broadphase.decide(sc, c, checks.TOL)
+    clear = engine(c)
+    np.testing.assert_array_equal(clear[code != broadphase.ASK], code[code != broadphase.ASK] == broadphase.CLEAR)
+    assert 0.05 < clear.mean() < 0.95 and (code == broadphase.ASK).sum() <= 5  # both verdicts occur
+    np.testing.assert_array_equal(broadphase.checked(sc, engine, c, checks.TOL), clear)
 
 
 def test_the_robot_disk_settles_no_pair_other_than_every_pair_tested_alone():
@@ -87,20 +89,45 @@ def test_the_robot_disk_settles_no_pair_other_than_every_pair_tested_alone():
     c = random_configs(s, 3000, seed=4)
     centres, yaws, halves, present = broadphase.footprints(sc, c)
     oc, oy, sizes, on = broadphase._obstacles(sc, c)
+    robot_z, obstacle_z = broadphase._heights(sc, c)
     grid = np.meshgrid(np.arange(len(c.robot)), np.arange(3), np.arange(len(sizes)), indexing="ij")
     b, g, o = (a.ravel() for a in grid)
-    keep = present[b, g] & on[b, o]
+    walls = len(s.walls)
+    keep = present[b, g] & on[b, o] & ~((g == 1) & (o >= walls) & (o - walls == c.touch[b]))
     b, g, o = b[keep], g[keep], o[keep]
-    apart = broadphase._apart(centres[b, g], yaws[b, g], halves[b, g], oc[b, o], oy[b, o], sizes[o])
-    every = np.ones(len(c.robot), bool)
-    every[b[~apart]] = False
-    quads = spec.corners(centres, yaws, halves)  # [B, 3, 4, 2]
-    (x0, y0), (x1, y1) = s.workspace.lo, s.workspace.hi
-    gap = broadphase.GAP
-    inside = ((quads > [x0 + gap, y0 + gap]) & (quads < [x1 - gap, y1 - gap])).all((-1, -2))
-    every &= (inside | ~present).all(-1)
-    np.testing.assert_array_equal(broadphase.separated(sc, c), every)
-    assert 0.1 < every.mean() < 0.9
+    planar = broadphase._overlap(centres[b, g], yaws[b, g], halves[b, g], oc[b, o], oy[b, o], sizes[o])
+    rise = np.minimum(robot_z[b, g, 1], obstacle_z[o, 1]) - np.maximum(robot_z[b, g, 0], obstacle_z[o, 0])
+    every = broadphase._answer(broadphase._past_sides(sc, centres, yaws, halves, present), checks.TOL)
+    np.maximum.at(every, b, broadphase._answer(np.minimum(planar, rise), checks.TOL))
+    np.testing.assert_array_equal(broadphase.decide(sc, c, checks.TOL), every)
+    assert 0.1 < (every == broadphase.CLEAR).mean() < 0.9
+
+
+@pytest.mark.parametrize("make", [crowded_spec, lambda: spec.load("configs/problems/two_rooms.toml")])
+def test_one_obstacle_at_a_time_gives_the_verdicts_of_that_obstacle_alone_in_the_scene(make):
+    """`decide_alone` (a compiled float32 kernel) against the float64 test and the engine on layouts that
+    hold one object (or only the walls and sides), each row with its own arm and carried box."""
+    s = make()
+    sc = scene.build(s)
+    c = random_configs(s, 20000, seed=7)
+    c = c._replace(touch=np.full(len(c.robot), -1))
+    rng = np.random.default_rng(0)
+    obstacle = rng.integers(-1, len(s.objects), len(c.robot))
+    obstacle[obstacle == c.held] = -1
+    layout = motion._park_all(c, sc).objects
+    rows = np.flatnonzero(obstacle >= 0)
+    layout[rows, obstacle[rows]] = c.objects[rows, obstacle[rows]]
+    alone = c._replace(objects=layout)
+    pose = c.objects[np.arange(len(c.robot)), np.maximum(obstacle, 0)]
+    code = broadphase.decide_alone(sc, alone, obstacle, pose, checks.TOL)
+    walls = broadphase.decide(sc, c._replace(objects=motion._park_all(c, sc).objects), checks.TOL)
+    fair = (obstacle < 0) | (walls == broadphase.CLEAR)  # rows whose walls and sides say nothing either way
+    full = broadphase.decide(sc, alone, checks.TOL)
+    settled = fair & (code != broadphase.ASK) & (full != broadphase.ASK)
+    np.testing.assert_array_equal(code[settled], full[settled])
+    clear = checks.checker(sc, "mujoco")(alone)
+    np.testing.assert_array_equal(clear[settled], code[settled] == broadphase.CLEAR)
+    assert settled.mean() > 0.5 and 0.2 < (code == broadphase.CLEAR).mean() < 0.95 and (obstacle < 0).any()
 
 
 def test_a_segment_whose_swept_disk_is_apart_is_clear_at_every_pose():
