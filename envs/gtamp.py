@@ -239,14 +239,12 @@ class GTAMP:
     def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
         """One skeleton operator on a group of rows: (next states, feasible, reward). A k-place settles
         every box's geometry and end configuration first and plans the motions of the rows still
-        feasible after that: the same verdicts, without planning motions for κ a later box rules out."""
+        feasible after that — every step's motions in one batch (`_moves`): the same verdicts, without
+        planning motions for κ a later box's geometry rules out."""
         before = s
         decided, s, ok, _ = self._decide_all(op, s, k)
-        lengths = []
-        for _, _, start, d in decided:
-            moved, length = self._move(start, d, ok)
-            ok &= moved
-            lengths.append(length)
+        moved, lengths = self._moves([(start, d) for _, _, start, d in decided], ok)
+        ok &= moved
         steps = [
             (kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
             for (kind, obj, _, d), length in zip(decided, lengths, strict=True)
@@ -357,23 +355,32 @@ class GTAMP:
         )
         return after, ok
 
-    def _move(self, s: World, d: operators.Decided, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The base motion from `s` to the decision's goal pose on the rows `alive`: (feasible, length) `[B]`."""
+    def _moves(self, steps: list[tuple[World, operators.Decided]], alive: np.ndarray) -> tuple[np.ndarray, list]:
+        """The base motions of every step `(state, decision)` from its state to its decision's goal pose, on
+        the rows `alive`, planned in one roadmap batch: (all of a row's motions feasible `[B]`, each step's
+        lengths `[B]`)."""
         rows = np.flatnonzero(alive)
-        ok = np.zeros(len(alive), bool)
-        length = np.zeros(len(alive))
-        if len(rows):
-            if self.estimate_motion:
-                ok[rows] = True
-                length[rows] = motion.estimate(s.robot[rows], d.goal_base[rows])
-            else:
-                m = self.roadmap.plan(s.robot[rows], d.goal_base[rows], checks.Configs(*(a[rows] for a in d.motion)))
-                self.num_motion_checks += m.checks
-                ok[rows] = m.feasible
-                length[rows] = np.where(m.feasible, m.length, 0.0)
-                if self.trace is not None:
-                    self.trace.extend(m.paths[i] for i in range(len(rows)) if m.feasible[i])
-        return ok, length
+        ok = alive.copy()
+        lengths = [np.zeros(len(alive)) for _ in steps]
+        if not len(rows) or not steps:
+            return ok, lengths
+        starts = np.concatenate([s.robot[rows] for s, _ in steps])
+        goals = np.concatenate([d.goal_base[rows] for _, d in steps])
+        if self.estimate_motion:
+            feasible, length = np.ones(len(starts), bool), motion.estimate(starts, goals)
+        else:
+            template = checks.Configs(
+                *(np.concatenate([a[rows] for a in field]) for field in zip(*(d.motion for _, d in steps), strict=True))
+            )
+            m = self.roadmap.plan(starts, goals, template)
+            self.num_motion_checks += m.checks
+            feasible, length = m.feasible, np.where(m.feasible, m.length, 0.0)
+            if self.trace is not None:
+                self.trace.extend(m.paths[i] for i in range(len(starts)) if m.feasible[i])
+        for j, part in enumerate(np.split(np.arange(len(starts)), len(steps))):
+            ok[rows] &= feasible[part]
+            lengths[j][rows] = length[part]
+        return ok, lengths
 
     def replay(self, plan: Sequence[np.ndarray]) -> list[Transition]:
         """The transitions of `plan` (κ per depth) from the start, one per step, up to its first infeasible κ."""

@@ -493,7 +493,6 @@ class Roadmap:
         row = Configs(*(a[q : q + 1] for a in template))
         (x0, y0), (x1, y1) = self.scene.spec.workspace.lo, self.scene.spec.workspace.hi
         carry = b"".join(np.ascontiguousarray(a).tobytes() for a in (row.robot[:, 3:], row.held, row.carry))
-        far = _park_all(row, self.scene).objects[0]
         radius = None
         entries = []
         if not (row.held[0] < 0 and not row.robot[0, 3:].any()):
@@ -526,10 +525,7 @@ class Roadmap:
                     near = np.linalg.norm(self.edge_mid - pose[:2], axis=-1) <= self.edge_half + radius[o]
                     kept = (np.zeros(self.num_edges, np.int8), near)
             self.objects[key] = kept
-            alone = far.copy()
-            if o >= 0:
-                alone[o] = pose
-            out.append((*kept, alone, o))
+            out.append((*kept, np.zeros(3) if pose is None else pose, o))
         while len(self.objects) > self.per_object:
             self.objects.popitem(last=False)
         return row, out
@@ -571,7 +567,7 @@ class Roadmap:
                 template,
                 np.concatenate([np.full(len(t[2]), t[0].q0) for t in todo]),
                 np.concatenate([np.full(len(t[2]), t[1][3]) for t in todo]),
-                np.concatenate([np.repeat(t[1][2][max(t[1][3], 0)][None], len(t[2]), 0) for t in todo]),
+                np.concatenate([np.repeat(t[1][2][None], len(t[2]), 0) for t in todo]),
             )
             for (_, entry, mine), ok in zip(
                 todo, np.split(clear, np.cumsum([len(t[2]) for t in todo])[:-1]), strict=True
@@ -589,8 +585,41 @@ class Roadmap:
         self, poses: np.ndarray, template: Configs, rows: np.ndarray, obstacle: np.ndarray, pose: np.ndarray
     ) -> np.ndarray:
         """`[Q]` whether each segment `poses [Q, M, 3]`, carrying what template row `rows[q]` carries, is
-        clear of its one obstacle: object `obstacle[q]` at `pose [Q, 3]` (−1: the walls and the sides).
-        Every pose in one exact test (`envs.broadphase.decide_alone`), the engine on the few it leaves open."""
+        clear of its one obstacle: object `obstacle[q]` at `pose [Q, 3]` (−1: the walls and the sides). A
+        segment whose swept disk is apart from its object is clear at once; every pose of the others in one
+        exact test (`envs.broadphase.decide_alone`), the engine on the few it leaves open."""
+        clear = np.ones(len(poses), bool)
+        held = np.flatnonzero(obstacle >= 0)
+        if len(held):
+            half = (
+                np.array([o.size[:2] for o in self.scene.spec.objects], np.float64).reshape(-1, 2)[obstacle[held]] / 2
+            )
+            centre = (poses[held, 0, :2] + poses[held, -1, :2]) / 2
+            reaches = {
+                int(k): reach(self.scene, Configs(*(f[k : k + 1] for f in template)))[0] for k in np.unique(rows[held])
+            }
+            radius = np.linalg.norm(poses[held, :, :2] - centre[:, None], axis=-1).max(-1)
+            radius += np.array([reaches[int(k)] for k in rows[held]]) + GAP
+            turn = pose[held, 2]
+            d = centre - pose[held, :2]
+            local = np.abs(
+                np.stack(
+                    [d[:, 0] * np.cos(turn) + d[:, 1] * np.sin(turn), d[:, 1] * np.cos(turn) - d[:, 0] * np.sin(turn)],
+                    -1,
+                )
+            )
+            apart = np.linalg.norm(np.maximum(local - half, 0.0), axis=-1) > radius
+            todo = np.concatenate([held[~apart], np.flatnonzero(obstacle < 0)])
+        else:
+            todo = np.arange(len(poses))
+        if len(todo):
+            clear[todo] = self._poses_alone(poses[todo], template, rows[todo], obstacle[todo], pose[todo])
+        return clear
+
+    def _poses_alone(
+        self, poses: np.ndarray, template: Configs, rows: np.ndarray, obstacle: np.ndarray, pose: np.ndarray
+    ) -> np.ndarray:
+        """`_alone` for segments the swept disk leaves open: every pose tested."""
         q, m = poses.shape[:2]
         flat = poses.reshape(-1, 3)
         p = len(flat)

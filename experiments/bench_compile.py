@@ -197,7 +197,9 @@ def summarise(rows: list[dict], command: str) -> str:
             "|---|---|---|---|---|---|---|---|",
         ]
         for problem, batch in dict.fromkeys((r["problem"], r["batch"]) for r in seeds):
-            mine = sorted((r for r in seeds if (r["problem"], r["batch"]) == (problem, batch)), key=lambda r: r["order"])
+            mine = sorted(
+                (r for r in seeds if (r["problem"], r["batch"]) == (problem, batch)), key=lambda r: r["order"]
+            )
             first = mine[0]
             out.append(
                 f"| {problem} | {batch} | {first['budget']} | {first['num_compiles']} | {first['compile_s']:.2f} "
