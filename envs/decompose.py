@@ -124,13 +124,14 @@ class Pack(GTAMP):
         self.num_no_room = 0  # placements feasible on their own but leaving no room for `ahead`
         super().__init__(spec, skeleton=[Operator("pick", (obj,)), Operator("place", (obj,), region)], **options)
 
-    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
-        after, ok, reward = super().operate(op, s, k)
+    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray, np.ndarray]:
+        after, ok, reward, why = super().operate(op, s, k)
         if op.kind == "place" and self.ahead and ok.any():
             rows = np.flatnonzero(ok)
             ok[rows] = operators.room(self.spec, World(*(a[rows] for a in after)), self.ahead, self.region)
+            why[rows[~ok[rows]]] = "no room for the objects after it"
             self.num_no_room += int((~ok[rows]).sum())
-        return after, ok, reward
+        return after, ok, reward, why
 
     def admissible(self, obj: np.ndarray, target: np.ndarray) -> np.ndarray:
         return clear_of(self.spec, obj, target, self.keep_out)

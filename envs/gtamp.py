@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs import checks, motion, operators
+from envs import broadphase, checks, motion, operators
 from envs.operators import Operator, World
 from envs.scene import Scene, build
 from envs.spec import Spec, corners, overlap
@@ -204,21 +204,27 @@ class GTAMP:
         for t in np.unique(depth):
             rows = np.flatnonzero(depth == t)
             s = World(*(a[rows] for a in work))
-            passed[rows] = self._decide_all(self.skeleton[int(t)], s, np.asarray(kappa[rows], np.float64))[3]
+            passed[rows] = self._decide_all(self.skeleton[int(t)], s, np.asarray(kappa[rows], np.float64))[4]
         return passed
 
     def step_batch(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> Transition:
         """`step` for a batch on the host: `state` leaves `[B, ...]`, `depth [B]`, `kappa [B, kappa_dim]`."""
+        return self.explain(state, depth, kappa)[0]
+
+    def explain(self, state: World, depth: np.ndarray, kappa: np.ndarray) -> tuple[Transition, np.ndarray]:
+        """`step_batch` and why each infeasible row is: `[B]` the first test it failed — "geometry" (reach,
+        region, overlap), "end configuration", "settling", "motion" or a domain's own — "" where feasible."""
         b = len(depth)
         work = self._work(state)
         reward = np.zeros(b)
         feasible = np.ones(b, bool)
+        why = np.full(b, "", dtype=object)
         nxt = World(*(a.copy() for a in work))
         for t in np.unique(depth):
             rows = np.flatnonzero(depth == t)
             op = self.skeleton[int(t)]
             s = World(*(a[rows] for a in work))
-            after, ok, r = self.operate(op, s, np.asarray(kappa[rows], np.float64))
+            after, ok, r, why[rows] = self.operate(op, s, np.asarray(kappa[rows], np.float64))
             for field, value in zip(nxt, after, strict=True):
                 field[rows] = value
             feasible[rows], reward[rows] = ok, r
@@ -234,34 +240,38 @@ class GTAMP:
             return np.where(feasible.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
 
         nxt = World(*(keep(n, np.asarray(o)).astype(np.asarray(o).dtype) for n, o in zip(nxt, state, strict=True)))
-        return Transition(nxt, reward.astype(np.float32), feasible, goal)
+        return Transition(nxt, reward.astype(np.float32), feasible, goal), why
 
-    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
-        """One skeleton operator on a group of rows: (next states, feasible, reward). A k-place settles
-        every box's geometry and end configuration first and plans the motions of the rows still
-        feasible after that — every step's motions in one batch (`_moves`): the same verdicts, without
-        planning motions for κ a later box's geometry rules out."""
+    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray, np.ndarray]:
+        """One skeleton operator on a group of rows: (next states, feasible, reward, why infeasible — see
+        `explain`). The cheapest tests decide first: every step's geometry and end configuration (a
+        k-place's every box), then the motions of the rows still feasible, every step's in one batch
+        (`_moves`): no motion is planned for a κ that geometry or an end configuration rules out."""
         before = s
-        decided, s, ok, _ = self._decide_all(op, s, k)
+        decided, s, ok, why = self._decide_all(op, s, k)[:4]
         moved, lengths = self._moves([(start, d) for _, _, start, d in decided], ok)
+        why[ok & ~moved] = "motion"
         ok &= moved
         steps = [
             (kind, obj, np.where(ok, d.placed, 0), np.where(ok, length, 0.0))
             for (kind, obj, _, d), length in zip(decided, lengths, strict=True)
         ]
         s = World(*(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(s, before, strict=True)))
-        return self.after(op, before, s, ok), ok, self.score(steps, before, s)
+        return self.after(op, before, s, ok), ok, self.score(steps, before, s), why
 
-    def _decide_all(self, op: Operator, s: World, k: np.ndarray) -> tuple[list, World, np.ndarray, np.ndarray]:
+    def _decide_all(
+        self, op: Operator, s: World, k: np.ndarray
+    ) -> tuple[list, World, np.ndarray, np.ndarray, np.ndarray]:
         """Every step of `op` decided (geometry, end configurations, settling), no motion yet: the
-        steps `(kind, object, start state, decision)`, the state they leave, the rows feasible so far
-        and how many of the κ's parts passed in order."""
+        steps `(kind, object, start state, decision)`, the state they leave, the rows feasible so far,
+        why the others are not (`explain`) and how many of the κ's parts passed in order."""
         n = len(k)
         ok, decided, passed = np.ones(n, bool), [], np.zeros(n, np.int32)
+        why = np.full(n, "", dtype=object)
 
         def decide(kind, obj, s, d, ok):
             decided.append((kind, obj, s, d))
-            return self._decide(s, d, ok)
+            return self._decide(s, d, ok, why)
 
         if op.kind == "kplace":
             for j, o in enumerate(op.objects):
@@ -280,7 +290,7 @@ class GTAMP:
                 place = self._place(s, obj, op.into, k[:, :3])
                 s, ok = decide("place", obj, s, place, ok & (obj >= 0))
             passed += ok
-        return decided, s, ok, passed
+        return decided, s, ok, why, passed
 
     def _place(self, s: World, obj: np.ndarray, region: str, k: np.ndarray) -> operators.Decided:
         """A place of `obj [B]` at κ `k [B, 3]`, feasible only where the domain admits the pose."""
@@ -333,13 +343,17 @@ class GTAMP:
         """Whether `region` is the key region of each object of `obj [B]`."""
         return self.key_region[obj] == region
 
-    def _decide(self, s: World, d: operators.Decided, alive: np.ndarray) -> tuple[World, np.ndarray]:
+    def _decide(self, s: World, d: operators.Decided, alive: np.ndarray, why: np.ndarray) -> tuple[World, np.ndarray]:
         """An operator's geometry and end configuration on the rows still `alive` (its motion comes
-        later, `_move`): (the state it leaves, feasible so far)."""
+        later, `_moves`), marking in `why` the test each row fails first: (the state it leaves, feasible so far)."""
         ok = alive & d.ok
+        why[alive & ~ok & (why == "")] = "geometry"
         rows = np.flatnonzero(ok)
         if len(rows):
-            ok[rows] = self.check(checks.Configs(*(a[rows] for a in d.config)))
+            ok[rows] = broadphase.checked(
+                self.scene, self.check, checks.Configs(*(a[rows] for a in d.config)), self.check.tol
+            )
+            why[rows[~ok[rows]]] = "end configuration"
         rows = np.flatnonzero(ok & (d.settle >= 0))
         if self.settle and len(rows):
             rest = checks.Configs(
@@ -350,6 +364,7 @@ class GTAMP:
                 np.full(len(rows), -1),
             )
             ok[rows] = self.check.settle(rest, d.settle[rows], self.settle) <= self.settle_tol
+            why[rows[~ok[rows]]] = "settling"
         after = World(
             *(np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, o) for a, o in zip(d.after, s, strict=True))
         )

@@ -109,7 +109,7 @@ class Roadmap:
     (0: none) — a tree's κ at one node all plan among the same objects, and an edge's verdict depends
     on nothing else. `pockets`: settle goals walled off from the start by growing the two components
     before sweeping the roadmap (False: sweep at once; the same answers). `num_checks` counts
-    configurations checked, `num_engine_checks` those the engine saw. `halo`: from a query's second lazy round
+    configurations checked, `num_engine_checks` those the engine saw, `num_queries` the motions asked for. `halo`: from a query's second lazy round
     on, the edges within that many hops of its path are checked with it (0: the path's only) — a path blocked
     once tends to be blocked again one cell over. `per_object`: how many (carried configuration, object, object
     pose) triples keep the verdicts of the edges checked against that object alone (0: none) — a configuration
@@ -152,7 +152,7 @@ class Roadmap:
         gx, gy, gk = np.meshgrid(np.arange(len(xs)), np.arange(len(ys)), np.arange(n_yaw), indexing="ij")
         grid = np.stack([gx.ravel(), gy.ravel(), gk.ravel()], -1)
         poses = np.stack([xs[grid[:, 0]], ys[grid[:, 1]], yaws[grid[:, 2]]], -1)
-        self.num_checks = self.num_engine_checks = 0
+        self.num_checks = self.num_engine_checks = self.num_queries = 0
         ok = self._clear(poses[:, None])
         index = -np.ones((len(xs), len(ys), n_yaw), np.int64)
         keep = np.flatnonzero(ok)
@@ -289,6 +289,7 @@ class Roadmap:
         of checks per round, not one per query."""
         b = len(start)
         before = self.num_checks
+        self.num_queries += b
         feasible, length, paths = np.zeros(b, bool), np.full(b, np.inf), [np.zeros((0, 3)) for _ in range(b)]
         direct = self._clear(_segments(start, goal, self.resolution), template, np.arange(b))
         vias = [self._via(start[q], goal[q]) for q in range(b)]

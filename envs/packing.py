@@ -233,15 +233,16 @@ class Packing(GTAMP):
         grid = np.stack([gx.ravel(), gy.ravel(), gk.ravel()], -1)
         return grid[np.random.default_rng(0).permutation(len(grid))]
 
-    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray]:
-        after, ok, reward = super().operate(op, s, k)
+    def operate(self, op: Operator, s: World, k: np.ndarray) -> tuple[World, np.ndarray, np.ndarray, np.ndarray]:
+        after, ok, reward, why = super().operate(op, s, k)
         following = op.objects[-1] + 1
         if self.lookahead and op.kind == "kplace" and following < len(self.spec.objects) and ok.any():
             rows = np.flatnonzero(ok)
             ok = ok.copy()
             ok[rows] = self.next_fits(World(*(a[rows] for a in after)), following)
+            why[rows[~ok[rows]]] = "no room for the next box"
             self.num_no_room += int((~ok[rows]).sum())
-        return after, ok, reward
+        return after, ok, reward, why
 
     def next_fits(self, s: World, obj: int) -> np.ndarray:
         """`[B]` whether box `obj` could still be placed after `s`: picked at the belt and set down at one of
@@ -255,7 +256,7 @@ class Packing(GTAMP):
                 break
             chunk = self.probes[start : start + PROBE_CHUNK]
             tiled = World(*(np.repeat(np.asarray(a)[rows], len(chunk), 0) for a in s))
-            _, ok, _ = super().operate(op, tiled, np.tile(chunk, (len(rows), 1)))
+            ok = super().operate(op, tiled, np.tile(chunk, (len(rows), 1)))[1]
             fits[rows] = ok.reshape(len(rows), len(chunk)).any(-1)
         return fits
 
