@@ -109,7 +109,8 @@ class Roadmap:
     (0: none) — a tree's κ at one node all plan among the same objects, and an edge's verdict depends
     on nothing else. `pockets`: settle goals walled off from the start by growing the two components
     before sweeping the roadmap (False: sweep at once; the same answers). `num_checks` counts
-    configurations checked, `num_engine_checks` those the engine saw, `num_queries` the motions asked for. `halo`: from a query's second lazy round
+    configurations checked, `num_engine_checks` those the engine saw, `num_queries` the motions asked
+    for. `halo`: from a query's second lazy round
     on, the edges within that many hops of its path are checked with it (0: the path's only) — a path blocked
     once tends to be blocked again one cell over. `per_object`: how many (carried configuration, object, object
     pose) triples keep the verdicts of the edges checked against that object alone (0: none) — a configuration
