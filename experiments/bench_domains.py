@@ -351,13 +351,14 @@ def summarise(rows: list[dict], command: str) -> str:
         out += [
             "",
             "Batched: K simulations per iteration at the method's chosen setting, read at the seconds of the "
-            "same seed's K = 1 run (equal wall time; a run that spent its budget sooner, at its end) and at its "
-            "simulations; K = 1 is the stage's own run of that seed, made beside the batches (the evaluation "
-            "run where the stage has none).",
+            "same seed's K = 1 run (equal wall time: search seconds; end to end: the search's compiles counted "
+            "first on both sides; a run that spent its budget sooner, at its end) and at its simulations; "
+            "K = 1 is the stage's own run of that seed, made beside the batches (the evaluation run where the "
+            "stage has none).",
             "",
-            "| domain | method | K | seeds | best return, equal wall time | best return, equal simulations "
-            "| simulations in that time | goal by then | placed / remaining by then | evaluations/s |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "| domain | method | K | seeds | best return, equal wall time | end to end | best return, equal "
+            "simulations | simulations in that time | goal by then | placed / remaining by then | evaluations/s |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         ev = evaluated(rows, earlier=False)
         for domain, method in sorted({(r["domain"], r["method"]) for r in batched}):
@@ -377,7 +378,7 @@ def summarise(rows: list[dict], command: str) -> str:
             if mine:  # the K = 1 runs of the same seeds, read at their own end
                 best = results.cell([r["best_return"] for r in mine])
                 out.append(
-                    f"| {domain} | {method} | 1 | {len(mine)} | {best} | {best} "
+                    f"| {domain} | {method} | 1 | {len(mine)} | {best} | {best} | {best} "
                     f"| {np.mean([r['num_simulations'] for r in mine]):.0f} "
                     f"| {np.mean([r['status'] == 'goal' for r in mine]):.0%} "
                     f"| {results.cell([r[count] for r in mine])} "
@@ -397,8 +398,10 @@ def summarise(rows: list[dict], command: str) -> str:
                     continue
                 read = [read_at(r, base[r["seed"]], count) for r in mine]
                 wall, sims, reached, goals, counts = zip(*read, strict=True)
+                whole = [end_to_end(r, base[r["seed"]]) for r in mine]
                 out.append(
-                    f"| {domain} | {method} | {k} | {len(mine)} | {results.cell(wall)} | {results.cell(sims)} "
+                    f"| {domain} | {method} | {k} | {len(mine)} | {results.cell(wall)} | {results.cell(whole)} "
+                    f"| {results.cell(sims)} "
                     f"| {np.mean(reached):.0f} | {np.mean(goals):.0%} | {results.cell(counts)} "
                     f"| {np.mean([r['evaluations_per_s'] for r in mine]):.0f} |"
                 )
@@ -420,6 +423,12 @@ def read_at(run: dict, k1: dict, count: str) -> tuple[float, float, int, bool, i
     at = run["curve_at"][i]
     goal = run["first_goal"] is not None and run["first_goal"] <= at
     return bench.at_seconds(run, k1["wall_s"]), float(run["history"][j]), at, goal, run[f"{count}_curve"][i]
+
+
+def end_to_end(run: dict, k1: dict) -> float:
+    """`run`'s best return at the seconds K = 1's run took end to end, both runs' compiles counted first."""
+    shifted = {**run, "seconds": list(np.asarray(run["seconds"]) + run["compile_s"])}
+    return bench.at_seconds(shifted, k1["wall_s"] + k1["compile_s"])
 
 
 BASELINES = (

@@ -32,7 +32,7 @@ def _compilations_within_the_mapping_limit():
 
 
 EXTRAS = {"bbob": ("cocoex", "cocopp"), "ray": ("ray",)}  # the optional extras tests use, by their modules
-_missing_extras: list[str] = []
+SKIPPED_FOR = "needs the '"  # how a skip for a missing extra begins its reason
 
 
 def _needs_extra(extra: str) -> None:
@@ -40,8 +40,7 @@ def _needs_extra(extra: str) -> None:
 
     absent = [m for m in EXTRAS[extra] if importlib.util.find_spec(m) is None]
     if absent:
-        _missing_extras.append(extra)
-        pytest.skip(f"needs the '{extra}' extra ({', '.join(absent)} missing): pip install -e '.[{extra}]'")
+        pytest.skip(f"{SKIPPED_FOR}{extra}' extra ({', '.join(absent)} missing): pip install -e '.[{extra}]'")
 
 
 @pytest.fixture
@@ -53,10 +52,16 @@ def needs_extra():
 
 
 def pytest_terminal_summary(terminalreporter):
-    if _missing_extras:
-        counts = ", ".join(f"{e}: {_missing_extras.count(e)}" for e in sorted(set(_missing_extras)))
+    """A line counting the tests skipped for want of an optional extra, by extra (worker processes too)."""
+    extras = []
+    for report in terminalreporter.stats.get("skipped", []):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        if SKIPPED_FOR in reason:
+            extras.append(reason.split(SKIPPED_FOR, 1)[1].split("'", 1)[0])
+    if extras:
+        counts = ", ".join(f"{e}: {extras.count(e)}" for e in sorted(set(extras)))
         terminalreporter.write_line(
-            f"{len(_missing_extras)} tests skipped for want of an optional extra ({counts}); "
+            f"{len(extras)} tests skipped for want of an optional extra ({counts}); "
             'the README\'s install (python -m pip install -e ".[dev]" -c constraints.txt) has them all',
             yellow=True,
         )

@@ -257,11 +257,10 @@ def test_lanes_sharing_an_archive_draw_what_each_would_alone_and_share_one_cell_
     np.testing.assert_allclose(shared, alone, atol=1e-6)
     tied = VOO(space, omega=0.0, capacity=CAPACITY, quadratic=0.0, faces=faces)
     two = windows(tied, [(np.array([[0.1] * 3, [0.9] * 3], np.float32), np.array([1.0, 1.0], np.float32))], CAPACITY)
+    ask_tied = jax.jit(tied.ask_windows)
     for seed in range(4):
         k = jax.random.split(jax.random.key(seed), 16)
-        drawn = np.asarray(
-            jax.jit(tied.ask_windows)(k, *two, np.zeros(1, np.float32), one, np.zeros(16, np.int32), np.arange(16))
-        )
+        drawn = np.asarray(ask_tied(k, *two, np.zeros(1, np.float32), one, np.zeros(16, np.int32), np.arange(16)))
         near_first = np.sum((drawn - 0.1) ** 2, 1) <= np.sum((drawn - 0.9) ** 2, 1)
         assert near_first.all() or not near_first.any()
         lead = tied.tell(tied.init(), two[0][:2], two[1][:2])

@@ -132,7 +132,7 @@ def test_a_k_place_decides_as_its_boxes_one_at_a_time_and_plans_only_what_geomet
     three.roadmap.plan = lambda start, goal, template: planned.append(len(start)) or plan(start, goal, template)
     three.step_batch(batch(three.init_state()), np.array([0]), kappa[1:2])
     three.step_batch(batch(three.init_state()), np.array([0]), kappa[:1])
-    assert planned == [1] * 6  # none for the κ whose last box is out, six motions for the good one
+    assert planned == [6]  # none for the κ whose last box is out, its six motions in one batch for the good one
 
 
 @pytest.mark.slow
