@@ -394,12 +394,24 @@ class Roadmap:
         s.edges = {i: self._edges(nodes) for i, (nodes, _) in s.routes.items()}
         need = np.unique(np.concatenate([e for e in s.edges.values()] + [np.zeros(0, np.int64)]))
         if self.halo and s.rounds > 1:  # a path blocked before: check the edges around it as well
-            near_path = np.unique(np.concatenate([nodes for nodes, _ in s.routes.values()] + [np.zeros(0, np.int64)]))
-            for _ in range(self.halo):
-                around = self.edge_ids[near_path].tocoo()
-                need = np.union1d(need, around.data.astype(np.int64) - 1)
-                near_path = np.union1d(near_path, around.col)
+            need = np.union1d(need, self._around([nodes for nodes, _ in s.routes.values()]))
         s.need = need[~s.verified[need]]
+
+    def _around(self, paths: list[np.ndarray]) -> np.ndarray:
+        """The edges within `halo` hops of the nodes of `paths`, grown a layer at a time over the CSR."""
+        reached = np.zeros(self.num_nodes, bool)
+        edges = np.zeros(self.num_edges, bool)
+        frontier = np.unique(np.concatenate([*paths, np.zeros(0, np.int64)]))
+        reached[frontier] = True
+        for _ in range(self.halo):
+            starts, stops = self._indptr[frontier], self._indptr[frontier + 1]
+            count = stops - starts
+            slots = np.repeat(starts - np.cumsum(count) + count, count) + np.arange(count.sum())
+            edges[self._slot[slots] % self.num_edges] = True
+            nodes = self._indices[slots]
+            frontier = np.unique(nodes[~reached[nodes]])
+            reached[frontier] = True
+        return np.flatnonzero(edges)
 
     def _graph(self, blocked: np.ndarray, source: np.ndarray, cost: np.ndarray) -> csr_matrix:
         """The roadmap with the edges known `blocked` cut (an infinite weight) and one more node, index

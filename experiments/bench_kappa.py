@@ -1,7 +1,7 @@
 """Where a G-TAMP κ's milliseconds go, and the evaluations per second of batches K = 1, 8, 32.
 
     python -m experiments.bench_kappa [--domains packing fetching] [--batches 1 8 32] [--simulations 300]
-        [--tree PATH] [--out benchmarks/kappa/runs.jsonl]
+        [--tree PATH] [--end-to-end packing spec_doorway ...] [--seeds 3] [--out benchmarks/kappa/runs.jsonl]
 
 The library's VOOT with the reference's screening and root switching (`voot (ours) + n_back`: 50
 screened candidates per κ, root switch after 10 feasible κ, a stalled switch undone after 50
@@ -14,7 +14,10 @@ geometry, end configurations), the roadmap's lazy search (routes, bookkeeping), 
 (Dijkstra), the exact box test, the engine, JAX dispatch around the evaluator, compiles, and the rest
 (the tree, the driver). `--tree PATH` runs the code of another checkout (a worktree of an earlier
 commit) with this script, which times whatever of these functions that code has; its rows name its
-commit. Rows append to OUT; the `kappa` section of `benchmarks/RESULTS.md` shows each commit's rows.
+commit. `--end-to-end`: instead, whole runs in a fresh process each, from building the problem to the
+answer (compiles included, the persistent cache off): `packing`, one 3000-simulation search of the
+library's VOOT as above on instance `seed`; a `spec_*` config, its `voot` method's chained plan. Rows
+append to OUT; the `kappa` section of `benchmarks/RESULTS.md` shows each commit's rows.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 from experiments.bench_blackbox import write_section
 
@@ -129,12 +134,47 @@ def run(domain: str, batch: int, simulations: int) -> dict:
     }
 
 
+def whole(what: str, seed: int) -> dict:
+    """One run end to end in this process: a 3000-simulation packing search, or a spec config's chain."""
+    from experiments import results
+
+    t0 = time.perf_counter()
+    if what == "packing":
+        from experiments.bench_domains import problem_for
+        from gtamp_jax import voot
+
+        problem = problem_for("packing", seed)
+        res = voot.search(problem, 3000, seed=seed, **OURS)
+        end = problem.replay(res.best_plan)[-1].state if res.best_plan else None
+        row = {
+            "best_return": res.best_return,
+            "objects_placed": int(problem.num_placed(end)[0]) if end is not None else 0,
+            "compile_s": res.compile_s,
+        }
+    else:
+        from experiments import cli, planning
+
+        cfg, raw, _ = cli.load("run", f"configs/planning/{what}.toml", [])
+        out = planning.one_run(cfg, next(m for m in cfg.methods if m.label == "voot"), seed, raw)
+        row = {"best_return": out["best_return"], "status": out["status"], "compile_s": out["compile_s"]}
+    return {
+        "part": "end to end",
+        "what": what,
+        "seed": seed,
+        "total_s": time.perf_counter() - t0,
+        **row,
+        **results.provenance(),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--domains", nargs="*", default=["packing", "fetching"], choices=["packing", "fetching"])
     parser.add_argument("--batches", nargs="*", type=int, default=[1, 8, 32])
     parser.add_argument("--simulations", type=int, default=300)
     parser.add_argument("--tree", default=None, help="a checkout of other code to time (its rows name its commit)")
+    parser.add_argument("--end-to-end", nargs="*", default=None, help="packing and spec_* configs, run whole")
+    parser.add_argument("--seeds", type=int, default=3, help="end-to-end runs of each")
     parser.add_argument("--out", default="benchmarks/kappa/runs.jsonl")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     args = parser.parse_args(argv)
@@ -144,19 +184,23 @@ def main(argv: list[str] | None = None) -> int:
     code = args.tree or str(here)
     env = {**os.environ, "PYTHONPATH": code, "GTAMP_JAX_CACHE": "off"}
     script = here / "experiments" / "bench_kappa.py"
-    for domain in args.domains:
-        for batch in args.batches:
-            snippet = (
-                f"import json, runpy, sys; sys.path.insert(0, {code!r}); b = runpy.run_path({str(script)!r}); "
-                f"print(json.dumps(b['run']({domain!r}, {batch}, {args.simulations})))"
-            )
-            proc = subprocess.run(
-                [sys.executable, "-c", snippet], capture_output=True, text=True, check=True, cwd=code, env=env
-            )
-            row = json.loads(proc.stdout.strip().splitlines()[-1])
-            with out.open("a") as fh:
-                fh.write(json.dumps(row) + "\n")
-            print(json.dumps({k: row[k] for k in ("domain", "batch", "commit", "evaluations_per_s", "wall_s")}))
+    calls = (
+        [f"b['whole']({w!r}, {seed})" for w in args.end_to_end for seed in range(args.seeds)]
+        if args.end_to_end is not None
+        else [f"b['run']({d!r}, {k}, {args.simulations})" for d in args.domains for k in args.batches]
+    )
+    for call in calls:
+        snippet = (
+            f"import json, runpy, sys; sys.path.insert(0, {code!r}); b = runpy.run_path({str(script)!r}); "
+            f"print(json.dumps({call}))"
+        )
+        proc = subprocess.run(
+            [sys.executable, "-c", snippet], capture_output=True, text=True, check=True, cwd=code, env=env
+        )
+        row = json.loads(proc.stdout.strip().splitlines()[-1])
+        with out.open("a") as fh:
+            fh.write(json.dumps(row) + "\n")
+        print(json.dumps({k: v for k, v in row.items() if not isinstance(v, dict)}))
     rows = [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
     write_section(Path(args.results), "kappa", summarise(rows))
     print(f"wrote {args.results}")
@@ -164,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def summarise(rows: list[dict]) -> str:
+    whole_rows = [r for r in rows if r.get("part") == "end to end"]
+    rows = [r for r in rows if r.get("part") != "end to end"]
     sections = [*SECTIONS, "compile", "tree and driver"]
     out = [
         "Command: `python -m experiments.bench_kappa` (and with `--tree` for the earlier commit's code). The "
@@ -184,6 +230,28 @@ def summarise(rows: list[dict]) -> str:
             f"| {r['domain']} | {r['commit']} ({r['date']}) | {r['batch']} | {r['simulations']} | {r['evaluations']} "
             f"| {r['evaluations_per_s']:.1f} | {r['evaluations_per_s'] / base['evaluations_per_s']:.2f} | {cells} |"
         )
+    if whole_rows:
+        out += [
+            "",
+            "Command: `python -m experiments.bench_kappa --end-to-end packing spec_… --seeds 3`: each run in a fresh "
+            "process from building the problem to its answer, compiles included (persistent cache off).",
+            "",
+            "| run | commit (date) | seeds | seconds a run (mean, min–max) | compile s | result |",
+            "|---|---|---|---|---|---|",
+        ]
+        for what, commit in dict.fromkeys((r["what"], r["commit"]) for r in whole_rows):
+            mine = [r for r in whole_rows if (r["what"], r["commit"]) == (what, commit)]
+            total = [r["total_s"] for r in mine]
+            if what == "packing":
+                boxes, ret = np.mean([r["objects_placed"] for r in mine]), np.mean([r["best_return"] for r in mine])
+                result = f"{boxes:.1f} boxes, return {ret:.2f}"
+            else:
+                result = f"{sum(r['status'] == 'solved' for r in mine)}/{len(mine)} solved"
+            out.append(
+                f"| {what} | {commit} ({mine[0]['date']}) | {len(mine)} "
+                f"| {np.mean(total):.1f} ({min(total):.1f}–{max(total):.1f}) "
+                f"| {np.mean([r['compile_s'] for r in mine]):.1f} | {result} |"
+            )
     return "\n".join(out)
 
 
