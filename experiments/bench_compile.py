@@ -134,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="benchmarks/compile/runs.jsonl")
     parser.add_argument("--results", default="benchmarks/RESULTS.md")
     args = parser.parse_args(argv)
-    writer, _ = bench.resumable(Path(args.out), lambda r: (r["commit"], r.get("part"), r["problem"], r["seed"]), True)
+    writer, _ = bench.resumable(
+        Path(args.out), lambda r: (r["commit"], r.get("part"), r.get("problem"), r["seed"]), True
+    )
     extra = results.provenance()
     off = {"GTAMP_JAX_CACHE": "off"}
     prelude = "import json, experiments.bench_compile as b; "

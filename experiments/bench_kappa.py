@@ -117,8 +117,8 @@ def run(domain: str, batch: int, simulations: int) -> dict:
     t0 = time.perf_counter()
     res = voot.search(problem, simulations, seed=0, batch=batch, **OURS)
     wall = time.perf_counter() - t0
-    totals["compile"] = compile_s[0]
     totals["tree and driver"] = wall - sum(totals.values())
+    totals["compile"] = compile_s[0]  # inside the parts above, shown apart
     kappa = res.num_evaluations
     return {
         "domain": domain,
@@ -210,13 +210,13 @@ def main(argv: list[str] | None = None) -> int:
 def summarise(rows: list[dict]) -> str:
     whole_rows = [r for r in rows if r.get("part") == "end to end"]
     rows = [r for r in rows if r.get("part") != "end to end"]
-    sections = [*SECTIONS, "compile", "tree and driver"]
+    sections = [*SECTIONS, "tree and driver", "compile"]
     out = [
         "Command: `python -m experiments.bench_kappa` (and with `--tree` for the earlier commit's code). The "
         "library's VOOT with the reference's screening, root switching and `n_back` on the reference packing "
         "instance 0 and the fetching house; a fresh process per row, timed after a 20-simulation warm-up of "
-        "another seed. Milliseconds per evaluated κ in each part (exclusive), evaluations per second and the "
-        "ratio to the same commit's K = 1.",
+        "another seed. Milliseconds per evaluated κ in each part (exclusive; compiles happen inside the parts "
+        "and are shown apart too), evaluations per second and the ratio to the same commit's K = 1.",
         "",
         "| domain | commit (date) | K | simulations | κ evaluated | evaluations / s | × K = 1 | "
         + " | ".join(sections)
