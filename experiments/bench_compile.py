@@ -189,7 +189,7 @@ def summarise(rows: list[dict], command: str) -> str:
     if seeds:
         r0 = seeds[0]
         out += [
-            f"Command: `{command} --parts seeds` at {r0['commit']} ({r0['date']}), {r0.get('processor', '')}. "
+            f"Command: `{command} --parts seeds` at {r0['commit']} ({r0['date']}), {r0.get('cpu', '')}, 2 cores. "
             "One fresh process per row, persistent cache off: a first search (seed 0), then seed 1 at the same "
             "budget and seed 2 at half of it. Compiles are JAX's own compile events; seconds are tracing, "
             "lowering and compiling.",

@@ -233,7 +233,7 @@ def summarise(rows: list[dict]) -> str:
     if whole_rows:
         out += [
             "",
-            "Command: `python -m experiments.bench_kappa --end-to-end packing spec_… --seeds 3`: each run in a fresh "
+            "Command: `python -m experiments.bench_kappa --end-to-end packing spec_… --seeds N`: each run in a fresh "
             "process from building the problem to its answer, compiles included (persistent cache off).",
             "",
             "| run | commit (date) | seeds | seconds a run (mean, min–max) | compile s | result |",
