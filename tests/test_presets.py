@@ -4,9 +4,8 @@ planners' configuration was recorded (`tests/presets_replay.py`, `tests/data/pre
 import json
 
 import numpy as np
-import pytest
-
 import presets_replay
+import pytest
 
 RECORDED = json.loads(presets_replay.RECORD.read_text())
 
