@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 from typing import Literal, NamedTuple
 
 import jax
@@ -371,6 +372,99 @@ class VOO:
         x = jnp.where(use_uniform[:, None], uniform, in_cell)
         return jax.lax.while_loop(clash, redraw, (jnp.zeros((), jnp.int32), x))[1]
 
+    def _cell_test(
+        self,
+        points: jax.Array,
+        valid: jax.Array,
+        b: jax.Array,
+        window: tuple[jax.Array, jax.Array] | None,
+        one_step: bool,
+    ) -> Callable[[jax.Array], jax.Array]:
+        """Whether offsets `[m, d]` from `b` lie in `b`'s Voronoi cell among the archive `points`: all
+        rows at once, `BLOCK_ROWS` at a time up to the last valid one (`one_step` asks of a large
+        archive), or a `window`'s rows `WINDOW_ROWS` at a time."""
+        space = self.space
+        weights = jnp.asarray(space.weights, jnp.float32)
+        capacity = points.shape[0]
+
+        def half_spaces(p: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:  # rows -> p_i − b, ‖p_i − b‖²
+            rel = jnp.where(v[:, None], space.difference(p, b), 0.0)
+            return rel, jnp.where(v, jnp.sum(weights * rel**2, -1), jnp.inf)
+
+        def test(offsets: jax.Array, rel: jax.Array, half: jax.Array, v: jax.Array) -> jax.Array:  # [m, d] -> [m]
+            if space.is_linear:
+                return jnp.all(2.0 * (offsets * weights) @ rel.T <= half[None, :], axis=1)
+            to_b = jnp.sum(weights * offsets**2, -1)
+            to_p = space.sq_distance(offsets[:, None, :], rel[None, :, :])
+            return jnp.all((to_b[:, None] <= to_p) | ~v[None, :], axis=1)
+
+        if window is not None:
+            start, count = window
+            span = min(WINDOW_ROWS, capacity)
+
+            def in_window(offsets: jax.Array) -> jax.Array:
+                def block(j, ok):
+                    lo = jnp.minimum(start + j * span, capacity - span)  # clamped; repeats test twice, harmlessly
+                    index = lo + jnp.arange(span)
+                    v = (index >= start) & (index < start + count)
+                    rel, half = half_spaces(jax.lax.dynamic_slice_in_dim(points, lo, span), v)
+                    return ok & test(offsets, rel, half, v)
+
+                return jax.lax.fori_loop(0, (count + span - 1) // span, block, jnp.ones(offsets.shape[0], bool))
+
+            return in_window
+        if one_step and capacity > BLOCK_ROWS:
+            # the last block is clamped inside the archive; the rows it repeats are tested twice, harmlessly
+            blocks = (jnp.max(jnp.where(valid, jnp.arange(capacity), -1)) + BLOCK_ROWS) // BLOCK_ROWS
+
+            def in_blocks(offsets: jax.Array) -> jax.Array:
+                def block(j, ok):
+                    start = jnp.minimum(j * BLOCK_ROWS, capacity - BLOCK_ROWS)
+                    v = jax.lax.dynamic_slice_in_dim(valid, start, BLOCK_ROWS)
+                    rel, half = half_spaces(jax.lax.dynamic_slice_in_dim(points, start, BLOCK_ROWS), v)
+                    return ok & test(offsets, rel, half, v)
+
+                return jax.lax.fori_loop(0, blocks, block, jnp.ones(offsets.shape[0], bool))
+
+            return in_blocks
+        rel, half = half_spaces(points, valid)
+        return lambda offsets: test(offsets, rel, half, valid)
+
+    def _drawer(
+        self, k_kind: jax.Array, n: int, chunk: int, b: jax.Array, step: jax.Array | None, model_rows: jax.Array | None
+    ) -> Callable[[jax.Array, jax.Array], jax.Array]:
+        """`draw(key, levels [n, chunk]) -> offsets [n, chunk, d]` from `b` at shrink `e^-level`: the
+        proposal's distribution (`k_kind` picks the rows of a "mixed" one), or along a model's `step`."""
+        space = self.space
+        d = space.dim
+        lo, hi = jnp.asarray(space.lo, jnp.float32), jnp.asarray(space.hi, jnp.float32)
+        gaussian_rows = {
+            "gaussian": jnp.ones((n, 1, 1), bool),
+            "centered_uniform": jnp.zeros((n, 1, 1), bool),
+            "mixed": jax.random.bernoulli(k_kind, 0.5, (n, 1, 1)),
+        }[self.proposal]
+        model = jnp.zeros(d) if step is None else step
+        rows = jnp.ones(n, bool) if model_rows is None else model_rows
+        along_rows = rows[:, None, None] & jnp.any(model != 0)
+        noise = 0.1 * jnp.sqrt(jnp.sum(model**2) / d)
+
+        def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:
+            shrink = jnp.exp(-levels.astype(jnp.float32))[..., None]
+            k_normal, k_uniform = jax.random.split(step_key)
+            normal = jax.random.normal(k_normal, (n, chunk, d))  # a draw the proposal does not use is compiled away
+            uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
+            if self.proposal == "centered_uniform":
+                x = uniform
+            elif self.proposal == "gaussian":
+                x = normal * (hi - lo) * shrink
+            else:
+                x = jnp.where(gaussian_rows, normal * (hi - lo) * shrink, uniform)
+            if step is None:
+                return x
+            return jnp.where(along_rows, (model + noise * normal) * shrink * np.e, x)
+
+        return draw
+
     def sample_in_cell(
         self,
         key: jax.Array,
@@ -407,78 +501,11 @@ class VOO:
         d = space.dim
         lo, hi = jnp.asarray(space.lo, jnp.float32), jnp.asarray(space.hi, jnp.float32)
         weights = jnp.asarray(space.weights, jnp.float32)
-        capacity = points.shape[0]
         chunk = int(np.clip(self.block // n, 1, self.max_levels))
         one_step = self.first_level + chunk > self.max_levels  # every level of the chain in one draw
-
-        def half_spaces(p: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:  # rows -> p_i − b, ‖p_i − b‖²
-            rel = jnp.where(v[:, None], space.difference(p, b), 0.0)
-            return rel, jnp.where(v, jnp.sum(weights * rel**2, -1), jnp.inf)
-
-        def test(offsets: jax.Array, rel: jax.Array, half: jax.Array, v: jax.Array) -> jax.Array:  # [m, d] -> [m]
-            if space.is_linear:
-                return jnp.all(2.0 * (offsets * weights) @ rel.T <= half[None, :], axis=1)
-            to_b = jnp.sum(weights * offsets**2, -1)
-            to_p = space.sq_distance(offsets[:, None, :], rel[None, :, :])
-            return jnp.all((to_b[:, None] <= to_p) | ~v[None, :], axis=1)
-
-        if window is not None:
-            start, count = window
-            span = min(WINDOW_ROWS, capacity)
-
-            def inside(offsets: jax.Array) -> jax.Array:
-                def block(j, ok):
-                    lo = jnp.minimum(start + j * span, capacity - span)  # clamped; repeats test twice, harmlessly
-                    index = lo + jnp.arange(span)
-                    v = (index >= start) & (index < start + count)
-                    rel, half = half_spaces(jax.lax.dynamic_slice_in_dim(points, lo, span), v)
-                    return ok & test(offsets, rel, half, v)
-
-                return jax.lax.fori_loop(0, (count + span - 1) // span, block, jnp.ones(offsets.shape[0], bool))
-        elif one_step and capacity > BLOCK_ROWS:
-            # the last block is clamped inside the archive; the rows it repeats are tested twice, harmlessly
-            blocks = (jnp.max(jnp.where(valid, jnp.arange(capacity), -1)) + BLOCK_ROWS) // BLOCK_ROWS
-
-            def inside(offsets: jax.Array) -> jax.Array:
-                def block(j, ok):
-                    start = jnp.minimum(j * BLOCK_ROWS, capacity - BLOCK_ROWS)
-                    v = jax.lax.dynamic_slice_in_dim(valid, start, BLOCK_ROWS)
-                    rel, half = half_spaces(jax.lax.dynamic_slice_in_dim(points, start, BLOCK_ROWS), v)
-                    return ok & test(offsets, rel, half, v)
-
-                return jax.lax.fori_loop(0, blocks, block, jnp.ones(offsets.shape[0], bool))
-        else:
-            rel, half = half_spaces(points, valid)
-
-            def inside(offsets: jax.Array) -> jax.Array:
-                return test(offsets, rel, half, valid)
-
+        inside = self._cell_test(points, valid, b, window, one_step)
         k_kind, key = jax.random.split(key)
-        gaussian_rows = {
-            "gaussian": jnp.ones((n, 1, 1), bool),
-            "centered_uniform": jnp.zeros((n, 1, 1), bool),
-            "mixed": jax.random.bernoulli(k_kind, 0.5, (n, 1, 1)),
-        }[self.proposal]
-
-        model = jnp.zeros(d) if step is None else step
-        rows = jnp.ones(n, bool) if model_rows is None else model_rows
-        along_rows = rows[:, None, None] & jnp.any(model != 0)
-        noise = 0.1 * jnp.sqrt(jnp.sum(model**2) / d)
-
-        def draw(step_key: jax.Array, levels: jax.Array) -> jax.Array:  # [n, chunk] -> [n, chunk, d]
-            shrink = jnp.exp(-levels.astype(jnp.float32))[..., None]
-            k_normal, k_uniform = jax.random.split(step_key)
-            normal = jax.random.normal(k_normal, (n, chunk, d))  # a draw the proposal does not use is compiled away
-            uniform = jax.random.uniform(k_uniform, (n, chunk, d), minval=lo - b, maxval=hi - b) * shrink
-            if self.proposal == "centered_uniform":
-                x = uniform
-            elif self.proposal == "gaussian":
-                x = normal * (hi - lo) * shrink
-            else:
-                x = jnp.where(gaussian_rows, normal * (hi - lo) * shrink, uniform)
-            if step is None:
-                return x
-            return jnp.where(along_rows, (model + noise * normal) * shrink * np.e, x)
+        draw = self._drawer(k_kind, n, chunk, b, step, model_rows)
 
         live = jnp.ones(n, bool) if live is None else live
         order = jnp.arange(n)
