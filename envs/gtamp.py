@@ -120,7 +120,7 @@ class GTAMP:
 
     def estimated(self) -> GTAMP:
         """This problem with `estimate_motion` on, sharing its scene, checker and roadmap: VOOT's roll-outs
-        step it (`VOOTConfig.rollout_motion`) so that a fresh edge's first value plans no motion."""
+        step it (`Expansion.rollout_motion`) so that a fresh edge's first value plans no motion."""
         if self.estimate_motion:
             return self
         if self._estimated is None:
@@ -171,7 +171,7 @@ class GTAMP:
         """How many of the operator's κ parts (`parts`), in order, pass their geometry and end
         configurations before any motion is planned — the reference's feasibility check: `step` can
         only find κ feasible when all of them pass, at a fraction of its cost, so searches may try
-        several κ before committing one (`VOOTConfig.attempts`). Pure JAX on the outside, like `step`."""
+        several κ before committing one (`Expansion.attempts`). Pure JAX on the outside, like `step`."""
         return jax.pure_callback(
             functools.partial(self._host, self.screen_batch),
             jax.ShapeDtypeStruct((), jnp.int32),

@@ -45,7 +45,7 @@ are the paper's VOOT and PW-UCT at their chosen settings on the instance whose n
 node's placements feasible only if the next box can still be placed, `envs.packing`). `METHOD + roll-outs`
 (named with `--methods`; VOOT, PW-UCT, RandDOOT and uniform) is a method at its chosen setting
 with each fresh node valued by a roll-out to the horizon: screened uniform κ as the tree's, on
-the problem with estimated motions (`VOOTConfig.rollout_motion`), so that it plans no motion.
+the problem with estimated motions (`Expansion.rollout_motion`), so that it plans no motion.
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from experiments.planning import cost, curve
 from gtamp_jax import voot
 
 DOMAINS = [(name, dim) for name in ("griewank", "rastrigin", "shekel") for dim in (3, 10, 20)]
-REFERENCE = voot.PRESETS["voot-reference"]  # the reference VOOT's driver, uncapped
+REFERENCE = voot.PRESETS["voot-reference"].options()  # the reference VOOT's driver, uncapped
 METHODS = {
     "voot": {},
     "voot (reference)": REFERENCE,
@@ -37,7 +37,9 @@ METHODS = {
     "doot": {"proposer": "doo"},
 }
 METHODS |= {
-    f"pw-uct δ={d} c={c}": {**voot.PRESETS["pw-uct"], "delta": d, "c": c} for d in (0.3, 0.8) for c in (0.1, 1.0)
+    f"pw-uct δ={d} c={c}": {**voot.PRESETS["pw-uct"].options(), "delta": d, "c": c}
+    for d in (0.3, 0.8)
+    for c in (0.1, 1.0)
 }
 # VOOT's ω, run on request only (`--methods`): the values its default was chosen among, on tuning seeds
 # (`--first-seed 100`), each named with its ω so that the rows keep their meaning when the default moves
@@ -107,7 +109,7 @@ def summarise(rows: list[dict], seeds: int, budget: int, command: str) -> str:
         f"value − 2, and the episode stops). {budget} simulations, batch 1; mean ± 95% CI of the best return over "
         "the seeds in brackets (higher is better; 20 feasible steps at the optimum give 2000, Shekel 20 + 20·max).",
         "",
-        f"`voot` is the library's default (VOO proposer, ω = {voot.VOOTConfig.omega}, one new κ per simulation, "
+        f"`voot` is the library's default (VOO proposer, ω = {voot.Proposal.omega}, one new κ per simulation, "
         "progressive widening "
         "|A| ≤ N^0.5 with no cap, a fresh node continued with the best plan's κ (`graft`), a walk that would try "
         "nothing new widening its last node, a batch's further lanes there the nodes of their paths furthest behind "

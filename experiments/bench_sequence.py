@@ -33,7 +33,7 @@ METHODS = {
     "voot": ("voot", {}),
     "pw-uct δ=0.5 c=0.1": (
         "voot",
-        voot.PRESETS["pw-uct"],
+        voot.PRESETS["pw-uct"].options(),
     ),
 }
 

@@ -75,6 +75,26 @@ def table(cls: type, skip: tuple[str, ...] = ()) -> list[str]:
     return rows
 
 
+def options_table(cls: type) -> list[str]:
+    """A Markdown table of a planner's flat options (`gtamp_jax.parts`): each with the part it sets,
+    its default in this planner and the meaning its part gives it."""
+    from gtamp_jax import parts
+
+    default = cls()
+    rows = ["| key | part | type | default | allowed | meaning |", "|---|---|---|---|---|---|"]
+    for name, (part, field) in parts.flat_names(default).items():
+        owner = type(getattr(default, part)) if part else cls
+        hints = typing.get_type_hints(owner)
+        tp = hints[field]
+        doc = inspect.getdoc(owner) or ""
+        meaning = (_comments(owner).get(field) or _sentences(doc, field)).replace("|", "\\|")
+        value = getattr(getattr(default, part) if part else default, field)
+        kind = "one of" if _allowed(tp) else _type_name(tp)
+        where = f"`{part}`" if part else ""
+        rows.append(f"| `{name}` | {where} | {kind} | `{value!r}` | {_allowed(tp)} | {meaning} |")
+    return rows
+
+
 def reference() -> str:
     from experiments import blackbox, learning, planning
     from gtamp_jax import optimizers, sequence_search, voot
@@ -99,10 +119,17 @@ def reference() -> str:
         (
             "`options` of a `voot` method",
             voot.VOOTConfig,
-            "On top of the `preset`, when one is named (`" + "`, `".join(voot.PRESETS) + "`).",
+            "On top of the `preset`, when one is named (`" + "`, `".join(voot.PRESETS) + "`). Each key sets a "
+            "field of one part of `VOOTConfig` (`gtamp_jax.parts`).",
             (),
         ),
-        ("`options` of a `sequence` method", sequence_search.SequenceConfig, "", ()),
+        (
+            "`options` of a `sequence` method",
+            sequence_search.SequenceConfig,
+            "Each key sets a field of one part of `SequenceConfig`; its proposal's `form`, `lam` and "
+            "`omega_decay` are never read.",
+            (),
+        ),
         ('Training configs (`kind = "train"`)', learning.TrainRunConfig, "", ()),
         ("`[collect]` of a training config", learning.CollectConfig, "", ()),
         ("`[model]` of a training config", TrainConfig, "", ()),
@@ -113,7 +140,8 @@ def reference() -> str:
         out += [f"## {title}", ""]
         if note:
             out += [note, ""]
-        out += [*table(cls, skip), ""]
+        planner = cls in (voot.VOOTConfig, sequence_search.SequenceConfig)
+        out += [*(options_table(cls) if planner else table(cls, skip)), ""]
     return "\n".join(out)
 
 

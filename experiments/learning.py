@@ -86,7 +86,7 @@ class TrainRunConfig:
 def _search_config(c: CollectConfig):
     from gtamp_jax import sequence_search, voot
 
-    return (voot.VOOTConfig if c.planner == "voot" else sequence_search.SequenceConfig)(**c.options)
+    return (voot.VOOTConfig if c.planner == "voot" else sequence_search.SequenceConfig).of(**c.options)
 
 
 def collect(cfg: TrainRunConfig, show_progress: bool = True):

@@ -235,8 +235,8 @@ class SearchConfig:
 
     def config(self) -> voot.VOOTConfig | sequence_search.SequenceConfig:
         if self.planner == "voot":
-            return voot.preset(self.preset, **self.options) if self.preset else voot.VOOTConfig(**self.options)
-        return sequence_search.SequenceConfig(**self.options)
+            return voot.preset(self.preset, **self.options) if self.preset else voot.VOOTConfig.of(**self.options)
+        return sequence_search.SequenceConfig.of(**self.options)
 
     def search(self, problem, budget: int, seed: int) -> voot.SearchResult:
         planner = voot if self.planner == "voot" else sequence_search

@@ -39,7 +39,7 @@ class Problem(Protocol):
     traceable with `depth` a traced int32 and `kappa` of shape `[kappa_dim]`, so planners can `vmap`
     it over a batch of leaves.
 
-    Optional, for searches that try several κ before committing one (`VOOTConfig.attempts`):
+    Optional, for searches that try several κ before committing one (`Expansion.attempts`):
     `screen(state, depth, kappa) -> int32[]`, pure like `step`, a cheap necessary condition of
     feasibility — how many of the operator's `parts(depth)` equal slices of κ (default one) pass, in
     order; `step` may only find κ feasible when all of them do.

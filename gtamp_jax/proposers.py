@@ -20,6 +20,7 @@ from gtamp_jax.evaluate import bucket, quick_jit
 from gtamp_jax.optimizers import partition
 from gtamp_jax.optimizers.doo import doo_step
 from gtamp_jax.optimizers.partition import ASKED, LEAF, PartitionState
+from gtamp_jax.parts import Proposal
 from gtamp_jax.problem import Padded
 from gtamp_jax.spaces import Box
 from gtamp_jax.tree import Tree
@@ -365,23 +366,13 @@ def _padded(a: np.ndarray, cells: int, name: str) -> np.ndarray:
     return out
 
 
-def make(
-    name: str,
-    geometry: Padded,
-    omega: float,
-    form: str,
-    lam: float,
-    first_level: int = 1,
-    restart: int = 0,
-    omega_decay: int = 0,
-    lanes: int = 1,
-    pool: int = 16,
-) -> Proposer:
-    """The proposer `name`; `lanes` and `pool` size a VOO's kernel (`VOOProposer`)."""
-    if name == "voo":
-        return VOOProposer(geometry, omega, form, lam, first_level, restart, omega_decay, lanes, pool)
-    if name == "uniform":
+def make(proposal: Proposal, geometry: Padded, lanes: int = 1, pool: int = 16) -> Proposer:
+    """The proposer of `proposal` (`gtamp_jax.parts`); `lanes` and `pool` size a VOO's kernel (`VOOProposer`)."""
+    p = proposal
+    if p.kind == "voo":
+        return VOOProposer(geometry, p.omega, p.form, p.lam, p.first_level, p.restart, p.omega_decay, lanes, pool)
+    if p.kind == "uniform":
         return UniformProposer(lanes)
-    if name in ("doo", "randdoo"):
-        return PartitionProposer(geometry, lam, randomized=name == "randdoo")
-    raise ValueError(f"proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {name!r}")
+    if p.kind in ("doo", "randdoo"):
+        return PartitionProposer(geometry, p.lam, randomized=p.kind == "randdoo")
+    raise ValueError(f"proposer must be 'voo', 'uniform', 'doo' or 'randdoo', got {p.kind!r}")

@@ -57,14 +57,15 @@ import dataclasses
 import functools
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gtamp_jax import cells, compiles, fields, names
+from gtamp_jax import cells, compiles, fields, parts
 from gtamp_jax.evaluate import StateTable, batch_rows, bucket, evaluator, pad, quick_jit
+from gtamp_jax.parts import DeadEnds, Proposal
 from gtamp_jax.problem import Problem, check, kappa_dim, padded
 from gtamp_jax.proposers import archive_start
 from gtamp_jax.spaces import Box
@@ -72,71 +73,87 @@ from gtamp_jax.tree import NO_CHILD, NO_EDGE, NO_PARENT, ROOT_INDEX, Tree
 from gtamp_jax.voo import VOO
 from gtamp_jax.voot import SearchResult
 
-__all__ = ["SequenceConfig", "search"]
+__all__ = ["Bound", "SequenceConfig", "search"]
 
 Heuristic = Callable[[Any, np.ndarray], np.ndarray]
 
 
 @dataclasses.dataclass(frozen=True)
-class SequenceConfig:
-    """`batch`: prefixes cut per iteration. `lam`: λ, return per unit of unit-cube distance, either
-    absolute or (`lam_units = "reward_range"`) in units of the range of one-step rewards seen so
-    far, so one value serves problems of any reward scale (the bound is then a heuristic one).
-    `use_radius`: False drops the radius term (plain best-first). `tolerance`: certificate gap.
-    `exact_max_dim`: operators of at most this many dims get exact cell radii (scipy), wider ones
-    Monte-Carlo radii from `mc_samples` points. `omega`: the chance that a refinement draws uniformly
-    over its operator's box. `first_level`: VOO's first shrink level for in-cell draws (0: uniform over
-    the cell). `dead_end` (0: off): a prefix whose continuations tried are all infeasible, at least
-    `dead_end` of them and `dead_end_scale` times as many as the tree's nodes needed on average for
-    their first feasible κ, is a dead end — its continuations leave the queue and the prefix comes back
-    valued by the best of them, so its own cell is split next instead of drawing after it forever.
-    `learn_heuristic`: learn ĥ from the search even where the problem has a `heuristic`
-    (without it, the problem's own, admissible by contract, is used where there is one). `graft`: an
-    extension's first κ is the one the best prefix took at that depth, where it went that deep.
-    `stop_at_goal`: end the search after the iteration that reaches its first goal (a chain's subproblem
-    wants a goal, not the best return). `refine`: which cell a refinement at κ_t's node splits — "own":
-    κ_t's, as the bound alone would; "best": the sibling's with the best return through it (κ_t's own
-    where they tie), as VOO samples. `restart` (0: off): a node with no feasible κ whose best return has
-    not risen over its last `restart` κ forgets them for its in-cell draws (its cells and bounds keep
-    them), so a climb stuck on an infeasible plateau starts over from uniform draws, as VOOT's do."""
+class Bound:
+    """The bound a prefix is searched by: value + `lam`·cell radius, `lam` the return per unit of
+    unit-cube distance, absolute or (`lam_units` "reward_range") in units of the range of one-step
+    rewards seen so far, so one value serves any reward scale (the bound is then a heuristic one).
+    `use_radius` False drops the radius (plain best-first); `tolerance`: the certificate's gap.
+    Operators of at most `exact_max_dim` dims get exact cell radii (scipy), wider ones Monte-Carlo
+    radii from `mc_samples` points."""
 
-    batch: int = 8
     lam: float = 0.2
     lam_units: Literal["reward_range", "absolute"] = "reward_range"
     use_radius: bool = True
     tolerance: float = 1e-6
     exact_max_dim: int = 3
     mc_samples: int = 1024
-    omega: float = 0.1
-    first_level: int = 0
-    dead_end: int = 8
-    dead_end_scale: float = 16.0
-    learn_heuristic: bool = False
-    graft: bool = True
-    stop_at_goal: bool = False
+
+    def validate(self, owner: str) -> None:
+        if not (fields.number(self.lam) and self.lam >= 0):
+            raise ValueError(f"{owner}: lam must be a finite number >= 0, got {self.lam!r}")
+        fields.choice(owner, self, "lam_units", ("reward_range", "absolute"))
+        fields.flag(owner, self, ("use_radius",))
+        if not self.tolerance >= 0:
+            raise ValueError(f"{owner}: tolerance must be >= 0, got {self.tolerance!r}")
+        fields.integer(owner, self, ("exact_max_dim",), 0)
+        fields.integer(owner, self, ("mc_samples",), 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceConfig:
+    """Sequence search as parts (`gtamp_jax.parts`): `batch` prefixes cut per iteration; the
+    `proposal` of its refinements (VOO only: a refinement draws uniformly over its operator's box with
+    probability `omega`, else in a cell from `first_level`, and `restart`s as VOOT's nodes do); the
+    `bound` it orders prefixes by; its `dead_ends` (a prefix whose continuations are all infeasible
+    leaves the queue, valued by the best of them, so its own cell is split next). `refine`: which cell
+    a refinement at κ_t's node splits — "own" (κ_t's, as the bound alone would) or "best" (the sibling's
+    with the best return through it, as VOO samples). `graft`: an extension's first κ is the one the
+    best prefix took at that depth. `learn_heuristic`: learn ĥ even where the problem has a
+    `heuristic`. `stop_at_goal`: end after the iteration that reaches the first goal.
+
+    The default proposal draws over the whole cell without restarts and a prefix is a dead end after 8
+    infeasible κ and 16 times the mean first-feasible tries (chosen on the planning tuning seeds)."""
+
+    UNREAD: ClassVar[tuple[str, ...]] = ("form", "lam", "omega_decay")  # proposal fields it never reads
+
+    batch: int = 8
+    proposal: Proposal = Proposal(first_level=0, restart=0)
+    bound: Bound = Bound()
+    dead_ends: DeadEnds = DeadEnds(after=8, scale=16.0)
     refine: Literal["own", "best"] = "own"
-    restart: int = 0
+    graft: bool = True
+    learn_heuristic: bool = False
+    stop_at_goal: bool = False
+
+    @classmethod
+    def of(cls, **options: Any) -> SequenceConfig:
+        """The default config with `options` set by their flat names (or parts by theirs)."""
+        return parts.set_flat(cls(), options, "sequence search")
+
+    def replace(self, **options: Any) -> SequenceConfig:
+        """This config with `options` set by their flat names (or parts by theirs)."""
+        return parts.set_flat(self, options, "sequence search")
+
+    def options(self) -> dict[str, Any]:
+        """Its flat options that differ from the defaults (what a config's `options` would say)."""
+        return parts.options(self)
 
     def validate(self) -> None:
         owner = "sequence search"
         fields.integer(owner, self, ("batch",), 1)
-        if not (fields.number(self.lam) and self.lam >= 0):
-            raise ValueError(f"sequence search: lam must be a finite number >= 0, got {self.lam!r}")
-        fields.choice(owner, self, "lam_units", ("reward_range", "absolute"))
-        if not self.tolerance >= 0:
-            raise ValueError(f"sequence search: tolerance must be >= 0, got {self.tolerance!r}")
-        if self.exact_max_dim < 0 or self.mc_samples < 1:
-            raise ValueError("sequence search: exact_max_dim must be >= 0 and mc_samples >= 1")
-        if not (fields.number(self.omega) and 0.0 <= self.omega <= 1.0):
-            raise ValueError(f"sequence search: omega must be a probability in [0, 1], got {self.omega!r}")
-        fields.integer(owner, self, ("first_level",), 0)
-        fields.integer(owner, self, ("dead_end",), 0, " (0: off)")
-        if not (fields.number(self.dead_end_scale) and self.dead_end_scale >= 0):
-            raise ValueError(f"sequence search: dead_end_scale must be a number >= 0, got {self.dead_end_scale!r}")
-        fields.flag(owner, self, ("graft", "learn_heuristic"))
+        self.proposal.validate(owner)
+        fields.choice(owner, self.proposal, "kind", ("voo",), label="proposer")
+        parts.unread(owner, self.proposal, self.UNREAD, "sequence search")
+        self.bound.validate(owner)
+        self.dead_ends.validate(owner, SequenceConfig().dead_ends)
         fields.choice(owner, self, "refine", ("own", "best"))
-        fields.integer(owner, self, ("restart",), 0, " (0: off)")
-        fields.flag(owner, self, ("stop_at_goal",))
+        fields.flag(owner, self, ("graft", "learn_heuristic", "stop_at_goal"))
 
 
 @quick_jit(static_argnames=("first_level",))
@@ -241,11 +258,11 @@ class _Skeleton:
 
     def lam(self) -> float:
         """λ in return per unit-cube distance."""
-        if self.cfg.lam_units == "absolute":
-            return self.cfg.lam
+        if self.cfg.bound.lam_units == "absolute":
+            return self.cfg.bound.lam
         r = self.tree.edge_reward[: self.tree.num_edges]
         span = float(r.max() - r.min()) if r.size > 1 else 0.0
-        return self.cfg.lam * (span if span > 0 else 1.0)  # equal rewards so far still leave cells to split
+        return self.cfg.bound.lam * (span if span > 0 else 1.0)  # equal rewards so far still leave cells to split
 
     def h_of(self, edges: np.ndarray) -> np.ndarray:
         """ĥ after `edges` (learned ĥ read now, as it moves with the search)."""
@@ -285,7 +302,9 @@ class _Skeleton:
         open_ = (child == NO_CHILD) | (t.node_num_edges[np.maximum(child, 0)] == 0)
         paths = self.paths[:e]
         weights = np.where(paths >= 0, self.gamma ** np.arange(self.horizon)[None, :], 0.0)
-        slack = np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.use_radius else np.zeros(e)
+        slack = (
+            np.sum(weights * self.radius[np.maximum(paths, 0)], axis=1) if self.cfg.bound.use_radius else np.zeros(e)
+        )
         bound = self.ret[:e] + self.lam() * slack + self.gamma**depth * self.h_of(np.arange(e))
         top = float(bound[open_].max()) if open_.any() else -np.inf
         dead_nodes = self.dead_ends()
@@ -304,11 +323,11 @@ class _Skeleton:
         """Nodes below the root whose κ tried, none feasible, are at least `dead_end` and `dead_end_scale`
         times the mean tries a node needed for its first feasible κ."""
         t = self.tree
-        if not self.cfg.dead_end:
+        if not self.cfg.dead_ends.after:
             return np.zeros(0, np.int64)
-        needed = self.cfg.dead_end_scale * np.mean(self.first_feasible) if self.first_feasible else 0.0
+        needed = self.cfg.dead_ends.scale * np.mean(self.first_feasible) if self.first_feasible else 0.0
         n = np.arange(1, t.num_nodes)
-        return n[(t.node_num_edges[n] >= max(self.cfg.dead_end, needed)) & (t.node_num_feasible[n] == 0)]
+        return n[(t.node_num_edges[n] >= max(self.cfg.dead_ends.after, needed)) & (t.node_num_feasible[n] == 0)]
 
     def complete_best(self) -> float:
         t, e = self.tree, self.tree.num_edges
@@ -324,14 +343,16 @@ class _Skeleton:
         path = self.paths[edge, :d]
         child = int(t.edge_child[edge])
         can_extend = child != NO_CHILD and t.node_num_edges[child] == 0 and d < self.horizon
-        share = self.lam() * self.gamma ** np.arange(d) * self.radius[path] if self.cfg.use_radius else np.zeros(d)
+        share = (
+            self.lam() * self.gamma ** np.arange(d) * self.radius[path] if self.cfg.bound.use_radius else np.zeros(d)
+        )
         ahead = max(float(self.h_of(np.array([edge]))[0]), self.lam() * self.box_radius(d)) if can_extend else 0.0
         if can_extend and self.gamma**d * ahead >= share.max():
             return child, -1, True
         position = d - 1 - int(np.argmax(share[::-1]))  # ties go to the deepest κ
         generator = int(path[position])
         node = int(t.edge_node[generator])
-        begin = archive_start(t, self.start, node, self.cfg.restart)
+        begin = archive_start(t, self.start, node, self.cfg.proposal.restart)
         siblings = t.node_edges[node, begin : t.node_num_edges[node]]
         if siblings.size == 0:  # a restarted climb's first draw is uniform
             return node, -1, False
@@ -407,12 +428,12 @@ class _Skeleton:
         else:
             self.gap[edges[fresh]] = closest_new[fresh]
         stale = fresh | (closest_new / 2 < self.radius[edges])
-        if unit.dim <= self.cfg.exact_max_dim:
+        if unit.dim <= self.cfg.bound.exact_max_dim:
             self.radius[edges[stale]] = cells.exact_radii(unit, points, np.flatnonzero(stale))[stale]
         else:
             key = jax.random.fold_in(jax.random.key(self.index), t.num_edges)
             estimate = cells.radii(
-                key, unit, points, exact_max_dim=-1, mc_samples=self.cfg.mc_samples, nearest=self.gap[edges]
+                key, unit, points, exact_max_dim=-1, mc_samples=self.cfg.bound.mc_samples, nearest=self.gap[edges]
             )
             self.radius[edges[stale]] = estimate[stale]
 
@@ -445,110 +466,62 @@ def _unit_box(dim: int, weights: np.ndarray) -> Box:
     return _unit_cached(dim, tuple(float(w) for w in weights[:dim]))
 
 
-def search(
-    problems: Problem | Sequence[Problem],
-    budget: int,
-    seed: int = 0,
-    config: SequenceConfig | None = None,
-    heuristic: Heuristic | None = None,
-    **overrides,
-) -> SearchResult:
-    """Best-first sequence search on one skeleton or several sharing one queue, for `budget` evaluations.
+def _cut_inputs(
+    runs: list[_Skeleton], lanes: list[tuple], pool: int, size: int, omega: float, rng: np.random.Generator
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`_cut`'s arrays for a batch of `lanes` `(skeleton, node, generator edge, extend)`: every node's κ
+    once as a window of one pool (grown past `pool` rows if need be), each lane's window and generator
+    row, and whether it draws over the whole box (extending, no generator, or with probability ω)."""
+    kd = max(r.tree.kappa_dim for r in runs)
+    windows: dict[tuple[int, int], tuple[int, np.ndarray]] = {}  # (skeleton, node) -> its rows, once
+    for s, node, *_ in lanes:
+        if (s, node) not in windows:
+            t = runs[s].tree
+            edges = t.node_edges[node, runs[s].start.get(node, 0) : t.node_num_edges[node]]
+            windows[(s, node)] = (sum(len(e) for _, e in windows.values()), edges)
+    pool = max(pool, bucket(sum(len(e) for _, e in windows.values()), 16))
+    points = np.zeros((pool, kd), np.float32)
+    for (s, node), (at, edges) in windows.items():
+        run = runs[s]
+        depth = np.full(len(edges), run.tree.node_depth[node])
+        points[at : at + len(edges), : run.tree.kappa_dim] = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
+    start, count = np.zeros(size, np.int32), np.zeros(size, np.int32)
+    generator = np.zeros(size, np.int32)
+    extend = np.ones(size, bool)
+    for j, (s, node, gen, ext) in enumerate(lanes):
+        at, edges = windows[(s, node)]
+        start[j], count[j] = at, len(edges)
+        extend[j] = ext or gen < 0 or rng.random() < omega
+        generator[j] = at + (int(np.flatnonzero(edges == gen)[0]) if gen >= 0 else 0)
+    return pool, points, start, count, generator, extend
 
-    `heuristic(states, depth) -> [n]`: an admissible estimate of the return still to come from a batch
-    of states after `depth` operators; by default each problem's own `heuristic`, else one learned from
-    the search (always, with `learn_heuristic`).
-    """
-    cfg = names.replaced(config or SequenceConfig(), overrides, "sequence_search.search")
-    cfg.validate()
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
-        raise ValueError(f"sequence search: budget must be an integer >= 1, got {budget!r}")
-    skeletons: list[Problem] = list(problems) if isinstance(problems, (list, tuple)) else [problems]  # pyright: ignore[reportAssignmentType] (a Problem is a Protocol, not a Sequence)
-    if not skeletons:
-        raise ValueError("sequence search: give at least one problem (skeleton)")
-    given = (lambda p: None) if cfg.learn_heuristic else (lambda p: heuristic or getattr(p, "heuristic", None))
-    runs = [_Skeleton(i, p, given(p), cfg) for i, p in enumerate(skeletons)]
-    key = jax.random.key(seed)
-    rng = np.random.default_rng(seed)  # which refinements draw over the whole box (ω)
-    history = np.full(budget, -np.inf)
-    best, best_at, incumbent = -np.inf, (0, -1), -np.inf
-    done, certificate, reached = 0, None, False
-    pool = bucket(budget, 16)  # a node holds at most one κ per evaluation
-    admissible = all(r.learned is None for r in runs)
-    exact = all(u.dim <= cfg.exact_max_dim for r in runs for u in r.units.values())
-    proven = cfg.lam_units == "absolute" and exact and admissible
-    with compiles.counting() as built:
-        t0 = time.perf_counter()
-        while done < budget and not (reached and cfg.stop_at_goal):
-            live = [r for r in runs if r.pruned is None]
-            open_ = [r.bounds() for r in live]
-            bound = np.concatenate([b for b, _, _ in open_]) if live else np.zeros(0)
-            if bound.size == 0:
-                break
-            owner = np.concatenate([np.full(len(b), r.index) for r, (b, _, _) in zip(live, open_, strict=True)])
-            last = np.concatenate([e for _, e, _ in open_])
-            top = max(t for _, _, t in open_)  # the stop reads the bounds that dead ends left alone
-            if cfg.use_radius and incumbent >= top - cfg.tolerance:
-                certificate = top - incumbent if proven else None
-                break
-            k = min(cfg.batch, budget - done, bound.size)
-            order = np.argsort(-bound, kind="stable")[:k]
-            chosen = [(float(bound[i]), int(owner[i]), int(last[i])) for i in order]
-            lanes = [(s, *runs[s].plan_cut(e)) for _, s, e in chosen]
-            m = len(lanes)
-            size = bucket(m, cfg.batch)  # one lane count for the whole search
-            kd = max(r.tree.kappa_dim for r in runs)
-            windows: dict[tuple[int, int], tuple[int, np.ndarray]] = {}  # (skeleton, node) -> its rows, once
-            for s, node, *_ in lanes:
-                if (s, node) not in windows:
-                    t = runs[s].tree
-                    edges = t.node_edges[node, runs[s].start.get(node, 0) : t.node_num_edges[node]]
-                    windows[(s, node)] = (sum(len(e) for _, e in windows.values()), edges)
-            pool = max(pool, bucket(sum(len(e) for _, e in windows.values()), 16))  # grown past the budget's if need be
-            points = np.zeros((pool, kd), np.float32)
-            for (s, node), (at, edges) in windows.items():
-                run = runs[s]
-                depth = np.full(len(edges), run.tree.node_depth[node])
-                unit = run.geometry.to_unit(depth, run.tree.edge_kappa[edges])
-                points[at : at + len(edges), : run.tree.kappa_dim] = unit
-            start, count = np.zeros(size, np.int32), np.zeros(size, np.int32)
-            generator = np.zeros(size, np.int32)
-            extend = np.ones(size, bool)
-            for j, (s, node, gen, ext) in enumerate(lanes):
-                at, edges = windows[(s, node)]
-                start[j], count[j] = at, len(edges)
-                extend[j] = ext or gen < 0 or rng.random() < cfg.omega
-                generator[j] = at + (int(np.flatnonzero(edges == gen)[0]) if gen >= 0 else 0)
-            key, sub = jax.random.split(key)
-            u = _cut(jax.random.split(sub, size), points, start, count, generator, extend, first_level=cfg.first_level)
-            u = np.array(u)
-            for j, (s, node, _, ext) in enumerate(lanes):
-                if ext and cfg.graft and (kappa := runs[s].grafted(node)) is not None:
-                    u[j, : len(kappa)] = kappa
-            for s in sorted({s for s, _, _, _ in lanes}):
-                mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
-                run = runs[s]
-                first = run.tree.num_edges
-                run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
-                new = np.arange(first, run.tree.num_edges)
-                for i, e in enumerate(new):
-                    if run.ret[e] > best:
-                        best, best_at = float(run.ret[e]), (s, int(e))
-                    history[done + i] = best
-                done += len(new)
-                incumbent = max(incumbent, run.complete_best())
-                reached |= bool(run.tree.edge_goal[new].any())
-            for run in runs if cfg.use_radius and admissible else []:
-                if run.pruned is None:
-                    _, _, top = run.bounds()
-                    if top < incumbent - cfg.tolerance:
-                        run.pruned = {
-                            "evaluations": done,
-                            "best_bound": top,
-                            "incumbent": incumbent,
-                            "why": "best bound below the best complete return",
-                        }
-    history[done:] = best
+
+def _prune(runs: list[_Skeleton], done: int, incumbent: float, tolerance: float) -> None:
+    """Prune each live skeleton whose best open bound falls below the best complete return."""
+    for run in runs:
+        if run.pruned is None:
+            _, _, top = run.bounds()
+            if top < incumbent - tolerance:
+                run.pruned = {
+                    "evaluations": done,
+                    "best_bound": top,
+                    "incumbent": incumbent,
+                    "why": "best bound below the best complete return",
+                }
+
+
+def _result(
+    runs: list[_Skeleton],
+    best: float,
+    best_at: tuple[int, int],
+    history: np.ndarray,
+    done: int,
+    certificate: float | None,
+    wall: float,
+    built: compiles.Compiles,
+) -> SearchResult:
+    """The search's result: the best prefix's plan on its skeleton, every tree backed up."""
+    budget = len(history)
     s, edge = best_at
     run = runs[s]
     t = run.tree
@@ -571,7 +544,7 @@ def search(
         num_grafted=0,
         root_switches=[],
         root_backs=[],
-        wall_s=time.perf_counter() - t0 - built.seconds,
+        wall_s=wall,
         compile_s=built.seconds,
         num_compiles=built.compiled,
         num_cache_hits=built.cache_hits,
@@ -583,3 +556,91 @@ def search(
         evaluations_per_skeleton=[r.evaluations for r in runs],
         evaluations=np.minimum(np.arange(1, budget + 1), done),
     )
+
+
+def search(
+    problems: Problem | Sequence[Problem],
+    budget: int,
+    seed: int = 0,
+    config: SequenceConfig | None = None,
+    heuristic: Heuristic | None = None,
+    **overrides,
+) -> SearchResult:
+    """Best-first sequence search on one skeleton or several sharing one queue, for `budget` evaluations.
+
+    `heuristic(states, depth) -> [n]`: an admissible estimate of the return still to come from a batch
+    of states after `depth` operators; by default each problem's own `heuristic`, else one learned from
+    the search (always, with `learn_heuristic`).
+    """
+    cfg = parts.set_flat(config or SequenceConfig(), overrides, "sequence_search.search")
+    cfg.validate()
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+        raise ValueError(f"sequence search: budget must be an integer >= 1, got {budget!r}")
+    skeletons: list[Problem] = list(problems) if isinstance(problems, (list, tuple)) else [problems]  # pyright: ignore[reportAssignmentType] (a Problem is a Protocol, not a Sequence)
+    if not skeletons:
+        raise ValueError("sequence search: give at least one problem (skeleton)")
+    given = (lambda p: None) if cfg.learn_heuristic else (lambda p: heuristic or getattr(p, "heuristic", None))
+    runs = [_Skeleton(i, p, given(p), cfg) for i, p in enumerate(skeletons)]
+    key = jax.random.key(seed)
+    rng = np.random.default_rng(seed)  # which refinements draw over the whole box (ω)
+    history = np.full(budget, -np.inf)
+    best, best_at, incumbent = -np.inf, (0, -1), -np.inf
+    done, certificate, reached = 0, None, False
+    pool = bucket(budget, 16)  # a node holds at most one κ per evaluation
+    admissible = all(r.learned is None for r in runs)
+    exact = all(u.dim <= cfg.bound.exact_max_dim for r in runs for u in r.units.values())
+    proven = cfg.bound.lam_units == "absolute" and exact and admissible
+    with compiles.counting() as built:
+        t0 = time.perf_counter()
+        while done < budget and not (reached and cfg.stop_at_goal):
+            live = [r for r in runs if r.pruned is None]
+            open_ = [r.bounds() for r in live]
+            bound = np.concatenate([b for b, _, _ in open_]) if live else np.zeros(0)
+            if bound.size == 0:
+                break
+            owner = np.concatenate([np.full(len(b), r.index) for r, (b, _, _) in zip(live, open_, strict=True)])
+            last = np.concatenate([e for _, e, _ in open_])
+            top = max(t for _, _, t in open_)  # the stop reads the bounds that dead ends left alone
+            if cfg.bound.use_radius and incumbent >= top - cfg.bound.tolerance:
+                certificate = top - incumbent if proven else None
+                break
+            k = min(cfg.batch, budget - done, bound.size)
+            order = np.argsort(-bound, kind="stable")[:k]
+            chosen = [(float(bound[i]), int(owner[i]), int(last[i])) for i in order]
+            lanes = [(s, *runs[s].plan_cut(e)) for _, s, e in chosen]
+            m = len(lanes)
+            size = bucket(m, cfg.batch)  # one lane count for the whole search
+            pool, points, start, count, generator, extend = _cut_inputs(
+                runs, lanes, pool, size, cfg.proposal.omega, rng
+            )
+            key, sub = jax.random.split(key)
+            u = _cut(
+                jax.random.split(sub, size),
+                points,
+                start,
+                count,
+                generator,
+                extend,
+                first_level=cfg.proposal.first_level,
+            )
+            u = np.array(u)
+            for j, (s, node, _, ext) in enumerate(lanes):
+                if ext and cfg.graft and (kappa := runs[s].grafted(node)) is not None:
+                    u[j, : len(kappa)] = kappa
+            for s in sorted({s for s, _, _, _ in lanes}):
+                mine = [j for j, lane in enumerate(lanes) if lane[0] == s]
+                run = runs[s]
+                first = run.tree.num_edges
+                run.add(np.asarray([lanes[j][1] for j in mine], np.int64), u[mine, : run.tree.kappa_dim])
+                new = np.arange(first, run.tree.num_edges)
+                for i, e in enumerate(new):
+                    if run.ret[e] > best:
+                        best, best_at = float(run.ret[e]), (s, int(e))
+                    history[done + i] = best
+                done += len(new)
+                incumbent = max(incumbent, run.complete_best())
+                reached |= bool(run.tree.edge_goal[new].any())
+            if cfg.bound.use_radius and admissible:
+                _prune(runs, done, incumbent, cfg.bound.tolerance)
+    history[done:] = best
+    return _result(runs, best, best_at, history, done, certificate, time.perf_counter() - t0 - built.seconds, built)

@@ -16,13 +16,14 @@ import dataclasses
 import math
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
 
-from gtamp_jax import compiles, fields, names, proposers
+from gtamp_jax import compiles, fields, parts, proposers
 from gtamp_jax.evaluate import StateTable, batch_rows, bucket, evaluator, pad
+from gtamp_jax.parts import DeadEnds, Expansion, Learned, Proposal, RootSwitch, Selection, Widening
 from gtamp_jax.problem import Padded, Problem, check, kappa_dim, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
@@ -30,226 +31,103 @@ from gtamp_jax.tree import NO_CHILD, ROOT_INDEX, Tree
 if TYPE_CHECKING:  # the learned guides import the planners' parts; only their types are needed here
     from gtamp_jax.learning.guides import Guide, Prior
 
-__all__ = ["PRESETS", "VOOTConfig", "SearchResult", "preset", "search"]
+__all__ = [
+    "PRESETS",
+    "DeadEnds",
+    "Expansion",
+    "Learned",
+    "Proposal",
+    "RootSwitch",
+    "SearchResult",
+    "Selection",
+    "VOOTConfig",
+    "Widening",
+    "preset",
+    "search",
+]
 
 
 @dataclasses.dataclass(frozen=True)
 class VOOTConfig:
-    """How VOOT expands, widens, chooses, backs up and proposes.
+    """VOOT as parts (`gtamp_jax.parts`): what a node proposes, when it widens, how it selects and
+    backs up, how a simulation expands, when the root switches, when a node is a dead end, and the
+    learned guides. `batch`: simulations per iteration (K lanes, each evaluating one new κ);
+    `stop_at_goal`: end at the first goal (`num_simulations` then counts what was spent); `shard`:
+    split each batched evaluation over the JAX devices (the same answers).
 
-    `expansion`: "chain" is Algorithm 2 as written (every fresh node widens at once, so a simulation
-    adds κ down to a dead end, a goal or the depth limit); "single" adds one κ per simulation and
-    values the fresh node by its leaf value (0, or a roll-out), the classic MCTS expansion.
+    Build one from parts, `VOOTConfig(proposal=Proposal(omega=0.3))`, from flat names,
+    `VOOTConfig.of(omega=0.3)` (a config's `options`), or from a preset, `preset("pw-uct", c=0.5)`.
+    The defaults are the library's VOOT; `docs/design.md` says how each was chosen."""
 
-    `widening`: "seed" adds a κ when `|A(s)| ≤ δ·N(s)^α` (progressive widening; α = 1 is Algorithm 2
-    as written, the default α = 0.5 lets every node keep widening while the visits that pass through it
-    still reach the nodes below); "reevaluate" is the reference VOOT rule: after a new κ a node
-    re-evaluates its κ `w·decay^depth` times (UCB with weight `c`) before it samples again, and samples
-    at once while its newest κ is infeasible — a fixed share of a node's visits, so uncapped it spends
-    most simulations near the root.
-    `widen_last`: a simulation whose walk would evaluate nothing new (it re-walks known κ to the
-    horizon, a goal or a dead end) widens a node it passed instead, so that every simulation tries a
-    new κ (`SearchResult.fresh` records which did): its last node; with `widen_at` "spread" (seed
-    widening) only the first lane of a batch to reach that node widens it, and each further lane the
-    node of its path furthest behind its allowance, least `(|A(s)| + k) / δ·N(s)^α` with k the κ this
-    batch already adds there — so K lanes do not all pile into one last node (K = 1 is "last").
-    `graft`: a fresh node continues with the best plan's κ of each depth below it — evaluated from the
-    fresh node's own state, kept as real edges — until one fails, a goal or the end of that plan: a new
-    κ is then judged with the rest of the best plan instead of by an empty leaf, which greedy max backup
-    could never prefer to a complete plan (a roll-out whose policy is the incumbent plan;
-    `num_grafted` counts its transitions).
-    `c`: UCB weight among existing κ (0 is greedy). `backup`: "max" (deterministic problems, the
-    reference default) or "mean" (Algorithm 2). `proposer`: "voo" (with `form` "sampling" or
-    "optimistic"), "uniform" (PW-UCT), "doo" or "randdoo" (DOOT, RandDOOT); `lam` weighs the cell
-    size in the optimistic VOO and in DOO; `first_level` is VOO's widest in-cell level (`VOO`: 0 draws
-    over the whole cell first, 1 at most `e^-1` of the box from the node's best κ, as the reference).
-    The widening rule alone decides when a node adds a κ, for as long as the budget lasts (a node of
-    only infeasible κ always widens: selecting a dead end teaches nothing); `max_width` > 0 caps the κ a
-    node may hold once one of them is feasible (0: no cap). `restart` (VOO, 0: off): a node with no
-    feasible κ whose best reward has not risen over its last `restart` κ forgets them, and its VOO
-    starts again from uniform draws — VOO climbing infeasible values can settle in a basin that holds
-    no feasible κ (Rastrigin), and its cell there only shrinks. `omega_decay` (VOO, 0: off): a
-    node's ω falls linearly from 1 at its first κ to `omega` at its `omega_decay`-th, so that the few κ
-    a node holds before a root switch spread over its space instead of copying its best κ.
-    `max_depth`: depth limit of the tree (0 = the horizon); a simulation that reaches it (or, with
-    "single", its fresh node) below the horizon takes a `rollout`-step uniform roll-out as its leaf
-    value (0 steps: value 0). The roll-out's κ are screened as the tree's are (`attempts`, on the host
-    then), and with `rollout_motion = "estimated"` it steps `problem.estimated()`, the same problem with
-    its motions scored by straight-line length and not planned (a fast first estimate of a
-    fresh edge that postpones the motion planner); the tree's own κ are always checked.
-    `n_switch`: when > 0, the root moves to its best child once it holds
-    that many feasible κ (the reference's root switching) and, in a batch, has sent as many simulations
-    below them as one lane at a time would have (`_Search._searched`); `n_back` > 0 undoes a switch
-    that stalls: a root that has gone `n_back` simulations without the best return rising hands the
-    root back to its parent and closes the edge into it (its Q −∞), so that the next switch commits
-    to another child; each further stall before the best return rises undoes one level more (two,
-    three, …), so a commitment made high in the tree is undone too.
-    `attempts`: candidates a node tries for each
-    new κ (the reference's feasibility checks) against the problem's `screen` (geometry and end
-    configurations, no motion), part by part: the parts that pass are kept and the next part gets its
-    own `attempts` tries; the first candidate stands where no part passes. One simulation however many
-    are screened; `SearchResult.num_screened` counts them. `dead_end` (0: off): with max backup, a node
-    below the root that has tried `dead_end` κ, none feasible, is a dead end: the κ into it is
-    revalued by the node's best κ instead of the fresh node's leaf value its first return used
-    (`Tree.revalue_dead_end`), so that a greedy search leaves it, and every node whose κ was lowered
-    may try `max_width` κ more — a node that spent its width on infeasible κ before its first
-    feasible one has a sibling to offer. `dead_end_scale` (0: off) lets the threshold grow with the
-    domain: a node is dead after `max(dead_end, dead_end_scale × t̄)` κ, t̄ the mean tries the nodes
-    of this tree needed for their first feasible κ — where live nodes need hundreds of tries (Shekel),
-    a fixed threshold would declare them dead. `stop_at_goal`: end the search at the first goal
-    (`num_simulations` then counts what was spent). `shard`: split each batched evaluation over
-    the available JAX devices (no effect on one device; the same answers).
-
-    Guides (`docs/learning.md`; `search(..., guide=, prior=)` or checkpoint paths `sampler`, `q_model`): with a
-    guide, each new κ is the node's proposer's with probability `p`, else the guide's — `p > 0` keeps
-    every region reachable. With a prior, each new edge's Q starts at Q_α(s, κ) and backups blend it
-    with the Monte-Carlo value, `Q = (1 − q)·Q_α + q·Q_MC`, `q = q_blend` (`q_schedule = "visits"`:
-    `q_blend` at the first visit, rising to 1 with visits; see `Tree.backup`).
-    """
-
-    batch: int = 1  # simulations per iteration (K lanes, each evaluating one new κ)
-    expansion: Literal["chain", "single"] = "single"
-    widening: Literal["seed", "reevaluate"] = "seed"
-    delta: float = 1.0  # seed widening: a node adds a κ while |A(s)| ≤ δ·N(s)^α
-    alpha: float = 0.5  # seed widening's exponent α
-    w: float = 5.0  # reevaluate widening: re-evaluations w·decay^depth of a node's κ before it samples again
-    decay: float = 0.9  # reevaluate widening: per-depth factor of w
-    c: float = 0.0
-    backup: Literal["max", "mean"] = "max"
-    proposer: Literal["voo", "uniform", "doo", "randdoo"] = "voo"
-    form: Literal["sampling", "optimistic"] = "sampling"
-    omega: float = 0.1  # VOO's probability of a uniform κ; 0.1 of {0.3, 0.2, 0.1, 0.05} on the planning tuning seeds
-    omega_decay: int = 0  # VOO's ω falls from 1 at a node's first κ to omega at this many (0: constant)
-    first_level: int = 1
-    lam: float = 0.5
-    virtual_loss: float = 1.0  # the j-th lane of a batch through an edge sees its Q lowered by this·j/(N + j)
-    max_width: int = 0
-    attempts: int = 1
-    dead_end: int = 0
-    dead_end_scale: float = 0.0
-    max_depth: int = 0
-    rollout: int = 0
-    rollout_motion: Literal["checked", "estimated"] = "checked"
-    n_switch: int = 0
-    n_back: int = 0
+    batch: int = 1
+    proposal: Proposal = Proposal()
+    widening: Widening = Widening()
+    selection: Selection = Selection()
+    expansion: Expansion = Expansion()
+    root: RootSwitch = RootSwitch()
+    dead_ends: DeadEnds = DeadEnds()
+    learned: Learned = Learned()
     stop_at_goal: bool = False
-    graft: bool = True
-    widen_last: bool = True
-    widen_at: Literal["last", "spread"] = "spread"
-    restart: int = 200
     shard: bool = False
-    p: float = 1.0
-    q_blend: float = 1.0
-    q_schedule: Literal["constant", "visits"] = "constant"
-    sampler: str = ""
-    q_model: str = ""
+
+    @classmethod
+    def of(cls, **options: Any) -> VOOTConfig:
+        """The default config with `options` set by their flat names (or parts by theirs)."""
+        return parts.set_flat(cls(), options, "VOOT")
+
+    def replace(self, **options: Any) -> VOOTConfig:
+        """This config with `options` set by their flat names (or parts by theirs)."""
+        return parts.set_flat(self, options, "VOOT")
+
+    def options(self) -> dict[str, Any]:
+        """Its flat options that differ from the defaults (what a config's `options` would say)."""
+        return parts.options(self)
 
     def validate(self) -> None:
-        fields.integer("VOOT", self, ("batch", "attempts"), 1)
-        counts = ("max_width", "max_depth", "rollout", "n_switch", "n_back", "dead_end", "first_level", "restart")
-        fields.integer("VOOT", self, (*counts, "omega_decay"), 0)
-        self._validate_ranges()
-        for name, allowed in CHOICES.items():
-            fields.choice("VOOT", self, name, allowed)
-        self._validate_combinations()
-        self._validate_used()
-
-    def _validate_ranges(self) -> None:
-        if self.first_level > 16:
-            raise ValueError(f"VOOT: first_level must be in [0, 16] (VOO's max_levels), got {self.first_level!r}")
-        if self.n_back and not self.n_switch:
-            raise ValueError(f"VOOT: n_back={self.n_back} undoes root switches and needs n_switch >= 1")
-        if not self.dead_end_scale >= 0 or (self.dead_end_scale > 0 and not self.dead_end):
-            raise ValueError(
-                f"VOOT: dead_end_scale must be >= 0 and needs dead_end >= 1, got "
-                f"dead_end_scale={self.dead_end_scale!r}, dead_end={self.dead_end!r}"
-            )
-        if not self.delta > 0 or not 0 < self.alpha <= 1:
-            raise ValueError(
-                f"VOOT: delta must be > 0 and alpha in (0, 1], got delta={self.delta!r}, alpha={self.alpha!r}"
-            )
-        if not self.w >= 0 or not 0 < self.decay <= 1:
-            raise ValueError(f"VOOT: w must be >= 0 and decay in (0, 1], got w={self.w!r}, decay={self.decay!r}")
-        if not self.c >= 0 or not self.lam >= 0 or not self.virtual_loss >= 0:
-            raise ValueError(
-                f"VOOT: c, lam and virtual_loss must be >= 0, got {self.c!r}, {self.lam!r}, {self.virtual_loss!r}"
-            )
-        if not 0.0 <= self.omega <= 1.0:
-            raise ValueError(f"VOOT: omega must be in [0, 1], got {self.omega!r}")
-        if not 0.0 <= self.p <= 1.0 or not 0.0 <= self.q_blend <= 1.0:
-            raise ValueError(f"VOOT: p and q_blend must be in [0, 1], got p={self.p!r}, q_blend={self.q_blend!r}")
-
-    def _validate_combinations(self) -> None:
-        if self.rollout_motion == "estimated" and not self.rollout:
-            raise ValueError("VOOT: rollout_motion='estimated' applies to roll-outs; set rollout >= 1 steps")
-        if self.attempts > 1 and self.proposer == "doo":
+        fields.integer("VOOT", self, ("batch",), 1)
+        fields.flag("VOOT", self, ("stop_at_goal", "shard"))
+        for part in (
+            self.expansion,
+            self.root,
+            self.dead_ends,
+            self.widening,
+            self.selection,
+            self.proposal,
+            self.learned,
+        ):
+            part.validate("VOOT")
+        if self.expansion.attempts > 1 and self.proposal.kind == "doo":
             raise ValueError(
                 "VOOT: attempts must be 1 with proposer 'doo' (it proposes one point per cell, its "
                 "centre); use 'randdoo' to screen several points of a cell"
             )
 
-    def _validate_used(self) -> None:
-        """A field changed from its default where the other settings never read it is a mistake."""
-        defaults = VOOTConfig()
-        unused = (
-            {"w": "widening='reevaluate'", "decay": "widening='reevaluate'"}
-            if self.widening == "seed"
-            else {"delta": "widening='seed'", "alpha": "widening='seed'", "widen_at": "widening='seed'"}
-        )
-        if not self.widen_last:
-            unused["widen_at"] = "widen_last=True"
-        if self.proposer != "voo":
-            unused |= {k: "proposer='voo'" for k in ("omega", "omega_decay", "form", "first_level", "restart")}
-        if self.proposer == "uniform" or (self.proposer == "voo" and self.form == "sampling"):
-            unused["lam"] = "proposer 'doo' or 'randdoo', or form='optimistic'"
-        for name, where in unused.items():
-            if getattr(self, name) != getattr(defaults, name):
-                raise ValueError(
-                    f"VOOT: {name}={getattr(self, name)!r} has no effect with widening={self.widening!r} "
-                    f"and proposer={self.proposer!r} (it is used with {where}); drop it"
-                )
 
-
-CHOICES: dict[str, tuple[str, ...]] = {  # VOOTConfig's fields that name one of a few things, in checking order
-    "expansion": ("chain", "single"),
-    "widening": ("seed", "reevaluate"),
-    "widen_at": ("last", "spread"),
-    "rollout_motion": ("checked", "estimated"),
-    "backup": ("max", "mean"),
-    "proposer": ("voo", "uniform", "doo", "randdoo"),
-    "form": ("sampling", "optimistic"),
-    "q_schedule": ("constant", "visits"),
-}
-
-PRESETS: dict[str, dict[str, Any]] = {
-    "voot": {},  # the library's VOOT
-    "voot-reference": {
-        "widening": "reevaluate",
-        "graft": False,
-        "widen_last": False,
-        "restart": 0,
-    },  # the reference VOOT's driver
-    "pw-uct": {
-        "proposer": "uniform",
-        "widening": "seed",
-        "alpha": 1.0,
-        "delta": 0.5,
-        "c": 0.1,
-        "graft": False,
-        "widen_last": False,
-    },  # uniform κ, |A(s)| ≤ δ·N(s), UCB
-    "doot": {"proposer": "doo"},
-    "randdoot": {"proposer": "randdoo"},
-    "uniform-tree": {"proposer": "uniform"},  # the library's driver with uniform κ
+PRESETS: dict[str, VOOTConfig] = {
+    "voot": VOOTConfig(),  # the library's VOOT
+    "voot-reference": VOOTConfig(  # the reference VOOT's driver
+        proposal=Proposal(restart=0),
+        widening=Widening(kind="reevaluate", widen_last=False),
+        expansion=Expansion(graft=False),
+    ),
+    "pw-uct": VOOTConfig(  # uniform κ, |A(s)| ≤ δ·N(s), UCB
+        proposal=Proposal(kind="uniform"),
+        widening=Widening(alpha=1.0, delta=0.5, widen_last=False),
+        selection=Selection(c=0.1),
+        expansion=Expansion(graft=False),
+    ),
+    "doot": VOOTConfig(proposal=Proposal(kind="doo")),
+    "randdoot": VOOTConfig(proposal=Proposal(kind="randdoo")),
+    "uniform-tree": VOOTConfig(proposal=Proposal(kind="uniform")),  # the library's driver with uniform κ
 }
 
 
-def preset(name: str, **overrides: Any) -> VOOTConfig:
-    """A named configuration (`PRESETS`) with `overrides` on top: a baseline as it is published, so that a
+def preset(name: str, **options: Any) -> VOOTConfig:
+    """A named composition (`PRESETS`) with `options` on top: a baseline as it is published, so that a
     config cannot get half of one (PW-UCT needs its own widening, its UCB and no grafting together)."""
     if name not in PRESETS:
         raise ValueError(f"VOOT: unknown preset {name!r}; presets are {sorted(PRESETS)}")
-    return VOOTConfig(**(PRESETS[name] | overrides))
+    return PRESETS[name].replace(**options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -307,25 +185,16 @@ class _Search:
     def __init__(self, problem: Problem, seed: int, cfg: VOOTConfig, budget: int, guide=None, prior=None):
         self.problem, self.cfg, self.guide, self.prior = problem, cfg, guide, prior
         self.horizon = problem.horizon
-        self.limit = min(cfg.max_depth or self.horizon, self.horizon)
+        self.limit = min(cfg.expansion.max_depth or self.horizon, self.horizon)
         self.geometry: Padded = padded(problem)
-        self.proposer = proposers.make(
-            cfg.proposer,
-            self.geometry,
-            cfg.omega,
-            cfg.form,
-            cfg.lam,
-            cfg.first_level,
-            cfg.restart,
-            cfg.omega_decay,
-            lanes=cfg.batch * cfg.attempts,
-            pool=budget,  # a node holds at most one κ per simulation
+        self.proposer = proposers.make(  # a node holds at most one κ per simulation: `budget` sizes its pool
+            cfg.proposal, self.geometry, lanes=cfg.batch * cfg.expansion.attempts, pool=budget
         )
         self.evaluate = evaluator(problem, shard=cfg.shard)
-        self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.attempts > 1 else None
+        self.screen = evaluator(problem, shard=cfg.shard, method="screen") if cfg.expansion.attempts > 1 else None
         self.lanes = bucket(cfg.batch)  # jitted batches are padded to these sizes at least: one shape each
-        self.candidates = bucket(cfg.batch * cfg.attempts)
-        self.model = problem.estimated() if cfg.rollout_motion == "estimated" else problem  # pyright: ignore[reportAttributeAccessIssue] (checked in `search`)
+        self.candidates = bucket(cfg.batch * cfg.expansion.attempts)
+        self.model = problem.estimated() if cfg.expansion.rollout_motion == "estimated" else problem  # pyright: ignore[reportAttributeAccessIssue] (checked in `search`)
         self.evaluate_model = evaluator(self.model, shard=cfg.shard)  # the roll-outs' step
         parts = getattr(problem, "parts", lambda depth: 1)
         self.parts = np.array([int(parts(t)) for t in range(self.horizon)], np.int64)
@@ -351,18 +220,20 @@ class _Search:
         if n == 0 or t.node_num_feasible[node] == 0:  # selecting a dead end teaches nothing
             return m
         held = n - self.reopened.get(node, 0)  # a node whose κ led into a dead end gets a fresh width
-        room = max(cfg.max_width - held, 0) if cfg.max_width else m
-        if cfg.widening == "seed":
+        room = max(cfg.widening.max_width - held, 0) if cfg.widening.max_width else m
+        if cfg.widening.kind == "seed":
             visits, pending = int(t.node_visits[node]), 0
-            while pending < min(m, room) and n + pending <= cfg.delta * (visits + pending) ** cfg.alpha:
+            while (
+                pending < min(m, room) and n + pending <= cfg.widening.delta * (visits + pending) ** cfg.widening.alpha
+            ):
                 pending += 1
             return pending
         if not t.edge_feasible[t.node_edges[node, n - 1]]:
             return min(m, room)
-        limit = cfg.w * cfg.decay ** int(t.node_depth[node])
+        limit = cfg.widening.w * cfg.widening.decay ** int(t.node_depth[node])
         reevals, pending = int(t.node_reevals[node]), 0
         for _ in range(m):
-            if cfg.max_width and held + pending >= cfg.max_width:
+            if cfg.widening.max_width and held + pending >= cfg.widening.max_width:
                 break
             if reevals < limit:
                 reevals += 1
@@ -389,7 +260,7 @@ class _Search:
                 choosing = members[self._widenings(node, len(members)) :]
                 if not choosing:
                     continue
-                chosen = t.select_many(node, len(choosing), cfg.c, cfg.virtual_loss)
+                chosen = t.select_many(node, len(choosing), cfg.selection.c, cfg.selection.virtual_loss)
                 children = t.edge_child[chosen].tolist()
                 for i, edge, child in zip(choosing, chosen.tolist(), children, strict=True):
                     lane = lanes[i]
@@ -400,18 +271,27 @@ class _Search:
                     else:
                         below.setdefault(child, []).append(i)
             groups = below
-        if cfg.widen_last:  # a walk that would try nothing new widens a node it passed instead
-            spread = cfg.widen_at == "spread" and cfg.widening == "seed"
-            adds: dict[int, int] = {}  # node -> κ this batch's walks already add there
-            for lane in lanes:
-                if lane[2] != "expand" and lane[1]:
-                    last, path = int(t.edge_node[lane[1][-1]]), lane[1]
-                    if spread and last in adds:
-                        last, path = self._behind(path, adds)
-                    if not cfg.max_width or t.node_num_edges[last] - self.reopened.get(last, 0) < cfg.max_width:
-                        lane[0], lane[1], lane[2] = last, path[:-1], "expand"
-                        adds[last] = adds.get(last, 0) + 1
+        if cfg.widening.widen_last:
+            self._widen_passed(lanes)
         return lanes
+
+    def _widen_passed(self, lanes: list[list]) -> None:
+        """A walk that would try nothing new widens a node it passed instead (`widen_last`): its last, or
+        with "spread" the node of its path furthest behind its allowance once that last one is taken."""
+        t, cfg = self.tree, self.cfg
+        spread = cfg.widening.widen_at == "spread" and cfg.widening.kind == "seed"
+        adds: dict[int, int] = {}  # node -> κ this batch's walks already add there
+        for lane in lanes:
+            if lane[2] != "expand" and lane[1]:
+                last, path = int(t.edge_node[lane[1][-1]]), lane[1]
+                if spread and last in adds:
+                    last, path = self._behind(path, adds)
+                if (
+                    not cfg.widening.max_width
+                    or t.node_num_edges[last] - self.reopened.get(last, 0) < cfg.widening.max_width
+                ):
+                    lane[0], lane[1], lane[2] = last, path[:-1], "expand"
+                    adds[last] = adds.get(last, 0) + 1
 
     def _behind(self, path: list[int], adds: dict[int, int]) -> tuple[int, list[int]]:
         """The node of `path` furthest behind its widening allowance, counting the κ the batch already
@@ -419,7 +299,7 @@ class _Search:
         t, cfg = self.tree, self.cfg
         on = t.edge_node[np.asarray(path)]
         held = t.node_num_edges[on] + np.asarray([adds.get(int(v), 0) for v in on])
-        ratio = held / (cfg.delta * np.maximum(t.node_visits[on], 1) ** cfg.alpha)
+        ratio = held / (cfg.widening.delta * np.maximum(t.node_visits[on], 1) ** cfg.widening.alpha)
         at = len(on) - 1 - int(np.argmin(ratio[::-1]))
         return int(on[at]), path[: at + 1]
 
@@ -427,7 +307,7 @@ class _Search:
     def _propose(self, nodes: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """The unit-cube κ `[m, kd]` each of `nodes` adds: the proposer's (or, with probability 1 − p,
         the guide's); with `attempts` > 1 the candidates screened part by part (`_screened`)."""
-        t, cfg, a = self.tree, self.cfg, self.cfg.attempts
+        t, cfg, a = self.tree, self.cfg, self.cfg.expansion.attempts
         m = len(nodes)
         self.key, k_ask = jax.random.split(self.key)
         if a == 1:
@@ -435,9 +315,9 @@ class _Search:
         else:
             u = self.proposer.propose_many(k_ask, t, nodes, depth, a).reshape(m * a, -1)
         rows, rows_depth = np.repeat(nodes, a), np.repeat(depth, a)
-        if self.guide is not None and cfg.p < 1.0:
+        if self.guide is not None and cfg.learned.p < 1.0:
             self.key, k_mix, k_guide = jax.random.split(self.key, 3)
-            guided = np.asarray(jax.random.uniform(k_mix, (max(m * a, self.candidates),)))[: m * a] >= cfg.p
+            guided = np.asarray(jax.random.uniform(k_mix, (max(m * a, self.candidates),)))[: m * a] >= cfg.learned.p
             if guided.any():
                 g = self.guide.propose(k_guide, self.states.gather(rows[guided]), rows_depth[guided])
                 u = u.copy()
@@ -506,7 +386,7 @@ class _Search:
         t = self.tree
         depth = t.node_depth[nodes]
         u = self._propose(nodes, depth)
-        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0]) if self.cfg.dead_end_scale else nodes[:0]
+        barren = np.unique(nodes[t.node_num_feasible[nodes] == 0]) if self.cfg.dead_ends.scale else nodes[:0]
         edges, children = self._evaluate(nodes, self.geometry.from_unit(depth, u))
         for node in barren[t.node_num_feasible[barren] > 0]:
             row = t.node_edges[node, : t.node_num_edges[node]]
@@ -540,7 +420,7 @@ class _Search:
 
     def _leaf_values(self, nodes: np.ndarray) -> np.ndarray:
         """Roll-out returns `[m]` from `nodes` at the depth limit (zeros without roll-outs)."""
-        if not self.cfg.rollout or len(nodes) == 0:
+        if not self.cfg.expansion.rollout or len(nodes) == 0:
             return np.zeros(len(nodes))
         if self.screen is not None or self.model is not self.problem:
             return self._host_rollout(nodes)
@@ -549,13 +429,13 @@ class _Search:
         depth = self.tree.node_depth[nodes].astype(np.int32)
         values = rollout(
             self.problem,
-            self.cfg.rollout,
+            self.cfg.expansion.rollout,
             self.geometry,
             jax.random.split(k_roll, size),
             self.states.gather(pad(nodes, size)),
             pad(depth, size),
         )
-        self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.rollout, self.horizon - depth)))
+        self.num_rollout_steps += int(np.sum(np.minimum(self.cfg.expansion.rollout, self.horizon - depth)))
         return np.asarray(values, np.float64)[: len(nodes)]
 
     def _host_rollout(self, nodes: np.ndarray) -> np.ndarray:
@@ -566,13 +446,13 @@ class _Search:
         depth = self.tree.node_depth[nodes].astype(np.int64)
         alive = depth < self.horizon
         total, scale = np.zeros(m), np.ones(m)
-        for _ in range(cfg.rollout):
+        for _ in range(cfg.expansion.rollout):
             rows = np.flatnonzero(alive)
             if not len(rows):
                 break
             self.key, k_draw = jax.random.split(self.key)
             at = jax.tree.map(lambda x, r=rows: x[r], states)
-            shape = (max(len(rows), self.lanes), cfg.attempts, self.tree.kappa_dim)
+            shape = (max(len(rows), self.lanes), cfg.expansion.attempts, self.tree.kappa_dim)
             cand = np.asarray(jax.random.uniform(k_draw, shape))[: len(rows)]
             u = self._screened(at, depth[rows], cand)
             size = batch_rows(self.evaluate_model, len(rows), self.lanes)
@@ -608,24 +488,31 @@ class _Search:
                 lanes[i][0] = child
                 if child == NO_CHILD:
                     lanes[i][2] = "end"
-                elif t.node_depth[child] >= self.limit or self.cfg.expansion == "single":
+                elif t.node_depth[child] >= self.limit or self.cfg.expansion.kind == "single":
                     lanes[i][2] = "leaf"
                 else:
                     still.append(i)
             active = still
-        if self.cfg.graft:
+        if self.cfg.expansion.graft:
             self._graft(lanes)
         at_leaf = [i for i, lane in enumerate(lanes) if lane[2] == "leaf" and t.node_depth[lane[0]] < self.horizon]
         values = np.zeros(k)
         values[at_leaf] = self._leaf_values(np.asarray([lanes[i][0] for i in at_leaf], np.int64))
         paths = [path for _, path, _ in lanes]
-        t.backup_many(paths, values, self.problem.discount, self.cfg.backup, self.cfg.q_blend, self.cfg.q_schedule)
-        if self.cfg.dead_end and self.cfg.backup == "max":
+        t.backup_many(
+            paths,
+            values,
+            self.problem.discount,
+            self.cfg.selection.backup,
+            self.cfg.learned.q_blend,
+            self.cfg.learned.q_schedule,
+        )
+        if self.cfg.dead_ends.after and self.cfg.selection.backup == "max":
             ends = {int(t.edge_node[p[-1]]) for p in paths if p and not t.edge_feasible[p[-1]]}
-            threshold = self.cfg.dead_end
+            threshold = self.cfg.dead_ends.after
             tries, nodes_with = self.first_feasible
-            if self.cfg.dead_end_scale and nodes_with:
-                threshold = max(threshold, self.cfg.dead_end_scale * tries / nodes_with)
+            if self.cfg.dead_ends.scale and nodes_with:
+                threshold = max(threshold, self.cfg.dead_ends.scale * tries / nodes_with)
             for node in ends:
                 if t.node_num_feasible[node] == 0 and t.node_num_edges[node] >= threshold:
                     for _ in range(t.revalue_dead_end(node, self.problem.discount)):
@@ -642,10 +529,10 @@ class _Search:
         t, cfg = self.tree, self.cfg
         if cfg.batch == 1:
             return True
-        if cfg.widening == "seed":
-            least = ((cfg.n_switch - 1) / cfg.delta) ** (1.0 / cfg.alpha) - cfg.n_switch
+        if cfg.widening.kind == "seed":
+            least = ((cfg.root.n_switch - 1) / cfg.widening.delta) ** (1.0 / cfg.widening.alpha) - cfg.root.n_switch
         else:
-            least = (cfg.n_switch - 1) * math.ceil(cfg.w * cfg.decay ** int(t.node_depth[root]))
+            least = (cfg.root.n_switch - 1) * math.ceil(cfg.widening.w * cfg.widening.decay ** int(t.node_depth[root]))
         return int(t.node_visits[root]) - int(t.node_num_edges[root]) >= least
 
     # -- the loop -----------------------------------------------------------------------------------
@@ -691,17 +578,17 @@ class _Search:
                 first_goal = done
             if self.reached_goal and cfg.stop_at_goal:
                 break
-            if cfg.n_back and prefix and stalled >= cfg.n_back:
+            if cfg.root.n_back and prefix and stalled >= cfg.root.n_back:
                 levels = min(len(prefix), in_a_row + 1)  # each further stall in a row undoes one level more
                 gone, prefix = prefix[-levels], prefix[:-levels]
                 t.edge_q[gone] = -np.inf
                 root, stalled, in_a_row = int(t.edge_node[gone]), 0, in_a_row + 1
                 backs.append(done)
-            if cfg.n_switch and done < budget:
+            if cfg.root.n_switch and done < budget:
                 n = int(t.node_num_edges[root])
                 edges = t.node_edges[root, :n]
                 grown = edges[(t.edge_child[edges] != NO_CHILD) & np.isfinite(t.edge_q[edges])]
-                if len(grown) and int(t.edge_feasible[edges].sum()) >= cfg.n_switch and self._searched(root):
+                if len(grown) and int(t.edge_feasible[edges].sum()) >= cfg.root.n_switch and self._searched(root):
                     best = int(grown[np.argmax(t.edge_q[grown])])
                     prefix, root, stalled = prefix + [best], int(t.edge_child[best]), 0
                     switches.append(done)
@@ -751,29 +638,29 @@ def search(
 
     `guide` / `prior`: a proposal source and a value prior (`gtamp_jax.learning.guides`); the config's
     `sampler` / `q_model` checkpoint paths load learned ones."""
-    cfg = names.replaced(config or VOOTConfig(), overrides, "voot.search")
+    cfg = parts.set_flat(config or VOOTConfig(), overrides, "voot.search")
     cfg.validate()
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ValueError(f"VOOT: budget must be an integer >= 1, got {budget!r}")
     check(problem)
-    if cfg.attempts > 1 and not callable(getattr(problem, "screen", None)):
+    if cfg.expansion.attempts > 1 and not callable(getattr(problem, "screen", None)):
         raise ValueError(
-            f"VOOT: attempts={cfg.attempts} needs problem.screen(state, depth, kappa) -> bool (a cheap "
+            f"VOOT: attempts={cfg.expansion.attempts} needs problem.screen(state, depth, kappa) -> bool (a cheap "
             f"necessary condition of feasibility); {type(problem).__name__} has none, so use attempts=1"
         )
-    if cfg.rollout_motion == "estimated" and not callable(getattr(problem, "estimated", None)):
+    if cfg.expansion.rollout_motion == "estimated" and not callable(getattr(problem, "estimated", None)):
         raise ValueError(
             f"VOOT: rollout_motion='estimated' needs problem.estimated() -> Problem (the problem with its "
             f"motions estimated); {type(problem).__name__} has none, so use rollout_motion='checked'"
         )
-    if cfg.sampler or cfg.q_model:
+    if cfg.learned.sampler or cfg.learned.q_model:
         from gtamp_jax.learning.guides import load_guides
 
-        loaded = load_guides(problem, cfg.sampler, cfg.q_model)
+        loaded = load_guides(problem, cfg.learned.sampler, cfg.learned.q_model)
         guide, prior = guide or loaded[0], prior or loaded[1]
-    if guide is not None and cfg.proposer not in ("voo", "uniform"):
+    if guide is not None and cfg.proposal.kind not in ("voo", "uniform"):
         raise ValueError(
-            f"VOOT: a guide mixes with the 'voo' or 'uniform' proposer, not {cfg.proposer!r} "
+            f"VOOT: a guide mixes with the 'voo' or 'uniform' proposer, not {cfg.proposal.kind!r} "
             "(a partition proposer owns the cells of its κ)"
         )
     return _Search(problem, seed, cfg, budget, guide, prior).run(budget)

@@ -12,7 +12,7 @@ from gtamp_jax.problem import Transition, kappa_dim, padded
 from gtamp_jax.rollout import rollout
 from gtamp_jax.tree import NO_CHILD, NO_PARENT, Tree
 
-REFERENCE = voot.PRESETS["voot-reference"]  # the reference VOOT's driver
+REFERENCE = voot.PRESETS["voot-reference"].options()  # the reference VOOT's driver, as flat options
 
 
 def sequential(problem, budget, seed, cfg):
@@ -20,7 +20,7 @@ def sequential(problem, budget, seed, cfg):
     driver's uncapped widening rules, `widen_last` (one lane: its last node, whatever `widen_at`),
     `graft` and VOO's restarts."""
     geometry = padded(problem)
-    proposer = proposers.make(cfg.proposer, geometry, cfg.omega, cfg.form, cfg.lam, cfg.first_level, cfg.restart)
+    proposer = proposers.make(cfg.proposal, geometry)
     tree = Tree(kappa_dim(problem))
     tree.add_root()
     states = {0: problem.init_state()}
@@ -32,13 +32,13 @@ def sequential(problem, budget, seed, cfg):
         edges = tree.node_edges[node, :n]
         if n == 0 or not tree.edge_feasible[edges].any():
             return True
-        if cfg.max_width and n >= cfg.max_width:
+        if cfg.widening.max_width and n >= cfg.widening.max_width:
             return False
-        if cfg.widening == "seed":
-            return n <= cfg.delta * tree.node_visits[node] ** cfg.alpha
+        if cfg.widening.kind == "seed":
+            return n <= cfg.widening.delta * tree.node_visits[node] ** cfg.widening.alpha
         if not tree.edge_feasible[edges[-1]]:
             return True
-        if tree.node_reevals[node] < cfg.w * cfg.decay ** tree.node_depth[node]:
+        if tree.node_reevals[node] < cfg.widening.w * cfg.widening.decay ** tree.node_depth[node]:
             tree.node_reevals[node] += 1
             return False
         tree.node_reevals[node] = 0
@@ -56,7 +56,7 @@ def sequential(problem, budget, seed, cfg):
 
     def graft(node):
         depth = int(tree.node_depth[node])
-        if not cfg.graft or depth >= min(problem.horizon, len(best["plan"])):
+        if not cfg.expansion.graft or depth >= min(problem.horizon, len(best["plan"])):
             return []
         edge, child = evaluate(node, best["plan"][depth][None])
         return [edge] + ([] if child is None else graft(child))
@@ -70,23 +70,23 @@ def sequential(problem, budget, seed, cfg):
         proposer.added(np.array([node]), np.array([edge]))
         if child is None:
             return [edge]
-        return [edge] + (simulate(child, True) if cfg.expansion == "chain" else graft(child))
+        return [edge] + (simulate(child, True) if cfg.expansion.kind == "chain" else graft(child))
 
     def simulate(node, fresh):
         depth = int(tree.node_depth[node])
-        if depth >= problem.horizon or (fresh and cfg.expansion == "single"):
+        if depth >= problem.horizon or (fresh and cfg.expansion.kind == "single"):
             return []
         if widens(node):
             return expand(node)
-        edge = tree.select(node, cfg.c)
+        edge = tree.select(node, cfg.selection.c)
         child = int(tree.edge_child[edge])
         if child == NO_CHILD or tree.node_depth[child] >= problem.horizon:
-            return expand(node) if cfg.widen_last else [edge]
+            return expand(node) if cfg.widening.widen_last else [edge]
         return [edge] + simulate(child, False)
 
     for _ in range(budget):
         path = simulate(0, False)
-        value = tree.backup(path, 0.0, problem.discount, cfg.backup)
+        value = tree.backup(path, 0.0, problem.discount, cfg.selection.backup)
         if path and value > best["return"]:
             best["return"], best["plan"] = value, [tree.edge_kappa[e] for e in path if tree.edge_feasible[e]]
     return tree
@@ -102,7 +102,7 @@ def sequential(problem, budget, seed, cfg):
         ("griewank", {"widening": "seed", "c": 0.5, "backup": "mean"}),
         ("griewank", {"proposer": "doo", "expansion": "chain", "widening": "reevaluate", "w": 2.0}),
         ("twostep", {"proposer": "randdoo", "c": 0.2}),
-        ("twostep", {**voot.PRESETS["pw-uct"], "delta": 0.3}),
+        ("twostep", {**voot.PRESETS["pw-uct"].options(), "delta": 0.3}),
     ],
 )
 def test_batch_of_one_is_the_sequential_algorithm(problem, overrides):
@@ -110,7 +110,7 @@ def test_batch_of_one_is_the_sequential_algorithm(problem, overrides):
     re-selection of known κ, several feasible κ at a node, the backups (uniform and randomised-DOO κ are
     feasible often enough on TwoStep)."""
     p = Synthetic("griewank", 3, horizon=3) if problem == "griewank" else TwoStep()
-    cfg = dataclasses.replace(voot.VOOTConfig(batch=1), **overrides)
+    cfg = voot.VOOTConfig(batch=1).replace(**overrides)
     res = voot.search(p, 80, seed=4, config=cfg)
     ref = sequential(p, 80, 4, cfg)
     t = res.tree
@@ -202,12 +202,16 @@ def test_a_node_with_no_feasible_kappa_whose_best_stopped_rising_restarts_its_vo
     geometry = padded(Walls())
     nodes, depth = np.zeros(512, np.int64), np.zeros(512, np.int64)
     barren = _barren_root(grid, rewards, np.zeros(len(grid), bool))
-    fresh = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(
+    fresh = proposers.make(voot.Proposal(omega=0.0, restart=10), geometry).propose(
         jax.random.key(0), barren, nodes, depth
     )
-    kept = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0).propose(jax.random.key(0), barren, nodes, depth)
+    kept = proposers.make(voot.Proposal(omega=0.0, restart=0), geometry).propose(
+        jax.random.key(0), barren, nodes, depth
+    )
     live = _barren_root(grid, rewards, np.arange(len(grid)) == 0)
-    alive = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 10).propose(jax.random.key(0), live, nodes, depth)
+    alive = proposers.make(voot.Proposal(omega=0.0, restart=10), geometry).propose(
+        jax.random.key(0), live, nodes, depth
+    )
     quadrants = np.histogram2d(fresh[:, 0], fresh[:, 1], bins=2, range=[[0, 1], [0, 1]])[0] / 512
     assert np.all(np.abs(quadrants - 0.25) < 0.07), quadrants
     for near in (kept, alive):
@@ -226,7 +230,7 @@ def test_omega_decay_spreads_a_nodes_first_kappa_and_falls_to_omega_by_its_horiz
     nodes, depth = np.zeros(2048, np.int64), np.zeros(2048, np.int64)
 
     def far(decay):
-        voo = proposers.make("voo", geometry, 0.0, "sampling", 0.5, 1, 0, decay)
+        voo = proposers.make(voot.Proposal(omega=0.0, restart=0, omega_decay=decay), geometry)
         u = voo.propose(jax.random.key(1), tree, nodes, depth)
         return np.mean(np.abs(u - 0.1).max(axis=1) > 0.1)
 
@@ -262,7 +266,7 @@ def test_reaches_feasible_kappa_where_uniform_widening_does_not():
 
 @pytest.mark.parametrize("expansion", ["chain", "single"])
 def test_infeasible_edges_never_recurse_and_widening_is_bounded(expansion):
-    cfg = voot.VOOTConfig(widening="seed", delta=0.5, expansion=expansion, batch=4)
+    cfg = voot.VOOTConfig.of(widening="seed", delta=0.5, expansion=expansion, batch=4)
     res = voot.search(Synthetic("rastrigin", 3, horizon=4), 300, seed=1, config=cfg)
     t = res.tree
     edges = np.arange(t.num_edges)
@@ -272,7 +276,7 @@ def test_infeasible_edges_never_recurse_and_widening_is_bounded(expansion):
     for node in range(t.num_nodes):  # a node of only infeasible κ widens freely; after its first feasible one,
         kinds = t.edge_feasible[t.node_edges[node, : t.node_num_edges[node]]]  # |A| ≤ δ·N (+ lanes in flight)
         if kinds.any():
-            assert len(kinds) - np.argmax(kinds) - 1 <= cfg.delta * t.node_visits[node] + cfg.batch
+            assert len(kinds) - np.argmax(kinds) - 1 <= cfg.widening.delta * t.node_visits[node] + cfg.batch
     assert res.num_infeasible == int(np.sum(~t.edge_feasible[edges])) and res.num_evaluations == t.num_edges
 
 
@@ -371,7 +375,7 @@ def test_archives_past_one_pool_are_asked_in_several_calls_and_draw_the_same():
     geometry = padded(Walls())
 
     def draws(pool):
-        voo = proposers.make("voo", geometry, 0.2, "sampling", 0.5, 1, 0, lanes=len(lanes), pool=pool)
+        voo = proposers.make(voot.Proposal(omega=0.2, restart=0), geometry, lanes=len(lanes), pool=pool)
         return voo.propose(jax.random.key(3), tree, lanes, np.zeros(len(lanes), np.int64)), voo.pool
 
     (small, grown), (large, _) = draws(8), draws(64)
@@ -484,7 +488,7 @@ def test_the_best_goal_plan_is_kept_beside_a_better_return_that_reaches_no_goal(
         ({"dead_end": -1}, "dead_end must be"),
         ({"first_level": 17}, r"first_level must be in \[0, 16\]"),
         ({"first_level": 0, "proposer": "uniform"}, "first_level=0 has no effect"),
-        ({"dead_end_scale": 2.0}, "dead_end_scale must be >= 0 and needs dead_end"),
+        ({"dead_end_scale": 2.0}, "dead_end_scale=2.0 has no effect with dead_end=0"),
         ({"restart": -1}, "restart must be an integer >= 0"),
         ({"restart": 0, "proposer": "doo"}, "restart=0 has no effect"),
         ({"omega_decay": -1}, "omega_decay must be an integer >= 0"),
