@@ -4,6 +4,7 @@ the same config, and both planners share the parts and their defaults."""
 import dataclasses
 import inspect
 import re
+from pathlib import Path
 
 import pytest
 from toy_problems import TwoStep
@@ -89,3 +90,14 @@ def test_sequence_search_takes_the_same_parts():
     res = sequence_search.search(TwoStep(), 40, seed=0, config=config)
     again = sequence_search.search(TwoStep(), 40, seed=0, omega=0.2, lam=0.5, dead_end=4, batch=4)
     assert res.best_return == again.best_return and res.num_evaluations == again.num_evaluations
+
+
+def test_every_option_is_set_by_a_shipped_config_a_benchmark_or_another_test():
+    root = Path(__file__).resolve().parent.parent
+    generic = {"test_parts.py", "test_presets.py", "presets_replay.py"}  # these name every option alike
+    files = [*root.glob("configs/**/*.toml"), *root.glob("experiments/*.py")]
+    files += [p for p in root.glob("tests/**/*.py") if p.name not in generic]
+    text = "\n".join(p.read_text() for p in files)
+    for config in (VOOTConfig(), SequenceConfig()):
+        unused = [n for n in parts.flat_names(config) if not re.search(rf"\b{n}\s*=|[\"']{n}[\"']", text)]
+        assert not unused, f"{type(config).__name__} options no config, benchmark or test sets: {unused}"
