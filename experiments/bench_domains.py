@@ -63,15 +63,16 @@ import numpy as np
 
 from experiments import bench, plots, results
 from experiments.bench_blackbox import write_section
-from experiments.planning import ProblemConfig, _domain_counts, cost, count_curve, count_plots, curve, depth_profile
+from experiments.planning import _domain_counts, cost, count_curve, count_plots, curve, depth_profile
+from experiments.problems import problem_config
 
 HOUSE = "configs/problems/fetch_house.toml"
 DOMAINS = {
-    "packing": (ProblemConfig(domain="packing", discount=0.99**2), 0.99**2),
-    "fetching": (ProblemConfig(domain="fetching", spec=HOUSE, forbidden=["east"], discount=0.9), 0.99),
-    "packing-tight": (ProblemConfig(domain="packing", layout="tight", discount=0.99**2), 0.99**2),
+    "packing": (problem_config(domain="packing", discount=0.99**2), 0.99**2),
+    "fetching": (problem_config(domain="fetching", spec=HOUSE, forbidden=["east"], discount=0.9), 0.99),
+    "packing-tight": (problem_config(domain="packing", layout="tight", discount=0.99**2), 0.99**2),
     "fetching-corridor": (
-        ProblemConfig(domain="fetching", spec="configs/problems/fetch_corridor.toml", discount=0.9),
+        problem_config(domain="fetching", spec="configs/problems/fetch_corridor.toml", discount=0.9),
         0.99,
     ),
 }
@@ -190,7 +191,8 @@ def problem_for(domain: str, seed: int, lookahead: bool = False):
     fetching house is fixed. `lookahead`: a packing node's placements look ahead (`envs.packing`)."""
     cfg = DOMAINS[domain][0]
     instance = seed if cfg.domain == "packing" and cfg.layout == "reference" else 0
-    return dataclasses.replace(cfg, instance=instance, lookahead=lookahead or None).make()
+    cfg = cfg.with_instance(instance)
+    return (dataclasses.replace(cfg, lookahead=True) if lookahead else cfg).make()
 
 
 def one_run(stage: str, domain: str, method: str, setting: dict, seed: int, budget: int, batch: int = 1) -> dict:

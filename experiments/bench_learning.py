@@ -98,14 +98,13 @@ def _row(part: str, label: str, instance: int, res, problem, extra: dict) -> dic
 
 
 def heldout_run(domain: str, label: str, instance: int, ckpt_dir: str, p: float, q: float) -> dict:
-    import dataclasses
 
-    from experiments.planning import ProblemConfig
+    from experiments.problems import problem_config
     from gtamp_jax import voot
     from gtamp_jax.learning import QPrior, Sampler
 
     problem_cfg, budget, batch, _ = DOMAINS[domain]
-    problem = dataclasses.replace(ProblemConfig(**problem_cfg), instance=instance).make()
+    problem = problem_config(**problem_cfg).with_instance(instance).make()
     guide = Sampler(problem, f"{ckpt_dir}/{domain}/sampler.npz") if p < 1.0 else None
     prior = QPrior(problem, f"{ckpt_dir}/{domain}/q.npz") if q < 1.0 else None
     res = voot.search(

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from experiments import plots, results
 from experiments.config import ConfigError
-from gtamp_jax import compiles, maximize, objectives, optimizers
+from gtamp_jax import compiles, fields, maximize, objectives, optimizers
 from gtamp_jax.maximize import maximize_seeds
 
 
@@ -28,8 +28,7 @@ class ObjectiveConfig:
             raise ConfigError(
                 f"{prefix}.name: unknown objective {self.name!r}; allowed: {', '.join(objectives.names())}"
             )
-        if self.dim < 1 or (self.name == "rosenbrock" and self.dim < 2):
-            raise ConfigError(f"{prefix}.dim: must be >= {2 if self.name == 'rosenbrock' else 1}, got {self.dim}")
+        fields.integer(f"{prefix}.", self, ("dim",), 2 if self.name == "rosenbrock" else 1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,16 +71,13 @@ class BlackboxConfig:
     compile_cache: str = ""  # compile cache: "" ($GTAMP_JAX_CACHE or ~/.cache/gtamp-jax/xla), "off" or a folder
 
     def validate(self, prefix: str) -> None:
-        for key in ("budget", "seeds", "batch"):
-            if getattr(self, key) < 1:
-                raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
+        fields.integer("", self, ("budget", "seeds", "batch"), 1)
         if not self.methods:
             raise ConfigError("methods: give at least one [[methods]] table")
         labels = [m.name for m in self.methods]
         if len(set(labels)) != len(labels):
             raise ConfigError(f'methods: labels must be distinct, got {labels}; set label = "..."')
-        if not self.name or "/" in self.name:
-            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+        fields.file_name("", self, "name")
 
 
 def run(cfg: BlackboxConfig, raw: dict, show_progress: bool = True) -> Path:

@@ -89,13 +89,19 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
 
 
 def from_dict(schema: type, data: dict, prefix: str = "") -> Any:
-    """Build dataclass `schema` from `data`, checking keys and types; runs `schema.validate` if any."""
+    """Build dataclass `schema` from `data`, checking keys and types; runs `schema.validate` if any. A
+    schema with its own `schema_for(data, key)` (`experiments.problems.ProblemConfig`) names the schema
+    that `data` follows."""
+    picked = schema
+    if "schema_for" in vars(schema):
+        schema = schema.schema_for(data, prefix)
     hints = typing.get_type_hints(schema)
     fields = {f.name: f for f in dataclasses.fields(schema)}
     for name in data:
         if name not in fields:
             where = f"{prefix}.{name}" if prefix else name
-            raise ConfigError(f"{where}: unknown key{names.suggestion(name, fields)}")
+            domain = f" of the {data['domain']} domain" if "schema_for" in vars(picked) else ""
+            raise ConfigError(f"{where}: unknown key{domain}{names.suggestion(name, fields)}")
     kwargs = {}
     for name, f in fields.items():
         where = f"{prefix}.{name}" if prefix else name

@@ -62,7 +62,8 @@ def _allowed(tp: Any) -> str:
 def table(cls: type, skip: tuple[str, ...] = ()) -> list[str]:
     """A Markdown table of `cls`'s fields."""
     hints = typing.get_type_hints(cls)
-    comments = _comments(cls)
+    mro = [c for c in cls.__mro__ if dataclasses.is_dataclass(c)]
+    comments = {k: v for c in reversed(mro) for k, v in _comments(c).items()}  # a subclass's own comment wins
     doc = inspect.getdoc(cls) or ""
     rows = ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
     for f in dataclasses.fields(cls):
@@ -96,7 +97,7 @@ def options_table(cls: type) -> list[str]:
 
 
 def reference() -> str:
-    from experiments import blackbox, learning, planning
+    from experiments import blackbox, learning, planning, problems
     from gtamp_jax import optimizers, sequence_search, voot
     from gtamp_jax.learning.train import TrainConfig
 
@@ -114,7 +115,6 @@ def reference() -> str:
         ("`[objective]`", blackbox.ObjectiveConfig, "", ()),
         ("`[[methods]]` of a black-box config", blackbox.MethodConfig, "", ()),
         ('Planning configs (`kind = "planning"`)', planning.PlanningConfig, "", ()),
-        ("`[problem]` of a planning or training config", planning.ProblemConfig, "", ()),
         ("`[[methods]]` of a planning config", planning.SearchConfig, "", ()),
         (
             "`options` of a `voot` method",
@@ -134,6 +134,10 @@ def reference() -> str:
         ("`[collect]` of a training config", learning.CollectConfig, "", ()),
         ("`[model]` of a training config", TrainConfig, "", ()),
     ]
+    at = next(i for i, (title, *_) in enumerate(sections) if title.startswith("`[[methods]]` of a planning"))
+    for domain, schema in reversed(problems.DOMAINS.items()):
+        note = "The keys of the `[problem]` table of a planning or training config whose `domain` is this one."
+        sections.insert(at, (f'`[problem]` with `domain = "{domain}"`', schema, note, ()))
     for name, cls in optimizers.METHODS.items():
         sections.append((f"`options` of the black-box method `{name}`", cls, "", ("space", "capacity")))
     for title, cls, note, skip in sections:

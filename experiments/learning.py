@@ -18,10 +18,11 @@ from tqdm import tqdm
 
 from experiments import results
 from experiments.config import ConfigError
-from experiments.planning import ProblemConfig
+from experiments.problems import DOMAINS, ProblemConfig
+from gtamp_jax import fields
 from gtamp_jax.learning.train import TrainConfig
 
-INSTANCED = ("tracking", "fetching", "packing")
+INSTANCED = tuple(name for name, schema in DOMAINS.items() if schema.INSTANCED)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,20 +55,18 @@ class TrainRunConfig:
     compile_cache: str = ""  # compile cache: "" ($GTAMP_JAX_CACHE or ~/.cache/gtamp-jax/xla), "off" or a folder
 
     def validate(self, prefix: str) -> None:
-        if not self.name or "/" in self.name:
-            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+        fields.file_name("", self, "name")
         bad = [m for m in self.models if m not in ("sampler", "q")]
         if bad or not self.models:
             raise ConfigError(f"models: each must be 'sampler' or 'q', got {self.models!r}")
         c = self.collect
         if not c.data:
-            if self.problem.domain not in INSTANCED:
+            if not self.problem.INSTANCED:
                 raise ConfigError(
                     f"problem.domain: {self.problem.domain!r} has no instances to train and validate on; "
                     f"use one of {', '.join(INSTANCED)} or give collect.data"
                 )
-            if c.budget < 1:
-                raise ConfigError(f"collect.budget: must be >= 1, got {c.budget}")
+            fields.integer("collect.", c, ("budget",), 1)
             if not c.train_instances or not c.val_instances:
                 raise ConfigError("collect: give train_instances and val_instances (seeds of problem instances)")
             try:
@@ -103,7 +102,7 @@ def collect(cfg: TrainRunConfig, show_progress: bool = True):
     parts = []
     instances = list(c.train_instances) + list(c.val_instances)
     for i in tqdm(instances, desc="collect", unit="tree", disable=not show_progress, leave=False):
-        problem = dataclasses.replace(cfg.problem, instance=i).make()
+        problem = cfg.problem.with_instance(i).make()
         planner = voot if c.planner == "voot" else sequence_search
         res = planner.search(problem, c.budget, seed=i, config=_search_config(c))
         parts.append(dataset.from_tree(problem, res.tree, res.states, instance=i))
@@ -126,7 +125,7 @@ def run(cfg: TrainRunConfig, raw: dict, show_progress: bool = True) -> Path:
         dataset.save(out / "data.npz", data, meta)
     train_ids, val_ids = meta["train_instances"], meta["val_instances"]
     train, val = data.where(np.isin(data.instance, train_ids)), data.where(np.isin(data.instance, val_ids))
-    problem = dataclasses.replace(cfg.problem, instance=val_ids[0]).make()
+    problem = cfg.problem.with_instance(val_ids[0]).make()
     used = padded(problem).used
     lines = ["| model | rows (train / val) | val loss before | val loss after | best epoch |", "|---|---|---|---|---|"]
     report = {"config": raw, "versions": results.versions(), "models": {}}

@@ -11,205 +11,11 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from envs.synthetic import Synthetic
 from experiments import plots, results
 from experiments.config import ConfigError
-from gtamp_jax import sequence_search, voot
+from experiments.problems import ProblemConfig
+from gtamp_jax import fields, sequence_search, voot
 from gtamp_jax.evaluate import evaluator
-
-
-@dataclasses.dataclass(frozen=True)
-class ProblemConfig:
-    """`domain = "synthetic"`: `objective`, `dim`, `horizon`. `domain = "tracking"`: the same, the
-    optimum moving with the state (`envs.tracking`). `instance` (tracking, packing, fetching; 0 the
-    reference's): a seeded variant — the start state, the box sizes, the obstacles' poses. `domain = "gtamp"`:
-    the problem file `spec`
-    (see configs/problems/), the collision `engine` ("mujoco" or "mjx"), `settle` physics steps after
-    each place and `estimate_motion` (straight-line motion costs, no motion checks). `domain =
-    "packing"`: `layout` ("reference", the paper's instance, its box sizes drawn per `instance`; or
-    "tight", the 2.4 × 2.8 m room), `num_big`, `num_small` boxes, `per_node` to a node, `slide` (each
-    placement pushed straight ahead until it meets a wall or a box), `lookahead = true` (a node's placements
-    feasible only if the next box still has a placement). `domain =
-    "fetching"`: `spec`, the `target` object and the `forbidden` regions where no obstacle may be set down.
-    `domain = "spec"`: any problem file solved subproblem by subproblem
-    (`envs.chain`; the budget is per subproblem search), obstacles parked in `park` (default: the first
-    region that is no key region), placements looking ahead unless `lookahead = false`, up to `retries`
-    fresh searches of a subproblem that ends without its goal, up to `backtrack` returns per region to the
-    object packed before one whose subproblems still fail (searched again, new seeds; a failure before
-    the chain got past the last one goes one object further back), the chain's
-    choices made for the fewest operations unless `fewest_operations = false` (then the plain
-    decomposition: shortest motions, the best-return goal plan). The G-TAMP domains take
-    `engine`, `settle` and `estimate_motion` too. `discount`: γ of the return (synthetic, tracking, G-TAMP
-    and the reference domains)."""
-
-    domain: Literal["synthetic", "tracking", "gtamp", "packing", "fetching", "spec"]
-    objective: str = "griewank"
-    dim: int = 10
-    horizon: int = 20
-    discount: float = 1.0
-    spec: str = ""
-    engine: str = "mujoco"
-    settle: int = 0
-    estimate_motion: bool = False
-    layout: Literal["reference", "tight"] = "reference"
-    num_big: int = 2
-    num_small: int = 18
-    per_node: int = 3
-    slide: bool = False
-    target: str = "target"
-    forbidden: list[str] = dataclasses.field(default_factory=list)
-    park: str = ""
-    lookahead: bool | None = None  # spec: on unless false; packing: off unless true
-    retries: int = 2
-    backtrack: int = 2
-    fewest_operations: bool = True
-    instance: int = 0
-
-    def validate(self, prefix: str) -> None:
-        if self.layout != "reference" and self.domain != "packing":
-            raise ConfigError(f"{prefix}.layout: only the packing domain has layouts")
-        if self.lookahead is not None and self.domain not in ("packing", "spec"):
-            raise ConfigError(f"{prefix}.lookahead: only the packing and spec domains look ahead")
-        if self.slide and self.domain != "packing":
-            raise ConfigError(f"{prefix}.slide: only the packing domain slides its placements")
-        if not self.fewest_operations and self.domain != "spec":
-            raise ConfigError(f"{prefix}.fewest_operations: only the spec domain chains subproblems")
-        if self.forbidden and self.domain != "fetching":
-            raise ConfigError(f"{prefix}.forbidden: only the fetching domain has forbidden regions")
-        if self.instance and self.domain not in ("tracking", "packing", "fetching"):
-            raise ConfigError(
-                f"{prefix}.instance: the {self.domain} domain has no instances; only tracking, packing and fetching do"
-            )
-        if self.domain in ("gtamp", "packing", "fetching", "spec"):
-            if self.engine not in ("mujoco", "mjx"):
-                raise ConfigError(f"{prefix}.engine: must be 'mujoco' or 'mjx', got {self.engine!r}")
-            if self.settle < 0:
-                raise ConfigError(f"{prefix}.settle: must be >= 0 physics steps, got {self.settle}")
-        if self.domain == "packing":
-            for key in ("num_big", "num_small", "per_node"):
-                if getattr(self, key) < (1 if key == "per_node" else 0):
-                    raise ConfigError(
-                        f"{prefix}.{key}: must be >= {1 if key == 'per_node' else 0}, got {getattr(self, key)}"
-                    )
-            if self.num_big + self.num_small < 1:
-                raise ConfigError(f"{prefix}: num_big + num_small must be >= 1")
-            return
-        if self.domain in ("gtamp", "fetching", "spec"):
-            from envs import spec
-
-            if not self.spec:
-                raise ConfigError(
-                    f'{prefix}.spec: give the problem file, e.g. spec = "configs/problems/two_rooms.toml"'
-                )
-            try:
-                loaded = spec.load(self.spec)
-            except (ValueError, FileNotFoundError) as err:
-                raise ConfigError(f"{prefix}.spec: {err}") from None
-            if self.domain == "fetching" and self.target not in [o.name for o in loaded.objects]:
-                raise ConfigError(f"{prefix}.target: no object {self.target!r} in {self.spec}")
-            if self.domain == "fetching" and (unknown := [r for r in self.forbidden if r not in loaded.regions]):
-                raise ConfigError(
-                    f"{prefix}.forbidden: no region {unknown[0]!r} in {self.spec}; regions are {sorted(loaded.regions)}"
-                )
-            for name in ("retries", "backtrack") if self.domain == "spec" else ():
-                value = getattr(self, name)
-                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                    raise ConfigError(f"{prefix}.{name}: must be an integer >= 0, got {value!r}")
-            if self.domain == "spec" and self.park and self.park not in loaded.regions:
-                raise ConfigError(
-                    f"{prefix}.park: no region {self.park!r} in {self.spec}; regions are {sorted(loaded.regions)}"
-                )
-            return
-        try:
-            self.make()
-        except ValueError as err:
-            raise ConfigError(f"{prefix}: {err}") from None
-
-    def make(self):
-        world = dict(
-            engine=self.engine, discount=self.discount, settle=self.settle, estimate_motion=self.estimate_motion
-        )
-        if self.domain == "gtamp":
-            from envs import gtamp, spec
-
-            return gtamp.GTAMP(spec.load(self.spec), **world)
-        if self.domain == "spec":
-            from envs import chain, spec
-
-            world.pop("discount")
-            return chain.Solver(
-                spec.load(self.spec),
-                park=self.park or None,
-                lookahead=self.looks_ahead,
-                retries=self.retries,
-                backtrack=self.backtrack,
-                fewest_operations=self.fewest_operations,
-                **world,
-            )
-        if self.domain == "packing":
-            from envs.packing import Packing
-
-            return Packing(
-                self.layout,
-                self.num_big,
-                self.num_small,
-                self.per_node,
-                instance=self.instance,
-                slide=self.slide,
-                lookahead=self.looks_ahead,
-                **world,
-            )
-        if self.domain == "fetching":
-            from envs.fetching import Fetching
-
-            return Fetching(
-                self.spec, target=self.target, instance=self.instance, forbidden=tuple(self.forbidden), **world
-            )
-        if self.domain == "tracking":
-            from envs.tracking import Tracking
-
-            return Tracking(
-                self.objective, self.dim, horizon=self.horizon, discount=self.discount, instance=self.instance
-            )
-        return Synthetic(self.objective, self.dim, horizon=self.horizon, discount=self.discount)
-
-    def resolved(self) -> dict[str, Any]:
-        """The keys its domain reads, with their values: what a results row records of the problem."""
-        world = ("engine", "settle", "estimate_motion")
-        keys = {
-            "synthetic": ("objective", "dim", "horizon", "discount"),
-            "tracking": ("objective", "dim", "horizon", "discount", "instance"),
-            "gtamp": ("spec", "discount", *world),
-            "packing": ("layout", "num_big", "num_small", "per_node", "slide", "instance", "discount", *world),
-            "fetching": ("spec", "target", "forbidden", "instance", "discount", *world),
-            "spec": ("spec", "park", "lookahead", "retries", "backtrack", "fewest_operations", *world),
-        }[self.domain]
-        out = {"domain": self.domain} | {k: getattr(self, k) for k in keys}
-        if self.domain == "spec" or self.lookahead:
-            out["lookahead"] = self.looks_ahead
-        return out
-
-    @property
-    def looks_ahead(self) -> bool:
-        """`lookahead` resolved: a spec's placements look ahead unless told not to, packing's only when told."""
-        return self.domain == "spec" if self.lookahead is None else bool(self.lookahead)
-
-    @property
-    def title(self) -> str:
-        if self.domain == "gtamp":
-            return f"{Path(self.spec).stem} ({self.engine})"
-        if self.domain == "spec":
-            greedy = "" if self.looks_ahead else ", greedy placement"
-            return f"{Path(self.spec).stem}, by subproblems{greedy} ({self.engine})"
-        if self.domain == "packing":
-            pushed = ", sliding placements" if self.slide else ""
-            ahead = ", looking ahead" if self.looks_ahead else ""
-            return f"packing ({self.layout}) {self.num_big} + {self.num_small} boxes{pushed}{ahead} ({self.engine})"
-        if self.domain == "fetching":
-            return f"fetching, {Path(self.spec).stem} ({self.engine})"
-        if self.domain == "tracking":
-            return f"tracking {self.objective}-{self.dim}, horizon {self.horizon}"
-        return f"{self.objective}-{self.dim}, horizon {self.horizon}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -261,27 +67,23 @@ class PlanningConfig:
     compile_cache: str = ""  # compile cache: "" ($GTAMP_JAX_CACHE or ~/.cache/gtamp-jax/xla), "off" or a folder
 
     def validate(self, prefix: str) -> None:
-        if self.instance_per_seed and self.problem.domain not in ("tracking", "packing", "fetching"):
+        if self.instance_per_seed and not self.problem.INSTANCED:
             raise ConfigError(
                 f"instance_per_seed: the {self.problem.domain} domain has no instances; only tracking, "
                 "packing and fetching do"
             )
-        for key in ("budget", "seeds"):
-            if getattr(self, key) < 1:
-                raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
-        if self.first_seed < 0:
-            raise ConfigError(f"first_seed: must be >= 0, got {self.first_seed}")
+        fields.integer("", self, ("budget", "seeds"), 1)
+        fields.integer("", self, ("first_seed",), 0)
         if not self.methods:
             raise ConfigError("methods: give at least one [[methods]] table")
         labels = [m.label for m in self.methods]
         if len(set(labels)) != len(labels):
             raise ConfigError(f"methods: labels must be distinct, got {labels}")
-        if not self.name or "/" in self.name:
-            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+        fields.file_name("", self, "name")
 
     def problem_of(self, seed: int) -> ProblemConfig:
         """The problem seed `seed` searches: its own instance with `instance_per_seed`, else the config's."""
-        return dataclasses.replace(self.problem, instance=seed if self.instance_per_seed else self.problem.instance)
+        return self.problem.with_instance(seed) if self.instance_per_seed else self.problem
 
 
 def curve(history: np.ndarray, points: int = 200) -> tuple[list[int], list[float]]:
@@ -297,7 +99,7 @@ def run(cfg: PlanningConfig, raw: dict, show_progress: bool = True) -> Path:
     writer = results.Writer(out / "runs.jsonl")
     jobs = [(m, s) for m in cfg.methods for s in range(cfg.first_seed, cfg.first_seed + cfg.seeds)]
     for m, seed in tqdm(jobs, desc=cfg.name, unit="run", disable=not show_progress, leave=False):
-        instance = cfg.problem_of(seed).instance
+        instance = getattr(cfg.problem_of(seed), "instance", 0)
         if instance not in problems:
             problems[instance] = cfg.problem_of(seed).make()
         writer.append(one_run(cfg, m, seed, raw, problems[instance], out / "trees" if cfg.save_trees else None))

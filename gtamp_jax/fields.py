@@ -1,5 +1,7 @@
-"""Checks of a config's fields at the boundary, one message per kind of field, so that both planners
-say the same thing about the same mistake: `owner: name must be …, got value`."""
+"""Checks of a config's fields at the boundary, one message per kind of field, so that the planners and
+the experiment configs say the same thing about the same mistake: `owner: name must be …, got value`,
+or, where `owner` is a config's dotted key (ends with ".", or "" at the top), `owner.name: must be …, got
+value`."""
 
 from __future__ import annotations
 
@@ -7,7 +9,12 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["choice", "flag", "integer", "number"]
+__all__ = ["choice", "file_name", "flag", "integer", "number"]
+
+
+def _wrong(owner: str, name: str, text: str) -> ValueError:
+    dotted = not owner or owner.endswith(".")
+    return ValueError(f"{owner}{name}: {text}" if dotted else f"{owner}: {name} {text}")
 
 
 def integer(owner: str, config: Any, names: Sequence[str], least: int, note: str = "", label: str = "") -> None:
@@ -16,7 +23,7 @@ def integer(owner: str, config: Any, names: Sequence[str], least: int, note: str
     for name in names:
         value = getattr(config, name)
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
-            raise ValueError(f"{owner}: {label or name} must be an integer >= {least}{note}, got {value!r}")
+            raise _wrong(owner, label or name, f"must be an integer >= {least}{note}, got {value!r}")
 
 
 def number(value: Any) -> bool:
@@ -30,7 +37,7 @@ def choice(owner: str, config: Any, name: str, allowed: Sequence[str], label: st
     if value not in allowed:
         quoted = [repr(a) for a in allowed]
         listed = quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
-        raise ValueError(f"{owner}: {label or name} must be {listed}, got {value!r}")
+        raise _wrong(owner, label or name, f"must be {listed}, got {value!r}")
 
 
 def flag(owner: str, config: Any, names: Sequence[str]) -> None:
@@ -38,4 +45,11 @@ def flag(owner: str, config: Any, names: Sequence[str]) -> None:
     for name in names:
         value = getattr(config, name)
         if not isinstance(value, bool):
-            raise ValueError(f"{owner}: {name} must be true or false, got {value!r}")
+            raise _wrong(owner, name, f"must be true or false, got {value!r}")
+
+
+def file_name(owner: str, config: Any, name: str) -> None:
+    """`name` a non-empty file name (no folder in it): what names a results folder."""
+    value = getattr(config, name)
+    if not isinstance(value, str) or not value or "/" in value:
+        raise _wrong(owner, name, f"must be a non-empty file name, got {value!r}")

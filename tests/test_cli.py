@@ -70,7 +70,7 @@ def test_run_writes_results_plot_and_summary(tmp_path):
     [
         (("budget = 24", "budget = 24\nbugdet = 3"), "bugdet: unknown key"),
         (("budget = 24", 'budget = "many"'), "budget: expected an integer, got 'many'"),
-        (("budget = 24", "budget = 0"), "budget: must be >= 1"),
+        (("budget = 24", "budget = 0"), "budget: must be an integer >= 1, got 0"),
         (('name = "rastrigin"', 'name = "sphere"'), "objective.name: unknown objective 'sphere'"),
         (("options = { omega = 0.0 }", "options = { omega = 3.0 }"), "methods[1].options: VOO: omega must be"),
         (('method = "cmaes"', 'method = "bfgs"'), "methods[2].method: unknown 'bfgs'"),
@@ -173,7 +173,7 @@ def test_first_seed_moves_the_seeds_of_a_planning_run(tmp_path, capsys):
     rows = [json.loads(line) for line in (tmp_path / "results/tiny-plan/runs.jsonl").read_text().splitlines()]
     assert sorted({r["seed"] for r in rows}) == [100, 101]
     code, _, err = gtamp_here(capsys, "run", cfg, "first_seed=-1")
-    assert code == 2 and "first_seed: must be >= 0, got -1" in err, err
+    assert code == 2 and "first_seed: must be an integer >= 0, got -1" in err, err
 
 
 @pytest.mark.parametrize(
@@ -239,15 +239,18 @@ def test_a_gtamp_planning_config_runs_and_records_the_operators(rooms, tmp_path,
     bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengine = "bullet"'))
     code, _, err = gtamp_here(capsys, "run", bad)
     assert code == 2 and "problem.engine: must be 'mujoco' or 'mjx'" in err
-    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nslide = true'))
+    gtamp_keys = "allowed: domain, engine, settle, estimate_motion, spec, discount"
+    for key in ("slide = true", "fewest_operations = false", "lookahead = true"):  # other domains' keys
+        bad.write_text(rooms.read_text().replace('domain = "gtamp"', f'domain = "gtamp"\n{key}'))
+        code, _, err = gtamp_here(capsys, "run", bad)
+        name = key.split()[0]
+        assert code == 2 and f"problem.{name}: unknown key of the gtamp domain; {gtamp_keys}" in err
+    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nengin = "mjx"'))
     code, _, err = gtamp_here(capsys, "run", bad)
-    assert code == 2 and "problem.slide: only the packing domain slides its placements" in err
-    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nfewest_operations = false'))
+    assert code == 2 and "problem.engin: unknown key of the gtamp domain (did you mean 'engine'?)" in err
+    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtam"'))
     code, _, err = gtamp_here(capsys, "run", bad)
-    assert code == 2 and "problem.fewest_operations: only the spec domain chains subproblems" in err
-    bad.write_text(rooms.read_text().replace('domain = "gtamp"', 'domain = "gtamp"\nlookahead = true'))
-    code, _, err = gtamp_here(capsys, "run", bad)
-    assert code == 2 and "problem.lookahead: only the packing and spec domains look ahead" in err
+    assert code == 2 and "problem.domain: unknown domain 'gtam' (did you mean 'gtamp'?)" in err
 
 
 @pytest.mark.slow

@@ -23,6 +23,7 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
+from gtamp_jax import fields
 from gtamp_jax.learning import models
 from gtamp_jax.learning.dataset import Dataset
 
@@ -44,12 +45,8 @@ class TrainConfig:
 
     def validate(self, prefix: str = "train") -> None:
         """Raises ValueError (a config error at the command line) naming the field under `prefix`."""
-        if self.kind not in ("sampler", "q"):
-            raise ValueError(f"{prefix}: kind must be 'sampler' or 'q', got {self.kind!r}")
-        for name in ("components", "batch", "epochs", "patience"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{prefix}: {name} must be an integer >= 1, got {v!r}")
+        fields.choice(prefix, self, "kind", ("sampler", "q"))
+        fields.integer(prefix, self, ("components", "batch", "epochs", "patience"), 1)
         if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
             raise ValueError(f"{prefix}: hidden must be a list of layer widths >= 1, got {list(self.hidden)!r}")
         if not self.lr > 0 or not self.weight_decay >= 0:
