@@ -334,4 +334,4 @@ def problem_config(**keys: Any) -> ProblemConfig:
     """The problem `keys` describe (a `[problem]` table's keys, `domain` among them), checked."""
     from experiments.config import from_dict
 
-    return from_dict(ProblemConfig.schema_for(keys, "problem"), keys, "problem")
+    return from_dict(ProblemConfig, keys, "problem")

@@ -1,5 +1,6 @@
 """Every shipped config validates against its schema (a typo in one fails here, not in a user's run)."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -52,3 +53,24 @@ def test_a_spec_chain_count_below_zero_is_refused_naming_its_field(field):
     raw["problem"][field] = -1
     with pytest.raises(ConfigError, match=rf"problem\.{field}: must be an integer >= 0, got -1"):
         from_dict(PlanningConfig, raw)
+
+
+def test_a_problem_table_follows_its_domains_schema_and_names_only_that_domains_keys():
+    from experiments.config import ConfigError
+    from experiments.problems import DOMAINS, PackingConfig, SyntheticConfig, problem_config
+
+    packing = problem_config(domain="packing", layout="tight", num_small=3, num_big=0)
+    assert isinstance(packing, PackingConfig) and packing.with_instance(4).instance == 4
+    chain = problem_config(domain="synthetic", dim=3, horizon=2)
+    assert isinstance(chain, SyntheticConfig) and chain.with_instance(4) is chain  # one problem, no instances
+    assert chain.resolved() == {"domain": "synthetic", "objective": "griewank", "dim": 3, "horizon": 2, "discount": 1.0}
+    with pytest.raises(
+        ConfigError, match=r"problem.layout: unknown key of the fetching domain; allowed: domain, engine"
+    ):
+        problem_config(domain="fetching", spec="configs/problems/fetch_house.toml", layout="tight")
+    with pytest.raises(ConfigError, match=r"problem.per_node: must be an integer >= 1, got 0"):
+        problem_config(domain="packing", per_node=0)
+    with pytest.raises(ConfigError, match=r"problem.domain: required key is missing; domains are synthetic"):
+        problem_config(dim=3)
+    for name, schema in DOMAINS.items():  # each schema holds its own keys, and `domain` first
+        assert [f.name for f in dataclasses.fields(schema)][0] == "domain" and schema().domain == name
