@@ -117,6 +117,44 @@ def summarise(rows: list[dict], command: str) -> str:
     return "\n".join(out)
 
 
+def bounds_table(rows: list[dict], command: str) -> str:
+    """Per shipped spec: the chain's bound (`envs.bound.lower_bound`, as the rows recorded it), the bound that
+    holds for every plan (`geometric_bound`, from the spec file) and the fewest operations a solved run
+    reached, with the gap between the bounds."""
+    from envs import bound, spec
+
+    out = [
+        f"Command: `{command}` (from the committed rows of the `specs` section; no search is run). Rows from "
+        f"commits {', '.join(sorted({r['commit'] for r in rows if 'commit' in r}))}. The chain's bound holds for "
+        "the plans the decomposition builds (its approach angles, detours and placement grid): every solved run "
+        "landing on it says the chain reaches its own optimum, not that no plan does better. The geometric "
+        "bound holds for every plan: 2 per task object outside its region, 2 per obstacle that leaves the "
+        "robot's start cut off, with only the walls beside it, from every base position that could pick a "
+        "task object or set it down in its region (relaxed towards reachable: the base's inscribed disk, the "
+        "arm and the object as a thin chain around the walls).",
+        "",
+        "| spec | task objects | chain's bound | geometric bound (obstacles it must move) | gap "
+        "| fewest operations solved | solved runs at the chain's bound |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in CONFIGS:
+        mine = [r for r in rows if r["config_name"] == name and r["chain"] == "fewest" and r["status"] == "solved"]
+        raw = tomllib.loads(Path(f"configs/planning/{name}.toml").read_text())
+        if not mine or raw["problem"].get("lookahead") is False:  # the greedy twin: the same spec
+            continue
+        geometric = bound.geometric_bound(spec.load(raw["problem"]["spec"]))
+        chain = sorted({r["operations_bound"] for r in mine if r.get("operations_bound") is not None})
+        least = min(r["num_operations"] for r in mine)
+        at = sum(r.get("operations_gap") == 0 for r in mine)
+        moved = ", ".join(geometric.necessary) or "none"
+        gap = "/".join(str(c - geometric.operations) for c in chain) or "–"
+        out.append(
+            f"| {Path(raw['problem']['spec']).stem} | {geometric.task_objects} | {'/'.join(map(str, chain)) or '–'} "
+            f"| {geometric.operations} ({moved}) | {gap} | {least} | {at}/{len(mine)} |"
+        )
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
@@ -127,8 +165,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", help="method labels to run (default: every config's)")
     parser.add_argument("--chains", nargs="+", choices=CHAINS, default=list(CHAINS))
     parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--bounds", action="store_true", help="only write the bounds section from the committed rows")
     args = parser.parse_args(argv)
     out = Path(args.out)
+    if args.bounds:
+        rows = results.read(out / "runs.jsonl")
+        write_section(
+            Path(args.results), "spec bounds", bounds_table(rows, "python -m experiments.bench_specs --bounds")
+        )
+        print(f"wrote {args.results}")
+        return 0
     writer, done = bench.resumable(
         out / "runs.jsonl", lambda r: (r["config_name"], r["chain"], r["method"], r["seed"]), args.resume
     )
