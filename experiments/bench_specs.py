@@ -124,8 +124,9 @@ def bounds_table(rows: list[dict], command: str) -> str:
     from envs import bound, spec
 
     out = [
-        f"Command: `{command}` (from the committed rows of the `specs` section; no search is run). Rows from "
-        f"commits {', '.join(sorted({r['commit'] for r in rows if 'commit' in r}))}. The chain's bound holds for "
+        f"Command: `{command}` (from the committed rows of the `specs` section; no search is run), the geometric "
+        f"bound computed at {results.provenance()['commit']} on {results.provenance()['date']}. Rows from commits "
+        f"{', '.join(sorted({r['commit'] for r in rows if 'commit' in r}))}. The chain's bound holds for "
         "the plans the decomposition builds (its approach angles, detours and placement grid): every solved run "
         "landing on it says the chain reaches its own optimum, not that no plan does better. The geometric "
         "bound holds for every plan: 2 per task object outside its region, 2 per obstacle that leaves the "
