@@ -254,9 +254,20 @@ def summarise(
         for b in BUDGETS:
             cells = [mean([r for r in rows if r["method"] == m and r["dim"] == d], f"targets_{b}d") for m in methods]
             out.append(f"| {d} | {b}·d | " + " | ".join(cells) + " |")
+    out += [
+        "",
+        "At 100·d with f5 (the linear slope, whose optimum sits in a corner of the box: a proposal that lands "
+        "on the box's faces reaches it at once) left out, f1–f4 and f6–f24:",
+        "",
+        "| d | " + " | ".join(methods) + " |",
+        "|---|" + "---|" * len(methods),
+    ]
+    for d in dims:
+        sel = {m: [r for r in rows if r["method"] == m and r["dim"] == d and r["function"] != 5] for m in methods}
+        out.append(f"| {d} | " + " | ".join(mean(sel[m], "targets_100d") for m in methods) + " |")
     out += ["", "By function group at 100·d (all dimensions):", ""]
     out += ["| group | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
-    for name, fs in GROUPS.items():
+    for name, fs in {**GROUPS, "separable without f5 (f1–4)": range(1, 5)}.items():
         cells = [mean([r for r in rows if r["method"] == m and r["function"] in fs], "targets_100d") for m in methods]
         out.append(f"| {name} | " + " | ".join(cells) + " |")
     out += ["", "Precision f − f_opt at 100·d (median over instances) on the sphere (f1) and the slope (f5):", ""]
@@ -284,6 +295,23 @@ def summarise(
     return "\n".join(out) + "\n"
 
 
+def _from_rows(out: Path, path: Path, section: str) -> int:
+    """The section written again from the rows it summarises, with the command that made them."""
+    rows = results.read(out / "runs.jsonl")
+    present = {r["method"] for r in rows}
+    methods = [m for m in (*METHODS, *OPTIONAL) if m in present]
+    dims = sorted({r["dim"] for r in rows})
+    instances = sorted({r["instance"] for r in rows})
+    command = (
+        f"python -m experiments.bench_bbob --dims {' '.join(map(str, dims))} --instances "
+        f"{' '.join(map(str, instances))} --methods {' '.join(methods)}` (each method's rows), tables by "
+        f"`python -m experiments.bench_bbob --from-rows"
+    )
+    write_section(path, section, summarise(rows, methods, dims, command))
+    print(f"wrote {path}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS + OPTIONAL)
@@ -296,7 +324,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--section", default="bbob", help="the RESULTS section to write (bbob-tuning for instances 6–15)"
     )
+    parser.add_argument(
+        "--from-rows", action="store_true", help="only write the section again from the committed rows (no run)"
+    )
     args = parser.parse_args(argv)
+    if args.from_rows:
+        return _from_rows(Path(args.out), Path(args.results), args.section)
     for name, values, allowed in (
         ("--dims", args.dims, DIMS),
         ("--instances", args.instances, range(1, 16)),
