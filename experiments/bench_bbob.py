@@ -226,6 +226,7 @@ def summarise(
 ) -> str:
     """The `bbob` section: target fractions per method and dimension at each budget, per function
     group at 100·d, the precision on f1 and f5, and milliseconds per evaluation."""
+    rows = results.committed(rows, "bbob")
     commits = sorted({r["commit"] for r in rows})
     dates = sorted({r["date"] for r in rows})
     instances = sorted({r["instance"] for r in rows})

@@ -236,6 +236,7 @@ def at_seconds(row: dict, seconds: float) -> float:
 
 
 def summarise(rows: list[dict], command: str) -> str:
+    rows = results.committed(rows, "compile")
     out = []
     seeds = _newest(rows, "seeds")
     if seeds:

@@ -62,6 +62,7 @@ def one_run(name: str, chain: str, label: str, seed: int) -> dict:
 
 
 def summarise(rows: list[dict], command: str) -> str:
+    rows = results.committed(rows, "specs")
     out = [
         f"Command: `{command}`. Machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}. "
         f"Rows from commits {', '.join(sorted({r['commit'] for r in rows if 'commit' in r}))} on "
@@ -123,6 +124,7 @@ def bounds_table(rows: list[dict], command: str) -> str:
     reached, with the gap between the bounds."""
     from envs import bound, spec
 
+    rows = results.committed(rows, "spec bounds")
     out = [
         f"Command: `{command}` (from the committed rows of the `specs` section; no search is run), the geometric "
         f"bound computed at {results.provenance()['commit']} on {results.provenance()['date']}. Rows from commits "

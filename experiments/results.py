@@ -117,6 +117,19 @@ def cpu_model() -> str:
     return model
 
 
+def committed(rows: list[dict], table: str) -> list[dict]:
+    """`rows`, refused (ValueError) where any of them comes from an uncommitted tree (`+dirty`) or names no
+    commit: a table is made from code that can be checked out again."""
+    loose = sorted({str(r.get("commit", "none")) for r in rows if "+dirty" in str(r.get("commit", "+dirty"))})
+    if loose:
+        count = sum("+dirty" in str(r.get("commit", "+dirty")) for r in rows)
+        raise ValueError(
+            f"{table}: {count} of {len(rows)} rows come from uncommitted trees or name no commit ({', '.join(loose)}); "
+            "commit the code and run them again, or leave them out"
+        )
+    return rows
+
+
 def provenance() -> dict[str, str]:
     """The commit of the code that made a row (as loaded by this process), the UTC date it was made and
     the processor it ran on."""
