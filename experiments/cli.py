@@ -7,6 +7,7 @@ gtamp report RESULTS_DIR                tables and plots of any results folder
 gtamp render RESULTS.jsonl [--row N]    a G-TAMP plan drawn top-down (and a MuJoCo frame)
 gtamp bench blackbox [--seeds N]        the black-box benchmark; writes benchmarks/
 gtamp bench bbob [--dims D ...]         COCO's BBOB suite, VOO against pycma; writes benchmarks/bbob/
+gtamp generate --seed N --objects M --out FILE   a solvable G-TAMP spec from a seed (envs.generate)
 """
 
 from __future__ import annotations
@@ -63,6 +64,18 @@ def _render(args: argparse.Namespace) -> int:
     return render.main_render(args.result, row=args.row, out=args.out)
 
 
+def _generate(args: argparse.Namespace) -> int:
+    from envs import generate
+
+    try:
+        witness = generate.write(args.seed, args.objects, args.out)
+    except ValueError as err:
+        print(f"gtamp: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out}: {args.objects} task objects, a plan of {witness.operations} operations exists")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     if args.which == "bbob":
         from experiments import bench_bbob
@@ -112,6 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     bench.add_argument("--seeds", type=int, default=5, help="blackbox: seeds per method")
     bench.add_argument("--out", default=None, help="default benchmarks/blackbox or benchmarks/bbob")
     bench.set_defaults(fn=_bench, passthrough=[])
+    gen = sub.add_parser("generate", help="write a solvable G-TAMP spec generated from a seed")
+    gen.add_argument("--seed", type=int, required=True)
+    gen.add_argument("--objects", type=int, required=True, help="task objects, 3 to 30")
+    gen.add_argument("--out", required=True, help="the problem file (TOML) to write")
+    gen.set_defaults(fn=_generate)
     args, extra = parser.parse_known_args(argv)
     if (
         extra

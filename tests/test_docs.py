@@ -93,7 +93,8 @@ def check_gtamp(argv: list[str], capsys) -> None:
     with pytest.raises(SystemExit) as stop:
         cli.main([*argv, "--help"])
     assert stop.value.code == 0
-    assert all(a.split("=")[0] in capsys.readouterr().out for a in argv if a.startswith("--"))
+    shown = capsys.readouterr().out
+    assert all(a.split("=")[0] in shown for a in argv if a.startswith("--"))
 
 
 def check_module(argv: list[str], capsys) -> None:
