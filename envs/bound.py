@@ -105,9 +105,9 @@ def geometric_bound(spec: Spec, resolution: float = 0.025) -> Bound:
     disk = max(min(robot.footprint) / 2 - resolution, 0.0)
     inside = np.all((cells >= lo + disk) & (cells <= hi - disk), -1)
     walls = inside & ~np.any([_within(cells, w.center, w.yaw, np.asarray(w.size[:2]) / 2, disk) for w in spec.walls], 0)
-    base = float(np.hypot(*robot.footprint)) / 2 + robot.reach
+    base = float(np.linalg.norm(robot.footprint)) / 2 + robot.reach
     start = np.linalg.norm(cells - np.asarray(robot.start[:2]), axis=-1) <= resolution
-    halves = {o.name: float(np.hypot(*o.size[:2])) / 2 for o in spec.objects}
+    halves = {o.name: float(np.linalg.norm(o.size[:2])) / 2 for o in spec.objects}
     thin = [(w.center, w.yaw, _thinned(np.asarray(w.size[:2]) / 2, resolution)) for w in spec.walls]
     open_ = ~np.any([_within(cells, c, yaw, half, 0) for c, yaw, half in thin], 0)
     task = []  # per task object outside its key region: its name, the region, where the base can be beside it
@@ -150,7 +150,7 @@ def _thinned(half: np.ndarray, by: float) -> np.ndarray:
 
 def _joined(mask: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     """The cells of `mask` 8-connected within it to a cell of `seeds`."""
-    labels, _ = ndimage.label(mask, structure=np.ones((3, 3)))
+    labels = ndimage.label(mask, structure=np.ones((3, 3)))[0]  # pyright: ignore[reportIndexIssue] (an array and a count)
     return np.isin(labels, np.unique(labels[seeds & mask & (labels > 0)]))
 
 
