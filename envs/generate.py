@@ -9,7 +9,9 @@ side by side at yaw 0; west of the column a lane of `LANE` metres (the base's le
 margin) stays free of walls and slots, so the base stands square in front of every slot; doorways are
 `DOOR` wide or more (the base, 0.5 × 0.4 m, turns inside a 0.64 m circle) and the hall `HALL` or more.
 Task objects stand in columns in the store with a lane east of each; a crate in a doorway is reached from
-the hall and parked in a free slot of the yard, which has one per crate. Any order of the task's groups
+the hall and parked in a free slot along the yard's south wall, one per crate, with the yard's
+depth (`YARD`) free north of them to turn in; a store column's lane (`STORE_LANE`) leaves room to turn
+with an object in the gripper. Any order of the task's groups
 and, within an ordered group, its order works: a placement never enters the lane. A failure is the
 solver's (or a spec the witness check refuses: `check`).
 
@@ -34,8 +36,9 @@ HALL = 1.6  # m, the narrowest hall
 LANE = 1.3  # m, free in front of a slot column or an object column: base length 0.5 + reach 0.45 + margin
 WALL = 0.1  # m, wall thickness
 GAPS = {"roomy": 0.3, "snug": 0.15, "tight": 0.06}  # m between neighbouring slots of a key region
-STORE_PITCH = 0.35  # m added to an object's extent between objects of a store column
-YARD = 1.4  # m, the yard's depth (south of the store)
+STORE_PITCH = 0.6  # m added to an object's extent between objects of a store column
+STORE_LANE = 2.0  # m free east of a store column: room to turn with an object in the gripper
+YARD = 2.0  # m, the yard's depth (south of the store), open to the store along its whole width
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,10 +92,10 @@ def generate(seed: int, objects: int) -> tuple[dict[str, Any], Witness]:
 
     # the store: object columns with a lane east of each, and the yard south of them
     crates = int(rng.integers(0, min(rooms + 1, 4) + 1))
-    column_w = float(sizes[:, 0].max()) + LANE
+    column_w = float(sizes[:, 0].max()) + STORE_LANE
     store_pitch = float(sizes[:, 1].max()) + STORE_PITCH
-    height = max(rooms_h, YARD + WALL + 4 * store_pitch)
-    per_column = int((height - YARD - WALL - 0.2) // store_pitch)
+    height = max(rooms_h, YARD + 4 * store_pitch)
+    per_column = int((height - YARD - 0.2) // store_pitch)
     columns = math.ceil(objects / per_column)
     store_w = max(columns * column_w + 0.2, 2.0, crates * 0.7 + 0.2)
     hall_x = store_w + WALL
@@ -102,15 +105,14 @@ def generate(seed: int, objects: int) -> tuple[dict[str, Any], Witness]:
     raw: dict[str, Any] = {
         "name": f"generated-{seed}-{objects}",
         "workspace": {"lo": [0.0, 0.0], "hi": [_r(width), _r(height)]},
-        "robot": {"start": [_r(store_w - LANE / 2), _r(YARD + WALL + 0.5), 0.0]},
+        "robot": {"start": [_r(store_w - STORE_LANE / 2), _r(YARD + 0.5), 0.0]},
         "regions": {"yard": {"lo": [0.0, 0.0], "hi": [_r(store_w), YARD]}},
         "walls": [],
         "objects": [],
         "task": [],
     }
     walls = raw["walls"]
-    walls.append(_wall("yard_store", (store_w / 2 - 0.5, YARD + WALL / 2), (store_w - 1.0, WALL)))  # 1 m opening east
-    store_door = float(rng.uniform(YARD + WALL + 0.3, height - DOOR - 0.3))
+    store_door = float(rng.uniform(YARD + 0.3, height - DOOR - 0.3))
     walls += _split_wall("store_east", hall_x - WALL / 2, 0.0, height, store_door, DOOR)
 
     placements: dict[str, tuple[float, float, float]] = {}
@@ -136,11 +138,11 @@ def generate(seed: int, objects: int) -> tuple[dict[str, Any], Witness]:
     for i, name in enumerate(names):
         col, row = divmod(i, per_column)
         x = 0.1 + col * column_w + sizes[i, 0] / 2
-        y = YARD + WALL + 0.2 + row * store_pitch + sizes[i, 1] / 2
+        y = YARD + 0.2 + row * store_pitch + sizes[i, 1] / 2
         raw["objects"].append({"name": name, "size": [*map(float, sizes[i]), 0.3], "pose": [_r(x), _r(y), 0.0]})
 
     parking, blocking = {}, []
-    hall = [(hall_x + hall_w / 2, y) for y in np.arange(YARD + 1.0, height - 0.9, 1.0)]  # a metre apart
+    hall = [(hall_x + hall_w / 2, y) for y in np.arange(1.0, height - 0.9, 1.0)]  # a metre apart
     places = [("door", d) for d in doors] + [("hall", h) for h in hall]
     for j in range(min(crates, len(places))):
         kind, (x, y) = places.pop(int(rng.integers(len(places))))
@@ -148,7 +150,7 @@ def generate(seed: int, objects: int) -> tuple[dict[str, Any], Witness]:
         if kind == "door":
             blocking.append(name)
         raw["objects"].append({"name": name, "size": [0.45, 0.45, 0.4], "pose": [_r(x), _r(y), 0.0]})
-        parking[name] = (_r(0.35 + 0.7 * j), _r(YARD / 2), 0.0)
+        parking[name] = (_r(0.35 + 0.7 * j), 0.35, 0.0)
     return raw, Witness(placements, parking, tuple(blocking), tightness)
 
 
