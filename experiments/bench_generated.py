@@ -62,29 +62,41 @@ def summarise(rows: list[dict], command: str) -> str:
         "plans), the witness's plan (an upper bound on the fewest) and the geometric bound (every plan); "
         "seconds per spec end to end, compiles included.",
         "",
-        "| task objects | specs | solved | ops ≤ chain's bound + 2 | ops (mean) | chain's bound | witness | "
-        "geometric bound | median s / spec | failures (subproblem: reason) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| task objects | specs | solved | solved by slots (roomy, snug, tight) | ops ≤ chain's bound + 2 | ops (mean) "
+        "| chain's bound | witness | geometric bound | median s / spec | failures (subproblem: reason) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in sorted({r["task_objects"] for r in rows}):
         mine = [r for r in rows if r["task_objects"] == m]
         solved = [r for r in mine if r["status"] == "solved"]
         near = [r for r in solved if r.get("operations_gap") is not None and r["operations_gap"] <= 2]
-        fails = collections.Counter(
-            r["failure"].split(" (in each")[0][:90] for r in mine if r["status"] != "solved" and r.get("failure")
-        )
+        fails = collections.Counter(_failure(r["failure"]) for r in mine if r["status"] != "solved")
         said = "; ".join(f"{k} ({v})" for k, v in fails.most_common(3)) or "–"
 
         def mean(key: str, sel: list[dict]) -> str:
             return f"{np.mean([r[key] for r in sel]):.1f}" if sel else "–"
 
+        kinds = ", ".join(
+            f"{sum(r['tightness'] == k for r in solved)}/{sum(r['tightness'] == k for r in mine)}"
+            for k in ("roomy", "snug", "tight")
+        )
         out.append(
-            f"| {m} | {len(mine)} | {len(solved)} ({len(solved) / len(mine):.0%}) | "
+            f"| {m} | {len(mine)} | {len(solved)} ({len(solved) / len(mine):.0%}) | {kinds} | "
             f"{len(near)}/{len(solved)} | {mean('num_operations', solved)} | {mean('operations_bound', solved)} | "
             f"{mean('witness_operations', solved)} | {mean('geometric_bound', solved)} | "
             f"{np.median([r['total_s'] for r in mine]):.1f} | {said} |"
         )
     return "\n".join(out)
+
+
+def _failure(text: str) -> str:
+    """A failure as its subproblem's kind and the reason's gist."""
+    kind = text.split("(")[0]
+    if "left no room" in text:
+        return f"{kind}: every placement tried left no room for the objects after it"
+    if "place(next, yard) failed" in text:
+        return f"{kind}: an obstacle found no parking"
+    return f"{kind}: {text.split(': ', 1)[-1][:80]}"
 
 
 def main(argv: list[str] | None = None) -> int:
