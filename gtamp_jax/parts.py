@@ -12,11 +12,12 @@ dead ends' (`dead_end`, `dead_end_scale`). Messages name a field by its flat nam
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal, Self
 
 from gtamp_jax import fields, names
 
 __all__ = [
+    "Composed",
     "DeadEnds",
     "Expansion",
     "Learned",
@@ -220,6 +221,27 @@ class Learned:
         fields.choice(owner, self, "q_schedule", ("constant", "visits"))
         if not 0.0 <= self.p <= 1.0 or not 0.0 <= self.q_blend <= 1.0:
             raise ValueError(f"{owner}: p and q_blend must be in [0, 1], got p={self.p!r}, q_blend={self.q_blend!r}")
+
+
+class Composed:
+    """What a planner's config of parts can do with flat names: build from them (`of`), set them
+    (`replace`) and give back those that differ from its defaults (`options`); `OWNER` names the planner
+    in messages."""
+
+    OWNER: ClassVar[str] = ""
+
+    @classmethod
+    def of(cls, **options: Any) -> Self:
+        """The default config with `options` set by their flat names (or parts by theirs)."""
+        return set_flat(cls(), options, cls.OWNER)
+
+    def replace(self, **options: Any) -> Self:
+        """This config with `options` set by their flat names (or parts by theirs)."""
+        return set_flat(self, options, self.OWNER)
+
+    def options(self) -> dict[str, Any]:
+        """Its flat options that differ from the defaults (what a config's `options` would say)."""
+        return options(self)
 
 
 RENAMED = {  # a part's field whose flat name differs: (part, field) -> flat name

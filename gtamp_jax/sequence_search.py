@@ -106,7 +106,7 @@ class Bound:
 
 
 @dataclasses.dataclass(frozen=True)
-class SequenceConfig:
+class SequenceConfig(parts.Composed):
     """Sequence search as parts (`gtamp_jax.parts`): `batch` prefixes cut per iteration; the
     `proposal` of its refinements (VOO only: a refinement draws uniformly over its operator's box with
     probability `omega`, else in a cell from `first_level`, and `restart`s as VOOT's nodes do); the
@@ -120,6 +120,7 @@ class SequenceConfig:
     The default proposal draws over the whole cell without restarts and a prefix is a dead end after 8
     infeasible κ and 16 times the mean first-feasible tries (chosen on the planning tuning seeds)."""
 
+    OWNER: ClassVar[str] = "sequence search"
     UNREAD: ClassVar[tuple[str, ...]] = ("form", "lam", "omega_decay")  # proposal fields it never reads
 
     batch: int = 8
@@ -130,19 +131,6 @@ class SequenceConfig:
     graft: bool = True
     learn_heuristic: bool = False
     stop_at_goal: bool = False
-
-    @classmethod
-    def of(cls, **options: Any) -> SequenceConfig:
-        """The default config with `options` set by their flat names (or parts by theirs)."""
-        return parts.set_flat(cls(), options, "sequence search")
-
-    def replace(self, **options: Any) -> SequenceConfig:
-        """This config with `options` set by their flat names (or parts by theirs)."""
-        return parts.set_flat(self, options, "sequence search")
-
-    def options(self) -> dict[str, Any]:
-        """Its flat options that differ from the defaults (what a config's `options` would say)."""
-        return parts.options(self)
 
     def validate(self) -> None:
         owner = "sequence search"

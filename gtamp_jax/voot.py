@@ -16,7 +16,7 @@ import dataclasses
 import math
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import jax
 import numpy as np
@@ -48,7 +48,7 @@ __all__ = [
 
 
 @dataclasses.dataclass(frozen=True)
-class VOOTConfig:
+class VOOTConfig(parts.Composed):
     """VOOT as parts (`gtamp_jax.parts`): what a node proposes, when it widens, how it selects and
     backs up, how a simulation expands, when the root switches, when a node is a dead end, and the
     learned guides. `batch`: simulations per iteration (K lanes, each evaluating one new κ);
@@ -58,6 +58,8 @@ class VOOTConfig:
     Build one from parts, `VOOTConfig(proposal=Proposal(omega=0.3))`, from flat names,
     `VOOTConfig.of(omega=0.3)` (a config's `options`), or from a preset, `preset("pw-uct", c=0.5)`.
     The defaults are the library's VOOT; `docs/design.md` says how each was chosen."""
+
+    OWNER: ClassVar[str] = "VOOT"
 
     batch: int = 1
     proposal: Proposal = Proposal()
@@ -69,19 +71,6 @@ class VOOTConfig:
     learned: Learned = Learned()
     stop_at_goal: bool = False
     shard: bool = False
-
-    @classmethod
-    def of(cls, **options: Any) -> VOOTConfig:
-        """The default config with `options` set by their flat names (or parts by theirs)."""
-        return parts.set_flat(cls(), options, "VOOT")
-
-    def replace(self, **options: Any) -> VOOTConfig:
-        """This config with `options` set by their flat names (or parts by theirs)."""
-        return parts.set_flat(self, options, "VOOT")
-
-    def options(self) -> dict[str, Any]:
-        """Its flat options that differ from the defaults (what a config's `options` would say)."""
-        return parts.options(self)
 
     def validate(self) -> None:
         fields.integer("VOOT", self, ("batch",), 1)
